@@ -1,0 +1,52 @@
+# m4m: the two commands of the README are `make demo` and `make test`; both set up first.
+SHELL := /bin/bash
+VENV ?= .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.m4m-installed
+PIP_VERSION := 26.3
+
+ROS_STAMP := $(VENV)/.m4m-ros-installed
+
+.PHONY: setup ros msgs demo test lint typecheck unit bench-ik bench-sim clean
+
+$(STAMP): pyproject.toml
+	@test -x $(PY) || python3 -m venv $(VENV)
+	$(PY) -m pip install --quiet pip==$(PIP_VERSION)
+	$(PY) -m pip install --quiet -e '.[dev]'
+	@touch $(STAMP)
+
+$(ROS_STAMP): requirements-ros.txt $(STAMP)
+	$(PY) -m pip install --quiet -r requirements-ros.txt
+	@touch $(ROS_STAMP)
+
+ros: $(ROS_STAMP)
+
+# Builds the m4m_msgs interfaces into the virtualenv (a no-op when the sources are unchanged).
+msgs: ros
+	$(PY) m4m_msgs_py/build_interfaces.py
+
+setup: msgs
+
+demo: setup
+	$(PY) -m m4m_core.cli.main demo --out out/demo
+
+lint: setup
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+
+typecheck: setup
+	$(VENV)/bin/mypy
+
+unit: setup
+	$(PY) -m pytest -n 2 -q
+
+test: lint typecheck unit
+
+bench-ik: setup
+	$(PY) -m m4m_core.cli.main bench-ik --out bench/results/ik.md
+
+bench-sim: setup
+	$(PY) -m m4m_core.cli.main bench-sim --out bench/results/sim_speed.md
+
+clean:
+	rm -rf build out .pytest_cache .mypy_cache .ruff_cache

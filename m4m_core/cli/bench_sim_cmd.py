@@ -1,0 +1,239 @@
+"""``m4m bench-sim``: simulated seconds per wall-clock second with the arm pushing.
+
+For each level-3 scene the arm approaches the shelf from home, sweeps its tool straight into the
+shelf at push height through the clutter, retreats and returns home, then the world settles
+(all constraint checks on, nothing stopped at the first violation). The ratio simulated time /
+wall time is reported per run and as the median; the target is at least 10x real time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import math
+import os
+import platform
+import shlex
+import statistics
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from m4m_core.geometry import Pose, Vector3
+from m4m_core.plan.model import JointTrajectory, PlanStep, StepKind
+from m4m_core.robot.ik import IKSolver
+from m4m_core.robot.pr2 import ARM_LIMITS, HOME_ARM_POSITIONS, TOOL_FRAME
+from m4m_core.scene.library import load_reference_scene, reference_scene_ids
+from m4m_core.scene.model import Scene
+from m4m_core.sim.validator import Validator
+
+PUSH_HEIGHT = 0.85
+"""Height of the tool frame during the benchmark sweep, metres."""
+LANE_START_X = 0.47
+"""Tool x at the start of the sweep (just inside the shelf opening), metres."""
+LANE_END_X = 0.65
+"""Tool x at the end of the sweep, metres."""
+
+_CONTINUOUS = np.array([limit.continuous for limit in ARM_LIMITS])
+
+
+class SweepError(RuntimeError):
+    """No inverse-kinematics solution along a requested tool line."""
+
+
+def tool_line(
+    start: Vector3,
+    end: Vector3,
+    *,
+    seed_q: Sequence[float],
+    rng: np.random.Generator,
+    pitch: float = 0.0,
+    yaw: float = 0.0,
+    spacing: float = 0.01,
+) -> list[tuple[float, ...]]:
+    """Arm configurations moving the tool frame along a straight line at fixed orientation.
+
+    Each waypoint is solved with `IKSolver` seeded by the previous one; continuous joints are
+    unwrapped so that consecutive configurations are close.
+
+    Args:
+        start: first tool position, metres.
+        end: last tool position, metres.
+        seed_q: configuration to seed the first solve with (radians, `ARM_JOINTS` order).
+        rng: random source of the IK restarts.
+        pitch: tool pitch in radians (positive points the tool down).
+        yaw: tool yaw in radians.
+        spacing: largest distance between consecutive waypoints, metres (> 0).
+
+    Raises:
+        SweepError: a waypoint has no IK solution.
+    """
+    solver = IKSolver()
+    count = max(1, math.ceil(math.dist(start, end) / spacing))
+    previous = np.asarray(seed_q, dtype=np.float64)
+    configurations: list[tuple[float, ...]] = []
+    for i in range(count + 1):
+        point = np.asarray(start) + (np.asarray(end) - np.asarray(start)) * (i / count)
+        target = Pose.from_xyz_rpy(point[0], point[1], point[2], 0.0, pitch, yaw)
+        result = solver.solve(target, rng, TOOL_FRAME, seed_q=previous)
+        if result.best is None:
+            msg = f'no IK solution for the tool at {np.round(point, 3).tolist()}'
+            raise SweepError(msg)
+        q = np.asarray(result.best.positions)
+        turns = np.round((q - previous) / (2 * math.pi))
+        q = np.where(_CONTINUOUS, q - 2 * math.pi * turns, q)
+        configurations.append(tuple(float(v) for v in q))
+        previous = q
+    return configurations
+
+
+def timed_trajectory(
+    configurations: Sequence[Sequence[float]], durations: Sequence[float]
+) -> JointTrajectory:
+    """A trajectory through configurations with the given segment durations (seconds)."""
+    times = [0.0]
+    for duration in durations:
+        times.append(times[-1] + duration)
+    return JointTrajectory.from_arrays(times, configurations)
+
+
+def sweep_push(
+    lane_y: float, *, speed: float, rng: np.random.Generator, approach_duration: float = 1.5
+) -> JointTrajectory:
+    """Home, approach to the lane start, tool straight into the shelf and back, home again.
+
+    Args:
+        lane_y: y of the tool line, metres.
+        speed: tool speed along the line, m/s (> 0).
+        rng: random source of the IK restarts.
+        approach_duration: duration of the joint-space moves from and to home, seconds.
+    """
+    line = tool_line(
+        (LANE_START_X, lane_y, PUSH_HEIGHT),
+        (LANE_END_X, lane_y, PUSH_HEIGHT),
+        seed_q=HOME_ARM_POSITIONS,
+        rng=rng,
+    )
+    segment = abs(LANE_END_X - LANE_START_X) / (len(line) - 1) / speed
+    configurations = [HOME_ARM_POSITIONS, *line, *reversed(line[:-1]), HOME_ARM_POSITIONS]
+    durations = [approach_duration] + [segment] * (2 * len(line) - 2) + [approach_duration]
+    return timed_trajectory(configurations, durations)
+
+
+def _pushed_object(scene: Scene, lane_y: float) -> int:
+    """The movable nearest to the lane's start (the benchmark plan's nominal pushed object)."""
+    return min(
+        scene.movables,
+        key=lambda o: math.dist(o.pose.position[:2], (LANE_START_X, lane_y)),
+    ).id
+
+
+def _machine() -> tuple[str, str]:
+    cpu = platform.processor() or 'unknown'
+    cpuinfo = Path('/proc/cpuinfo')
+    if cpuinfo.is_file():
+        for line in cpuinfo.read_text(encoding='utf-8').splitlines():
+            if line.startswith('model name'):
+                cpu = line.split(':', 1)[1].strip()
+                break
+    return ' '.join(platform.uname()), cpu
+
+
+def run_benchmark(
+    scene_ids: Sequence[str], *, seed: int, runs: int, speed: float, lane_y: float
+) -> list[tuple[str, float, float, int, int]]:
+    """(scene id, simulated s, wall s, physics steps, violations) per run."""
+    rng = np.random.default_rng(seed)
+    trajectory = sweep_push(lane_y, speed=speed, rng=rng)
+    rows = []
+    for scene_id in scene_ids:
+        scene = load_reference_scene(scene_id)
+        step = PlanStep(StepKind.PUSH, trajectory, object_id=_pushed_object(scene, lane_y))
+        with Validator(scene) as validator:
+            for _ in range(runs):
+                report = validator.run([step])
+                rows.append(
+                    (
+                        scene_id,
+                        report.simulated_time,
+                        report.wall_time,
+                        report.steps_executed,
+                        len(report.violations),
+                    )
+                )
+    return rows
+
+
+def format_report(
+    rows: Sequence[tuple[str, float, float, int, int]], *, command: str, speed: float
+) -> str:
+    """The Markdown report of `run_benchmark` rows."""
+    uname, cpu = _machine()
+    ratios = [sim / wall for _, sim, wall, _, _ in rows]
+    rates = [steps / wall for _, _, wall, steps, _ in rows]
+    lines = [
+        '# Simulation speed (PyBullet validator, level-3 scenes, arm pushing)',
+        '',
+        f'- date: {datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")}',
+        f'- machine: `{uname}`',
+        f'- CPU: {cpu} ({os.cpu_count()} logical cores; load average at the end '
+        f'{", ".join(f"{v:.2f}" for v in os.getloadavg())}, other processes included)',
+        f'- command: `{command}`',
+        f'- workload: home -> tool line x {LANE_START_X}-{LANE_END_X} m at z {PUSH_HEIGHT} m, '
+        f'{speed} m/s, and back -> home, then a 2 s settle; all constraint checks on, '
+        'no stop at the first violation',
+        '',
+        '| scene | simulated s | wall s | real-time factor | steps/s | violations |',
+        '|---|---|---|---|---|---|',
+    ]
+    for (scene_id, sim, wall, _, violations), ratio, rate in zip(rows, ratios, rates, strict=True):
+        lines.append(
+            f'| {scene_id} | {sim:.2f} | {wall:.3f} | {ratio:.1f}x | {rate:.0f} | {violations} |'
+        )
+    lines += [
+        '',
+        f'**Median real-time factor: {statistics.median(ratios):.1f}x** over {len(rows)} runs '
+        f'(median {statistics.median(rates):.0f} physics steps/s; target >= 10x).',
+        '',
+    ]
+    return '\n'.join(lines)
+
+
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add the ``bench-sim`` sub-command."""
+    parser = subparsers.add_parser(
+        'bench-sim',
+        help='measure simulation speed (simulated s per wall s) on level-3 scenes',
+        description=__doc__,
+    )
+    parser.add_argument(
+        '--scenes',
+        nargs='+',
+        default=None,
+        help='reference scene ids (default: the first 5 level-3 scenes)',
+    )
+    parser.add_argument('--seed', type=int, default=0, help='seed of the IK restarts')
+    parser.add_argument('--runs', type=int, default=3, help='runs per scene (default 3)')
+    parser.add_argument('--speed', type=float, default=0.1, help='tool speed in m/s')
+    parser.add_argument('--lane-y', type=float, default=-0.5, help='y of the sweep in metres')
+    parser.add_argument('--out', type=Path, default=None, help='write the Markdown here')
+    parser.set_defaults(func=_main)
+
+
+def _main(args: argparse.Namespace) -> int:
+    scene_ids = args.scenes or reference_scene_ids(15)[:5]
+    if args.runs < 1 or args.speed <= 0:
+        print('m4m bench-sim: --runs must be >= 1 and --speed > 0', file=sys.stderr)
+        return 2
+    rows = run_benchmark(
+        scene_ids, seed=args.seed, runs=args.runs, speed=args.speed, lane_y=args.lane_y
+    )
+    command = shlex.join(['m4m', *sys.argv[1:]]) if sys.argv[1:] else 'm4m bench-sim'
+    text = format_report(rows, command=command, speed=args.speed)
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(text, encoding='utf-8')
+    print(text)
+    return 0

@@ -1,0 +1,1 @@
+"""The PR2: joint data, kinematics (FK, IK) and the arm's collision model."""

@@ -1,0 +1,27 @@
+"""PyBullet simulation: the world of a scene and the PR2, constraint checks, plan validation."""
+
+from m4m_core.sim.constraints import ConstraintOptions, Violation, ViolationKind
+from m4m_core.sim.validator import (
+    ExecutionOptions,
+    PushOutcome,
+    PushSimulator,
+    PushStatus,
+    SimulationReport,
+    SimulationStatus,
+    Validator,
+)
+from m4m_core.sim.world import SimWorld
+
+__all__ = [
+    'ConstraintOptions',
+    'ExecutionOptions',
+    'PushOutcome',
+    'PushSimulator',
+    'PushStatus',
+    'SimWorld',
+    'SimulationReport',
+    'SimulationStatus',
+    'Validator',
+    'Violation',
+    'ViolationKind',
+]

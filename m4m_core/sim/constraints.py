@@ -1,0 +1,280 @@
+"""Interaction constraints checked at every simulation step (design "Interaction constraints").
+
+Reference notes §2.4 and §12.6: an object may not tilt more than 25° from its spawn orientation,
+move faster than 1 m/s (the paper; the reference code instead bounds the angular speed about x
+and y by 2 rad/s, and both are checked here), or fall off the shelf. Nothing may touch an
+immovable obstacle, neither the robot nor another object; the robot may not touch the shelf.
+During pushes the object of interest (OoI) counts as immovable; once the retrieval grasps it, it
+is exempt, and during the settle after the retrieval any robot contact with another object means
+the wrong object was grasped.
+
+"Fell off the shelf" differs from the reference on purpose: the reference flags a centre below
+z = 0.5 m (the object reached the ground); here it is a centre below the shelf floor's top minus
+a margin (`ConstraintOptions.fall_margin`), which flags an object as soon as it drops over an
+edge rather than when it lands. An object resting on the shelf always has its centre above the
+floor top (by at least its smallest half-size), so the test cannot fire for a resting object.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import pybullet
+
+from m4m_core.geometry import Quaternion, rotation_matrix
+from m4m_core.scene.model import ObjectKind
+from m4m_core.scene.shelf import FLOOR_TOP_Z
+from m4m_core.sim.world import SimWorld
+
+
+class ViolationKind(enum.IntEnum):
+    """The kinds of constraint violation (mirrored constant for constant in the ROS messages)."""
+
+    TILT = 1
+    """An object tilted more than the limit from its spawn orientation."""
+    SPEED = 2
+    """An object's linear speed exceeded the limit."""
+    ANGULAR_SPEED = 3
+    """An object's angular speed about world x or y exceeded the limit."""
+    FELL_OFF_SHELF = 4
+    """An object's centre dropped below the shelf floor."""
+    IMMOVABLE_CONTACT = 5
+    """The robot touched an immovable object, or an immovable touched a non-shelf object."""
+    SHELF_CONTACT = 6
+    """The robot touched the shelf."""
+    WRONG_OBJECT_GRASPED = 7
+    """After the grasp, the robot touched an object other than the OoI (reference code 99)."""
+    GRASP_FAILED = 8
+    """The gripper closed but the OoI was not between the fingers."""
+    DISCONTINUOUS_TRAJECTORY = 9
+    """A trajectory's first waypoint is far from where the arm is."""
+
+
+@dataclass(frozen=True, slots=True)
+class Violation:
+    """One violated constraint.
+
+    Attributes:
+        kind: what was violated.
+        object_id: the object concerned (the immovable or shelf part touched, the object that
+            tilted, ...), or None for robot-only violations (discontinuous trajectory).
+        time: simulated time since the start of the run, in seconds.
+        step_index: index of the plan step (trajectory) during which it happened.
+        detail: human-readable specifics (values, the other body).
+    """
+
+    kind: ViolationKind
+    object_id: int | None
+    time: float
+    step_index: int
+    detail: str
+
+    def to_dict(self) -> dict[str, object]:
+        """A JSON-ready dictionary (``kind`` as its lower-case name)."""
+        return {
+            'kind': self.kind.name.lower(),
+            'object_id': self.object_id,
+            'time': self.time,
+            'step_index': self.step_index,
+            'detail': self.detail,
+        }
+
+
+@dataclass(frozen=True, slots=True)
+class ConstraintOptions:
+    """Thresholds of the interaction constraints (design defaults; reference notes §2.4).
+
+    Attributes:
+        max_tilt: largest tilt of an object's z axis from its spawn orientation, radians,
+            in (0, π]; default 25°.
+        check_linear_speed: check `max_linear_speed` (the paper's constraint).
+        max_linear_speed: largest linear speed of an object's centre, m/s, > 0; default 1.
+        check_angular_speed: check `max_angular_speed` (the reference code's constraint).
+        max_angular_speed: largest |ω_x| and |ω_y| of an object, rad/s, > 0; default 2.
+        fall_margin: an object has fallen off when its centre is below the shelf floor top
+            (0.77 m) minus this margin, metres, >= 0; default 0.05.
+        contact_distance: a contact point counts as touching when its signed distance is below
+            this, metres, in [-0.01, 0.01]; default 1e-9 (reference ``CONTACT_THRESH``).
+    """
+
+    max_tilt: float = math.radians(25.0)
+    check_linear_speed: bool = True
+    max_linear_speed: float = 1.0
+    check_angular_speed: bool = True
+    max_angular_speed: float = 2.0
+    fall_margin: float = 0.05
+    contact_distance: float = 1e-9
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.max_tilt <= math.pi:
+            msg = f'max_tilt must be in (0, pi] rad, got {self.max_tilt}'
+            raise ValueError(msg)
+        for name in ('max_linear_speed', 'max_angular_speed'):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                msg = f'{name} must be a finite positive speed, got {value}'
+                raise ValueError(msg)
+        if not (math.isfinite(self.fall_margin) and self.fall_margin >= 0):
+            msg = f'fall_margin must be a finite length >= 0 m, got {self.fall_margin}'
+            raise ValueError(msg)
+        if not -0.01 <= self.contact_distance <= 0.01:
+            msg = f'contact_distance must be in [-0.01, 0.01] m, got {self.contact_distance}'
+            raise ValueError(msg)
+
+    @property
+    def fall_height(self) -> float:
+        """Centre height below which an object counts as fallen off, in metres."""
+        return FLOOR_TOP_Z - self.fall_margin
+
+
+class ConstraintChecker:
+    """Checks the interaction constraints on a `SimWorld` after each step.
+
+    Each (kind, object) is reported at most once per plan step, at its first occurrence.
+
+    Args:
+        world: the simulated world.
+        options: the thresholds.
+        spawn_orientations: the orientation each object's tilt is measured from (the scene's
+            original poses, reference notes §2.4), by object id.
+    """
+
+    def __init__(
+        self,
+        world: SimWorld,
+        options: ConstraintOptions,
+        spawn_orientations: Mapping[int, Quaternion],
+    ) -> None:
+        self._world = world
+        self._options = options
+        scene = world.scene
+        self._objects = tuple(o.id for o in scene.objects if o.kind is not ObjectKind.SHELF)
+        self._spawn_z = {
+            oid: tuple(float(v) for v in rotation_matrix(spawn_orientations[oid])[:, 2])
+            for oid in self._objects
+        }
+        self._immovable_ids = frozenset(o.id for o in scene.immovables)
+        self._cos_tilt = math.cos(options.max_tilt)
+        self._reported: set[tuple[ViolationKind, int | None]] = set()
+        self._step_index = 0
+        self._exempt: int | None = None
+        self._immovable_bodies: frozenset[int] = frozenset()
+        self._checked: tuple[tuple[int, int], ...] = ()
+        self._flag_other_contacts = False
+        self.reset()
+
+    def reset(self) -> None:
+        """Start a new run: forget what was reported and check from plan step 0."""
+        self._reported.clear()
+        self.configure(step_index=0, exempt=None, flag_other_robot_contacts=False)
+
+    def configure(
+        self, *, step_index: int, exempt: int | None, flag_other_robot_contacts: bool
+    ) -> None:
+        """Set the phase of the plan being checked.
+
+        Args:
+            step_index: index of the current plan step; a new index resets the
+                once-per-step de-duplication.
+            exempt: an object excluded from tilt, speed and immovable checks (the grasped OoI),
+                or None.
+            flag_other_robot_contacts: report robot contact with any object other than
+                ``exempt`` as `ViolationKind.WRONG_OBJECT_GRASPED` (the post-grasp settle).
+        """
+        if step_index != self._step_index:
+            self._reported.clear()
+        self._step_index = step_index
+        self._exempt = exempt
+        self._flag_other_contacts = flag_other_robot_contacts
+        body_of = self._world.body_of
+        self._immovable_bodies = frozenset(
+            body_of[oid] for oid in self._immovable_ids if oid != exempt
+        )
+        self._checked = tuple((oid, body_of[oid]) for oid in self._objects if oid != exempt)
+
+    def check(self, time: float) -> list[Violation]:
+        """Violations in the world's current state not yet reported for this step.
+
+        Args:
+            time: the simulated time to stamp them with, seconds.
+        """
+        found: list[Violation] = []
+        self._check_objects(time, found)
+        self._check_contacts(time, found)
+        return found
+
+    def _report(
+        self, found: list[Violation], kind: ViolationKind, oid: int | None, time: float, text: str
+    ) -> None:
+        key = (kind, oid)
+        if key not in self._reported:
+            self._reported.add(key)
+            found.append(Violation(kind, oid, time, self._step_index, text))
+
+    def _check_objects(self, time: float, found: list[Violation]) -> None:
+        cid, options = self._world.client_id, self._options
+        velocity_of = pybullet.getBaseVelocity
+        pose_of = pybullet.getBasePositionAndOrientation
+        max_v2 = options.max_linear_speed**2
+        max_w = options.max_angular_speed
+        fall_z = options.fall_height
+        for oid, body in self._checked:
+            linear, angular = velocity_of(body, physicsClientId=cid)
+            if options.check_linear_speed:
+                v2 = linear[0] * linear[0] + linear[1] * linear[1] + linear[2] * linear[2]
+                if v2 > max_v2:
+                    text = f'linear speed {math.sqrt(v2):.3f} m/s > {options.max_linear_speed}'
+                    self._report(found, ViolationKind.SPEED, oid, time, text)
+            if options.check_angular_speed and max(abs(angular[0]), abs(angular[1])) > max_w:
+                text = f'angular speed (x, y) ({angular[0]:.3f}, {angular[1]:.3f}) rad/s > {max_w}'
+                self._report(found, ViolationKind.ANGULAR_SPEED, oid, time, text)
+            position, (x, y, z, w) = pose_of(body, physicsClientId=cid)
+            if position[2] < fall_z:
+                text = f'centre at z {position[2]:.3f} m < {fall_z:.3f} m'
+                self._report(found, ViolationKind.FELL_OFF_SHELF, oid, time, text)
+            # Current body z axis (third column of the rotation matrix) against the spawn one.
+            zx, zy, zz = 2 * (x * z + y * w), 2 * (y * z - x * w), 1 - 2 * (x * x + y * y)
+            sx, sy, sz = self._spawn_z[oid]
+            cos_tilt = zx * sx + zy * sy + zz * sz
+            if cos_tilt < self._cos_tilt:
+                angle = math.degrees(math.acos(max(-1.0, min(1.0, cos_tilt))))
+                limit = math.degrees(options.max_tilt)
+                text = f'tilted {angle:.1f} deg from its spawn orientation (> {limit:.1f} deg)'
+                self._report(found, ViolationKind.TILT, oid, time, text)
+
+    def _check_contacts(self, time: float, found: list[Violation]) -> None:
+        world = self._world
+        robot = world.robot.body
+        shelf = world.shelf_bodies
+        immovable = self._immovable_bodies
+        object_of = world.object_of
+        threshold = self._options.contact_distance
+        for point in pybullet.getContactPoints(physicsClientId=world.client_id):
+            if point[8] >= threshold:
+                continue
+            a, b = point[1], point[2]
+            if b == robot:
+                a, b = b, a
+            if a == robot:
+                other = object_of.get(b)
+                if other is None:
+                    continue  # the ground plane
+                if b in shelf:
+                    self._report(
+                        found, ViolationKind.SHELF_CONTACT, other, time, 'robot touched the shelf'
+                    )
+                elif b in immovable:
+                    text = 'robot touched an immovable object'
+                    self._report(found, ViolationKind.IMMOVABLE_CONTACT, other, time, text)
+                elif self._flag_other_contacts and other != self._exempt:
+                    text = 'robot touched another object after the grasp'
+                    self._report(found, ViolationKind.WRONG_OBJECT_GRASPED, other, time, text)
+                continue
+            if b in immovable:
+                a, b = b, a
+            if a in immovable and b not in shelf and b in object_of:
+                text = f'touched by object {object_of[b]}'
+                self._report(found, ViolationKind.IMMOVABLE_CONTACT, object_of[a], time, text)

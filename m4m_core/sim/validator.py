@@ -1,0 +1,545 @@
+"""Executing plans and candidate pushes in PyBullet and reporting constraint violations.
+
+Reference notes §2.3-2.5 and §12.5: the arm is teleported (robot-object collisions off) to the
+first waypoint of the first trajectory, then each segment is driven with VELOCITY_CONTROL at the
+wrapped Δq/Δt for round(Δt·240) steps; after each trajectory the arm holds its position under
+POSITION_CONTROL while the world settles for 2 s, all checks still running. Pushes keep the
+fingers at 0.2 rad; the retrieval keeps them closed, opens them (+0.5 rad/s for 1 s) on reaching
+waypoint ``grasp_index``, closes them (-0.5 rad/s for 1 s) on reaching ``grasp_index + 1`` and,
+if the OoI is at the grasp frame, fixes it to ``r_gripper_finger_dummy_planning_link`` at their
+relative pose. Unlike the reference, the arm is not teleported between the steps of a plan: a
+trajectory that does not start where the arm is counts as a violation.
+
+Candidate pushes (`Validator.simulate_push`, reference `SimPushesDefault`) restore a state saved
+once after the world was built, so each call is cheap and bit-for-bit reproducible.
+"""
+
+from __future__ import annotations
+
+import enum
+import json
+import math
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+
+from m4m_core.geometry import Pose
+from m4m_core.plan.model import JointTrajectory, Plan, PlanError, PlanStep, StepKind
+from m4m_core.robot.pr2 import ARM_JOINTS, ARM_LIMITS, HOME_ARM_POSITIONS
+from m4m_core.scene.model import ObjectKind, Scene, SceneObject, Shape
+from m4m_core.scene.shelf import INTERIOR_MIN
+from m4m_core.sim.constraints import (
+    ConstraintChecker,
+    ConstraintOptions,
+    Violation,
+    ViolationKind,
+)
+from m4m_core.sim.world import STEPS_PER_SECOND, TIME_STEP, SimWorld
+
+
+@dataclass(frozen=True, slots=True)
+class ExecutionOptions:
+    """How trajectories are executed (reference notes §2.3, §12.5).
+
+    Attributes:
+        settle_duration: settling time after each trajectory, seconds, in [0, 60]; default 2.
+        arm_max_force: largest torque of each arm joint motor, N m, > 0; default 1e5 (PyBullet's
+            default, which the reference used: the arm follows its trajectory regardless of
+            what it pushes).
+        push_finger_position: finger joint angle during pushes, radians, in [0, 0.548].
+        finger_speed: finger opening/closing speed during the grasp, rad/s, > 0; default 0.5.
+        finger_motion_duration: duration of the opening and of the closing, seconds, > 0.
+        finger_max_force: largest torque of each finger motor, N m, > 0; default 10 (finite, so
+            closing fingers squeeze the OoI instead of crushing through it).
+        grasp_tolerance: the grasp succeeds if the grasp frame is within this distance of the
+            OoI's surface (or inside it) after closing, metres, >= 0; default 0.03.
+        continuity_tolerance: largest per-joint gap between the arm's state and the first
+            waypoint of a trajectory, radians, >= 0; default 2°.
+        retrieval_clearance: the OoI counts as retrieved when its centre ends at least this far
+            in front of the shelf opening (x < 0.48 m - clearance), metres, >= 0; default 0.05.
+        min_push_displacement: a candidate push is valid only if the pushed object's centre
+            moved more than this, metres, >= 0; default 0.01 (reference notes §2.5).
+    """
+
+    settle_duration: float = 2.0
+    arm_max_force: float = 1e5
+    push_finger_position: float = 0.2
+    finger_speed: float = 0.5
+    finger_motion_duration: float = 1.0
+    finger_max_force: float = 10.0
+    grasp_tolerance: float = 0.03
+    continuity_tolerance: float = math.radians(2.0)
+    retrieval_clearance: float = 0.05
+    min_push_displacement: float = 0.01
+
+    def __post_init__(self) -> None:
+        bounds = {
+            'settle_duration': (0.0, 60.0),
+            'push_finger_position': (0.0, 0.548),
+            'grasp_tolerance': (0.0, math.inf),
+            'continuity_tolerance': (0.0, math.inf),
+            'retrieval_clearance': (0.0, math.inf),
+            'min_push_displacement': (0.0, math.inf),
+        }
+        for name, (low, high) in bounds.items():
+            value = getattr(self, name)
+            if not (math.isfinite(value) and low <= value <= high):
+                msg = f'{name} must be finite and in [{low}, {high}], got {value}'
+                raise ValueError(msg)
+        for name in (
+            'arm_max_force',
+            'finger_speed',
+            'finger_motion_duration',
+            'finger_max_force',
+        ):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                msg = f'{name} must be finite and > 0, got {value}'
+                raise ValueError(msg)
+
+    @property
+    def settle_steps(self) -> int:
+        """Number of physics steps of the settle."""
+        return round(self.settle_duration * STEPS_PER_SECOND)
+
+    @property
+    def finger_steps(self) -> int:
+        """Number of physics steps of the gripper opening (and of the closing)."""
+        return max(1, round(self.finger_motion_duration * STEPS_PER_SECOND))
+
+
+class SimulationStatus(enum.Enum):
+    """Outcome of simulating a plan."""
+
+    OK = 'ok'
+    """No violation and, if the plan has a retrieval, the OoI was retrieved."""
+    VIOLATION = 'violation'
+    """At least one constraint was violated."""
+    NOT_RETRIEVED = 'not_retrieved'
+    """No violation, but the OoI did not end up grasped and out of the shelf."""
+
+
+def _pose_to_dict(pose: Pose) -> dict[str, list[float]]:
+    return {'position': list(pose.position), 'orientation': list(pose.orientation)}
+
+
+@dataclass(frozen=True, slots=True)
+class SimulationReport:
+    """What happened when a sequence of trajectories was simulated.
+
+    Attributes:
+        violations: every violated constraint, in the order found (each kind and object at
+            most once per step).
+        final_poses: every non-shelf object's pose at the end, by object id.
+        retrieval_attempted: the sequence ended with a retrieve step.
+        retrieved: the OoI was grasped and carried out of the shelf without any violation.
+        simulated_time: simulated seconds.
+        wall_time: seconds of wall-clock time the simulation took.
+        steps_executed: physics steps simulated.
+        stopped_early: the run stopped at the first violation (remaining steps not simulated).
+    """
+
+    violations: tuple[Violation, ...]
+    final_poses: Mapping[int, Pose] = field(hash=False)
+    retrieval_attempted: bool
+    retrieved: bool
+    simulated_time: float
+    wall_time: float
+    steps_executed: int
+    stopped_early: bool
+
+    @property
+    def status(self) -> SimulationStatus:
+        """OK, VIOLATION or NOT_RETRIEVED."""
+        if self.violations:
+            return SimulationStatus.VIOLATION
+        if self.retrieval_attempted and not self.retrieved:
+            return SimulationStatus.NOT_RETRIEVED
+        return SimulationStatus.OK
+
+    @property
+    def ok(self) -> bool:
+        """True if the status is OK."""
+        return self.status is SimulationStatus.OK
+
+    def to_dict(self) -> dict[str, object]:
+        """A JSON-ready dictionary."""
+        return {
+            'status': self.status.value,
+            'ok': self.ok,
+            'retrieval_attempted': self.retrieval_attempted,
+            'retrieved': self.retrieved,
+            'violations': [v.to_dict() for v in self.violations],
+            'final_poses': {str(k): _pose_to_dict(p) for k, p in sorted(self.final_poses.items())},
+            'simulated_time': self.simulated_time,
+            'wall_time': self.wall_time,
+            'steps_executed': self.steps_executed,
+            'stopped_early': self.stopped_early,
+        }
+
+    def to_json(self) -> str:
+        """The report as indented JSON text."""
+        return json.dumps(self.to_dict(), indent=1)
+
+
+class PushStatus(enum.Enum):
+    """Outcome of a candidate push."""
+
+    VALID = 'valid'
+    """No violation and the pushed object moved."""
+    VIOLATION = 'violation'
+    """A constraint was violated."""
+    NOT_MOVED = 'not_moved'
+    """No violation, but the pushed object moved less than the minimum displacement."""
+
+
+@dataclass(frozen=True, slots=True)
+class PushOutcome:
+    """Result of simulating one candidate push (reference notes §2.5).
+
+    Attributes:
+        status: valid, violation or not moved.
+        violations: the violations found (empty unless status is VIOLATION).
+        poses: every non-shelf object's pose after the push and the settle, by object id.
+        displacement: how far the pushed object's centre moved, metres.
+        simulated_time: simulated seconds.
+        wall_time: wall-clock seconds.
+    """
+
+    status: PushStatus
+    violations: tuple[Violation, ...]
+    poses: Mapping[int, Pose] = field(hash=False)
+    displacement: float
+    simulated_time: float
+    wall_time: float
+
+    @property
+    def valid(self) -> bool:
+        """True if the push is valid."""
+        return self.status is PushStatus.VALID
+
+
+class PushSimulator(Protocol):
+    """The port through which the push planner validates candidate pushes.
+
+    Implemented in-process by `Validator` and over ROS by the sim_validator client.
+    """
+
+    def simulate_push(
+        self,
+        scene_poses: Mapping[int, Pose],
+        arm_start: Sequence[float],
+        trajectory: JointTrajectory,
+        pushed_object_id: int,
+    ) -> PushOutcome:
+        """Simulate one push trajectory from given object poses and arm state.
+
+        Args:
+            scene_poses: the current pose of (some or all) non-shelf objects by id; others are
+                at their scene poses.
+            arm_start: the arm's joint positions in `ARM_JOINTS` order before the push, rad.
+            trajectory: the push trajectory (approach, push, retreat).
+            pushed_object_id: the movable object the push is meant to move.
+        """
+        ...
+
+
+_CONTINUOUS = np.array([limit.continuous for limit in ARM_LIMITS])
+
+
+def _joint_gap(to: Sequence[float], frm: Sequence[float]) -> np.ndarray:
+    """Difference ``to - frm`` per arm joint, wrapped to (-π, π] for continuous joints, radians."""
+    delta = np.subtract(to, frm)
+    wrapped = np.mod(delta + math.pi, 2 * math.pi) - math.pi
+    return np.where(_CONTINUOUS, wrapped, delta)
+
+
+def distance_to_object(point: Sequence[float], obj: SceneObject, pose: Pose) -> float:
+    """Distance from a point to a box or cylinder at a pose (0 inside), metres."""
+    local = pose.rotation().T @ (np.asarray(point) - np.asarray(pose.position))
+    half = np.asarray(obj.half_extents)
+    if obj.shape is Shape.BOX:
+        return float(np.linalg.norm(np.maximum(np.abs(local) - half, 0.0)))
+    radial = max(math.hypot(local[0], local[1]) - half[0], 0.0)
+    axial = max(abs(local[2]) - half[2], 0.0)
+    return math.hypot(radial, axial)
+
+
+class _Run:
+    """Mutable state of one simulation run."""
+
+    def __init__(
+        self,
+        world: SimWorld,
+        checker: ConstraintChecker,
+        options: ExecutionOptions,
+        *,
+        stop_at_first: bool,
+    ) -> None:
+        self.world = world
+        self.checker = checker
+        self.options = options
+        self.stop_at_first = stop_at_first
+        self.steps = 0
+        self.violations: list[Violation] = []
+        self.stopped = False
+        self.grasped = False
+        self.attachment: int | None = None
+
+    @property
+    def time(self) -> float:
+        return self.steps * TIME_STEP
+
+    def add(self, violations: Sequence[Violation]) -> None:
+        self.violations.extend(violations)
+        if violations and self.stop_at_first:
+            self.stopped = True
+
+    def advance(self, count: int) -> None:
+        world, checker = self.world, self.checker
+        for _ in range(count):
+            world.step()
+            self.steps += 1
+            found = checker.check(self.steps * TIME_STEP)
+            if found:
+                self.add(found)
+                if self.stopped:
+                    return
+
+    def check_start(self, index: int, trajectory: JointTrajectory) -> None:
+        gap = _joint_gap(trajectory.arm_positions(0), self.world.arm_positions())
+        worst = int(np.argmax(np.abs(gap)))
+        if abs(gap[worst]) > self.options.continuity_tolerance:
+            text = (
+                f'first waypoint is {math.degrees(abs(gap[worst])):.2f} deg from the arm state '
+                f'at joint {ARM_JOINTS[worst]}'
+            )
+            self.add(
+                [Violation(ViolationKind.DISCONTINUOUS_TRAJECTORY, None, self.time, index, text)]
+            )
+
+    def execute(self, index: int, step: PlanStep) -> None:
+        world, options = self.world, self.options
+        trajectory = step.trajectory
+        retrieving = step.kind is StepKind.RETRIEVE
+        ooi = world.scene.ooi_id
+        self.checker.configure(step_index=index, exempt=None, flag_other_robot_contacts=False)
+        fingers = 0.0 if retrieving else options.push_finger_position
+        world.hold_fingers(fingers, max_force=options.finger_max_force)
+        for k in range(len(trajectory.points)):
+            if k > 0:
+                self._segment(trajectory, k)
+            if self.stopped:
+                return
+            if k == step.grasp_index:
+                self.checker.configure(
+                    step_index=index, exempt=ooi, flag_other_robot_contacts=False
+                )
+                self._move_fingers(+options.finger_speed)
+                world.hold_fingers(world.finger_positions()[0], max_force=options.finger_max_force)
+            elif step.grasp_index is not None and k == step.grasp_index + 1:
+                self._move_fingers(-options.finger_speed)
+                self._grasp(index)
+            if self.stopped:
+                return
+        world.hold_arm()
+        if retrieving:
+            self.checker.configure(
+                step_index=index, exempt=ooi, flag_other_robot_contacts=self.grasped
+            )
+        self.advance(options.settle_steps)
+
+    def _segment(self, trajectory: JointTrajectory, k: int) -> None:
+        dt = trajectory.points[k].time_from_start - trajectory.points[k - 1].time_from_start
+        count = round(dt * STEPS_PER_SECOND)
+        if count == 0:
+            return
+        gap = _joint_gap(trajectory.arm_positions(k), trajectory.arm_positions(k - 1))
+        self.world.drive_arm((gap / dt).tolist(), max_force=self.options.arm_max_force)
+        self.advance(count)
+
+    def _move_fingers(self, velocity: float) -> None:
+        self.world.hold_arm()
+        self.world.drive_fingers(velocity, max_force=self.options.finger_max_force)
+        self.advance(self.options.finger_steps)
+
+    def _grasp(self, index: int) -> None:
+        world = self.world
+        ooi = world.scene.ooi
+        frame = world.link_pose(world.robot.grasp_link)
+        gap = distance_to_object(frame.position, ooi, world.object_pose(ooi.id))
+        if gap > self.options.grasp_tolerance:
+            text = f'the grasp frame is {gap:.3f} m from the OoI after closing the gripper'
+            self.add([Violation(ViolationKind.GRASP_FAILED, ooi.id, self.time, index, text)])
+            return
+        self.grasped = True
+        self.attachment = world.attach(ooi.id)
+
+
+class Validator:
+    """A PyBullet validator of plans and candidate pushes for one scene.
+
+    The world (scene objects and the PR2) is built once; every run restores the state saved
+    right after building, so runs are independent and bit-for-bit reproducible. Not
+    thread-safe: use one validator per thread or process.
+
+    Args:
+        scene: the scene; its object poses are the spawn poses tilt is measured from.
+        constraints: the interaction-constraint thresholds.
+        execution: how trajectories are executed.
+        robot_urdf: the PR2 description (default: the project's ``urdf/pr2.urdf``).
+    """
+
+    def __init__(
+        self,
+        scene: Scene,
+        *,
+        constraints: ConstraintOptions | None = None,
+        execution: ExecutionOptions | None = None,
+        robot_urdf: str | Path | None = None,
+    ) -> None:
+        self.scene = scene
+        self.constraints = constraints or ConstraintOptions()
+        self.execution = execution or ExecutionOptions()
+        self.world = SimWorld(scene, robot_urdf=robot_urdf)
+        self.world.reset_arm(HOME_ARM_POSITIONS, fingers=self.execution.push_finger_position)
+        self._initial_state = self.world.save_state()
+        spawn = {o.id: o.pose.orientation for o in scene.objects if o.kind is not ObjectKind.SHELF}
+        self._checker = ConstraintChecker(self.world, self.constraints, spawn)
+
+    def close(self) -> None:
+        """Release the PyBullet client."""
+        self.world.close()
+
+    def __enter__(self) -> Validator:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def simulate_plan(self, plan: Plan, *, stop_at_first: bool = False) -> SimulationReport:
+        """Simulate every step of a plan from the scene's poses (see `run`)."""
+        return self.run(plan.steps, stop_at_first=stop_at_first)
+
+    def run(
+        self,
+        steps: Sequence[PlanStep],
+        *,
+        poses: Mapping[int, Pose] | None = None,
+        arm_start: Sequence[float] | None = None,
+        stop_at_first: bool = False,
+    ) -> SimulationReport:
+        """Simulate trajectories in order, each followed by the settle.
+
+        Args:
+            steps: the trajectories (pushes, optionally ending with the retrieval).
+            poses: start poses of some or all non-shelf objects (default: the scene's).
+            arm_start: start state of the arm in `ARM_JOINTS` order, radians; the first
+                trajectory must begin there. Default: the first trajectory's first waypoint.
+            stop_at_first: stop at the first violation instead of reporting all.
+
+        Raises:
+            PlanError: a push step names an object that is not a movable object of the scene.
+        """
+        self._check_steps(steps)
+        started = time.perf_counter()
+        world = self.world
+        world.restore_state(self._initial_state)
+        if poses:
+            world.set_object_poses(poses)
+        self._checker.reset()
+        run = _Run(world, self._checker, self.execution, stop_at_first=stop_at_first)
+        fingers = self.execution.push_finger_position
+        if steps and steps[0].kind is StepKind.RETRIEVE:
+            fingers = 0.0
+        try:
+            if arm_start is not None:
+                world.reset_arm(arm_start, fingers=fingers)
+            elif steps:
+                world.reset_arm(steps[0].trajectory.arm_positions(0), fingers=fingers)
+            for index, step in enumerate(steps):
+                if arm_start is not None or index > 0:
+                    run.check_start(index, step.trajectory)
+                if not run.stopped:
+                    run.execute(index, step)
+                if run.stopped:
+                    break
+            final = world.object_poses()
+        finally:
+            if run.attachment is not None:
+                world.detach(run.attachment)
+        attempted = bool(steps) and steps[-1].kind is StepKind.RETRIEVE
+        out_x = INTERIOR_MIN[0] - self.execution.retrieval_clearance
+        retrieved = (
+            attempted
+            and run.grasped
+            and not run.violations
+            and final[self.scene.ooi_id].position[0] < out_x
+        )
+        return SimulationReport(
+            violations=tuple(run.violations),
+            final_poses=final,
+            retrieval_attempted=attempted,
+            retrieved=retrieved,
+            simulated_time=run.time,
+            wall_time=time.perf_counter() - started,
+            steps_executed=run.steps,
+            stopped_early=run.stopped,
+        )
+
+    def simulate_push(
+        self,
+        scene_poses: Mapping[int, Pose],
+        arm_start: Sequence[float],
+        trajectory: JointTrajectory,
+        pushed_object_id: int,
+        *,
+        stop_at_first: bool = True,
+    ) -> PushOutcome:
+        """Simulate one candidate push (`PushSimulator`); reference notes §2.5.
+
+        Args:
+            scene_poses: current poses of some or all non-shelf objects (others: scene poses).
+            arm_start: the arm state before the push, `ARM_JOINTS` order, radians.
+            trajectory: the push trajectory; it must start at ``arm_start``.
+            pushed_object_id: the movable object meant to move.
+            stop_at_first: stop simulating at the first violation (the push is invalid anyway).
+
+        Raises:
+            PlanError: ``pushed_object_id`` is not a movable object of the scene.
+        """
+        step = PlanStep(StepKind.PUSH, trajectory, object_id=pushed_object_id)
+        report = self.run(
+            [step], poses=scene_poses, arm_start=arm_start, stop_at_first=stop_at_first
+        )
+        before = scene_poses.get(pushed_object_id, self.scene[pushed_object_id].pose)
+        after = report.final_poses[pushed_object_id]
+        displacement = math.dist(before.position, after.position)
+        if report.violations:
+            status = PushStatus.VIOLATION
+        elif displacement > self.execution.min_push_displacement:
+            status = PushStatus.VALID
+        else:
+            status = PushStatus.NOT_MOVED
+        return PushOutcome(
+            status=status,
+            violations=report.violations,
+            poses=report.final_poses,
+            displacement=displacement,
+            simulated_time=report.simulated_time,
+            wall_time=report.wall_time,
+        )
+
+    def _check_steps(self, steps: Sequence[PlanStep]) -> None:
+        for index, step in enumerate(steps):
+            if step.kind is not StepKind.PUSH:
+                continue
+            oid = step.object_id
+            if oid is None or oid not in self.scene or not self.scene[oid].is_movable:
+                what = 'not in the scene' if oid not in self.scene else 'not movable'
+                msg = f'pushed object {oid} is {what} (scene {self.scene.name or "?"})'
+                raise PlanError(msg, location=f'step {index} field object_id')

@@ -1,0 +1,437 @@
+"""A PyBullet world of one scene and the PR2, as the reference simulator builds it.
+
+Reference notes §2.1-2.3 and §12.4: one ``BulletClient`` in DIRECT mode per world, gravity
+-9.81 m/s², time step 1/240 s, default solver; the shelf parts static, every other object a
+dynamic box or cylinder with the scene's mass and lateral friction (spinning and rolling friction
+0); the PR2 (``urdf/pr2.urdf``, primitive collision shapes) with a fixed base at the origin,
+torso at 0.1 m and the left arm tucked. ``deterministicOverlappingPairs`` is switched on before
+any body exists, so that a rollout started from a restored state replays bit for bit.
+
+Bodies are created once; rollouts restore a saved state and reset poses (removing bodies leaks
+collision shapes in PyBullet). `SimWorld.restore_state` also drops cached contacts, without which
+restored rollouts still depend on the previous rollout.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import os
+import sys
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import pybullet
+from pybullet_utils.bullet_client import BulletClient
+
+from m4m_core.geometry import Pose
+from m4m_core.robot.pr2 import (
+    ARM_JOINTS,
+    GRASP_FRAME,
+    GRIPPER_JOINTS,
+    HOME_ARM_POSITIONS,
+    LEFT_ARM_JOINTS,
+    LEFT_ARM_REST,
+    TOOL_FRAME,
+    TORSO_JOINT,
+    TORSO_POSITION,
+)
+from m4m_core.scene.model import ObjectKind, Scene, SceneObject, Shape
+
+TIME_STEP = 1.0 / 240.0
+"""Physics time step in seconds (PyBullet's default, hard-coded in the reference)."""
+STEPS_PER_SECOND = 240
+GRAVITY = -9.81
+"""Gravity along z in m/s²."""
+
+Rgba = tuple[float, float, float, float]
+KIND_COLOURS: Mapping[ObjectKind, Rgba] = {
+    ObjectKind.SHELF: (0.55, 0.45, 0.35, 1.0),
+    ObjectKind.IMMOVABLE: (0.85, 0.1, 0.1, 1.0),
+    ObjectKind.MOVABLE: (0.15, 0.35, 0.9, 1.0),
+}
+"""Visual colour per object kind (immovables red, movables blue)."""
+OOI_COLOUR: Rgba = (0.95, 0.85, 0.1, 1.0)
+"""Visual colour of the object of interest (yellow)."""
+
+
+def default_robot_urdf() -> Path:
+    """Path of the project's simplified PR2 URDF (``urdf/pr2.urdf`` next to ``m4m_core``)."""
+    return Path(__file__).resolve().parents[2] / 'urdf' / 'pr2.urdf'
+
+
+@contextlib.contextmanager
+def quiet_stdout() -> Iterator[None]:
+    """Silence the C-level prints of PyBullet (``argv[0]=`` etc.) on file descriptor 1.
+
+    Our commands print JSON on stdout, so native prints must not end up there.
+    """
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        with Path(os.devnull).open('w') as sink:
+            os.dup2(sink.fileno(), 1)
+            try:
+                yield
+            finally:
+                ctypes.CDLL(None).fflush(None)
+                os.dup2(saved, 1)
+    finally:
+        os.close(saved)
+
+
+@dataclass(frozen=True, slots=True)
+class RobotIndices:
+    """PyBullet indices of the PR2's joints and links in one world.
+
+    Attributes:
+        body: the robot's body id.
+        arm_joints: joint indices of `ARM_JOINTS`, in that order.
+        finger_joints: joint indices of `GRIPPER_JOINTS`.
+        tool_link: link index of the tool frame (``r_gripper_tool_frame``).
+        grasp_link: link index of the grasp frame (``r_gripper_finger_dummy_planning_link``).
+        moving_links: every link whose pose depends on the right arm's joints.
+    """
+
+    body: int
+    arm_joints: tuple[int, ...]
+    finger_joints: tuple[int, ...]
+    tool_link: int
+    grasp_link: int
+    moving_links: tuple[int, ...]
+
+
+class SimWorld:
+    """A PyBullet world holding one scene's objects and the PR2.
+
+    Object poses can be changed at will (`set_object_poses`), but the set of objects is the
+    scene's: the world is built once per scene.
+
+    Args:
+        scene: the scene whose objects to create; shelf parts become static boxes.
+        robot_urdf: the PR2 description; defaults to the project's ``urdf/pr2.urdf``.
+    """
+
+    def __init__(self, scene: Scene, *, robot_urdf: str | Path | None = None) -> None:
+        self.scene = scene
+        with quiet_stdout():
+            self.client = BulletClient(connection_mode=pybullet.DIRECT)
+        client = self.client
+        # Hot loops call pybullet directly with the client id: BulletClient's per-call wrapper
+        # costs about 1.5 µs, a third of a pose query.
+        self.client_id: int = client._client
+        # Must precede body creation, else restored rollouts are not reproducible.
+        client.setPhysicsEngineParameter(deterministicOverlappingPairs=1)
+        client.setGravity(0.0, 0.0, GRAVITY)
+        client.setTimeStep(TIME_STEP)
+        self.ground = self._create_ground()
+        self.body_of: dict[int, int] = {}
+        for obj in scene.objects:
+            self.body_of[obj.id] = self._create_object(obj)
+        self.object_of: dict[int, int] = {body: oid for oid, body in self.body_of.items()}
+        self.shelf_bodies = frozenset(self.body_of[o.id] for o in scene.shelf_parts)
+        urdf = Path(robot_urdf) if robot_urdf is not None else default_robot_urdf()
+        if not urdf.is_file():
+            msg = f'robot description {urdf} does not exist'
+            raise FileNotFoundError(msg)
+        with quiet_stdout():
+            body = client.loadURDF(
+                str(urdf), useFixedBase=True, flags=pybullet.URDF_USE_INERTIA_FROM_FILE
+            )
+        self.robot = self._index_robot(body)
+        self._hold_posture()
+
+    # -- construction -------------------------------------------------------------------------
+
+    def _create_ground(self) -> int:
+        shape = self.client.createCollisionShape(pybullet.GEOM_PLANE)
+        return int(self.client.createMultiBody(0.0, shape))
+
+    def _create_object(self, obj: SceneObject) -> int:
+        client = self.client
+        colour = OOI_COLOUR if obj.id == self.scene.ooi_id else KIND_COLOURS[obj.kind]
+        if obj.shape is Shape.BOX:
+            collision = client.createCollisionShape(
+                pybullet.GEOM_BOX, halfExtents=list(obj.half_extents)
+            )
+            visual = client.createVisualShape(
+                pybullet.GEOM_BOX, halfExtents=list(obj.half_extents), rgbaColor=colour
+            )
+        else:
+            radius, height = obj.half_extents[0], obj.height
+            collision = client.createCollisionShape(
+                pybullet.GEOM_CYLINDER, radius=radius, height=height
+            )
+            visual = client.createVisualShape(
+                pybullet.GEOM_CYLINDER, radius=radius, length=height, rgbaColor=colour
+            )
+        mass = 0.0 if obj.kind is ObjectKind.SHELF else obj.mass
+        body = int(
+            client.createMultiBody(
+                baseMass=mass,
+                baseCollisionShapeIndex=collision,
+                baseVisualShapeIndex=visual,
+                basePosition=list(obj.pose.position),
+                baseOrientation=list(obj.pose.orientation),
+            )
+        )
+        client.changeDynamics(body, -1, lateralFriction=obj.friction)
+        return body
+
+    def _index_robot(self, body: int) -> RobotIndices:
+        client = self.client
+        joints: dict[str, int] = {}
+        links: dict[str, int] = {}
+        parents: dict[int, int] = {}
+        for index in range(client.getNumJoints(body)):
+            info = client.getJointInfo(body, index)
+            joints[info[1].decode()] = index
+            links[info[12].decode()] = index
+            parents[index] = int(info[16])
+        self._joint_index = joints
+        needed = (*ARM_JOINTS, *GRIPPER_JOINTS, TORSO_JOINT, *LEFT_ARM_JOINTS)
+        missing = [name for name in needed if name not in joints]
+        missing += [name for name in (TOOL_FRAME, GRASP_FRAME) if name not in links]
+        if missing:
+            msg = f'the robot description lacks {missing}'
+            raise ValueError(msg)
+        first = joints[ARM_JOINTS[0]]
+
+        def below_shoulder(index: int) -> bool:
+            while index >= 0:
+                if index == first:
+                    return True
+                index = parents[index]
+            return False
+
+        return RobotIndices(
+            body=body,
+            arm_joints=tuple(joints[n] for n in ARM_JOINTS),
+            finger_joints=tuple(joints[n] for n in GRIPPER_JOINTS),
+            tool_link=links[TOOL_FRAME],
+            grasp_link=links[GRASP_FRAME],
+            moving_links=tuple(i for i in sorted(parents) if below_shoulder(i)),
+        )
+
+    def _hold_posture(self) -> None:
+        """Torso at `TORSO_POSITION`, left arm tucked, both held by position motors."""
+        client, body = self.client, self.robot.body
+        held = [(self._joint_index[TORSO_JOINT], TORSO_POSITION)]
+        held += [
+            (self._joint_index[name], value)
+            for name, value in zip(LEFT_ARM_JOINTS, LEFT_ARM_REST, strict=True)
+        ]
+        for index, value in held:
+            client.resetJointState(body, index, value)
+            client.setJointMotorControl2(
+                body, index, pybullet.POSITION_CONTROL, targetPosition=value
+            )
+
+    # -- state ----------------------------------------------------------------------------------
+
+    def close(self) -> None:
+        """Disconnect the PyBullet client (the world is unusable afterwards)."""
+        with contextlib.suppress(pybullet.error):
+            self.client.disconnect()
+
+    def step(self) -> None:
+        """Advance the simulation by one `TIME_STEP`."""
+        pybullet.stepSimulation(physicsClientId=self.client_id)
+
+    def save_state(self) -> int:
+        """Save the full physics state in memory; returns its id for `restore_state`."""
+        return int(self.client.saveState())
+
+    def restore_state(self, state_id: int) -> None:
+        """Restore a state saved with `save_state`, with no contact history carried over.
+
+        ``restoreState`` does not restore PyBullet's contact manifolds: contacts cached at the
+        end of the previous rollout (with their warm-starting impulses) would survive into the
+        next one and make it depend on history. So every object is first moved far apart and
+        the arm to its home configuration, and one collision pass drops all those contacts.
+        """
+        cid = self.client_id
+        for i, body in enumerate(sorted(self.object_of)):
+            if body not in self.shelf_bodies:
+                far = [100.0 + 3.0 * i, 100.0, 100.0]
+                pybullet.resetBasePositionAndOrientation(
+                    body, far, [0.0, 0.0, 0.0, 1.0], physicsClientId=cid
+                )
+        for index, value in zip(self.robot.arm_joints, HOME_ARM_POSITIONS, strict=True):
+            pybullet.resetJointState(self.robot.body, index, value, physicsClientId=cid)
+        pybullet.performCollisionDetection(physicsClientId=cid)
+        self.client.restoreState(stateId=state_id)
+
+    def object_pose(self, object_id: int) -> Pose:
+        """Current pose of one object."""
+        position, orientation = self.client.getBasePositionAndOrientation(self.body_of[object_id])
+        return Pose(tuple(position), tuple(orientation))
+
+    def object_poses(self) -> dict[int, Pose]:
+        """Current pose of every non-shelf object, by object id."""
+        return {
+            o.id: self.object_pose(o.id)
+            for o in self.scene.objects
+            if o.kind is not ObjectKind.SHELF
+        }
+
+    def set_object_poses(self, poses: Mapping[int, Pose]) -> None:
+        """Teleport objects to poses and stop them.
+
+        Args:
+            poses: pose per object id; shelf parts may not be moved.
+        """
+        for object_id, pose in poses.items():
+            if self.scene[object_id].kind is ObjectKind.SHELF:
+                msg = f'object {object_id} is a shelf part and cannot be moved'
+                raise ValueError(msg)
+            body = self.body_of[object_id]
+            self.client.resetBasePositionAndOrientation(
+                body, list(pose.position), list(pose.orientation)
+            )
+            self.client.resetBaseVelocity(body, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0])
+
+    def arm_positions(self) -> tuple[float, ...]:
+        """Current right-arm joint positions in `ARM_JOINTS` order, in radians."""
+        states = self.client.getJointStates(self.robot.body, self.robot.arm_joints)
+        return tuple(float(s[0]) for s in states)
+
+    def finger_positions(self) -> tuple[float, ...]:
+        """Current finger joint positions in `GRIPPER_JOINTS` order, in radians."""
+        states = self.client.getJointStates(self.robot.body, self.robot.finger_joints)
+        return tuple(float(s[0]) for s in states)
+
+    def reset_arm(self, positions: Sequence[float], *, fingers: float) -> None:
+        """Teleport the right arm (and fingers) with robot-object collisions switched off.
+
+        Reference notes §2.3: collisions between the moving arm links and the objects are
+        disabled while the joints are reset, then enabled again. The arm is then held at the
+        new positions by position motors.
+
+        Args:
+            positions: arm joint positions in `ARM_JOINTS` order, radians.
+            fingers: position of every finger joint, radians.
+        """
+        client, robot = self.client, self.robot
+        touched = self._objects_near_arm()
+        self._set_arm_collisions(touched, enabled=False)
+        for index, value in zip(robot.arm_joints, positions, strict=True):
+            client.resetJointState(robot.body, index, value, 0.0)
+        for index in robot.finger_joints:
+            client.resetJointState(robot.body, index, fingers, 0.0)
+        touched |= self._objects_near_arm()
+        self._set_arm_collisions(touched, enabled=True)
+        self.hold_arm()
+
+    def _objects_near_arm(self) -> set[int]:
+        """Bodies of non-shelf objects whose bounding boxes overlap the moving arm's."""
+        client, robot = self.client, self.robot
+        near: set[int] = set()
+        for link in robot.moving_links:
+            low, high = client.getAABB(robot.body, link)
+            for body, _ in client.getOverlappingObjects(low, high) or ():
+                if body in self.object_of and body not in self.shelf_bodies:
+                    near.add(body)
+        return near
+
+    def _set_arm_collisions(self, bodies: set[int], *, enabled: bool) -> None:
+        for body in sorted(bodies):
+            for link in self.robot.moving_links:
+                self.client.setCollisionFilterPair(self.robot.body, body, link, -1, int(enabled))
+
+    def hold_arm(self) -> None:
+        """Hold the arm where it is: zero velocity target, then position motors at its state."""
+        client, robot = self.client, self.robot
+        client.setJointMotorControlArray(
+            robot.body,
+            robot.arm_joints,
+            pybullet.VELOCITY_CONTROL,
+            targetVelocities=[0.0] * len(robot.arm_joints),
+        )
+        client.setJointMotorControlArray(
+            robot.body,
+            robot.arm_joints,
+            pybullet.POSITION_CONTROL,
+            targetPositions=list(self.arm_positions()),
+        )
+
+    def drive_arm(self, velocities: Sequence[float], *, max_force: float) -> None:
+        """Velocity motors on the arm joints.
+
+        Args:
+            velocities: target speed per arm joint in `ARM_JOINTS` order, rad/s.
+            max_force: largest motor torque per joint, N m.
+        """
+        robot = self.robot
+        self.client.setJointMotorControlArray(
+            robot.body,
+            robot.arm_joints,
+            pybullet.VELOCITY_CONTROL,
+            targetVelocities=list(velocities),
+            forces=[max_force] * len(robot.arm_joints),
+        )
+
+    def hold_fingers(self, position: float, *, max_force: float) -> None:
+        """Position motors on every finger joint.
+
+        Args:
+            position: target angle of each finger joint, radians.
+            max_force: largest motor torque per joint, N m.
+        """
+        robot = self.robot
+        self.client.setJointMotorControlArray(
+            robot.body,
+            robot.finger_joints,
+            pybullet.POSITION_CONTROL,
+            targetPositions=[position] * len(robot.finger_joints),
+            forces=[max_force] * len(robot.finger_joints),
+        )
+
+    def drive_fingers(self, velocity: float, *, max_force: float) -> None:
+        """Velocity motors on every finger joint (rad/s, positive opens), torque in N m."""
+        robot = self.robot
+        self.client.setJointMotorControlArray(
+            robot.body,
+            robot.finger_joints,
+            pybullet.VELOCITY_CONTROL,
+            targetVelocities=[velocity] * len(robot.finger_joints),
+            forces=[max_force] * len(robot.finger_joints),
+        )
+
+    def link_pose(self, link: int) -> Pose:
+        """World pose of a robot link frame (not its centre of mass)."""
+        state = self.client.getLinkState(self.robot.body, link, computeForwardKinematics=True)
+        return Pose(tuple(state[4]), tuple(state[5]))
+
+    def attach(self, object_id: int) -> int:
+        """Rigidly attach an object to the grasp frame at their current relative pose.
+
+        Returns:
+            the PyBullet constraint id, for `detach`.
+        """
+        client, robot = self.client, self.robot
+        body = self.body_of[object_id]
+        frame = client.getLinkState(robot.body, robot.grasp_link, computeForwardKinematics=True)
+        link_com_pos, link_com_orn = frame[0], frame[1]
+        obj_pos, obj_orn = client.getBasePositionAndOrientation(body)
+        inv_pos, inv_orn = client.invertTransform(link_com_pos, link_com_orn)
+        rel_pos, rel_orn = client.multiplyTransforms(inv_pos, inv_orn, obj_pos, obj_orn)
+        return int(
+            client.createConstraint(
+                parentBodyUniqueId=robot.body,
+                parentLinkIndex=robot.grasp_link,
+                childBodyUniqueId=body,
+                childLinkIndex=-1,
+                jointType=pybullet.JOINT_FIXED,
+                jointAxis=[0.0, 0.0, 0.0],
+                parentFramePosition=list(rel_pos),
+                childFramePosition=[0.0, 0.0, 0.0],
+                parentFrameOrientation=list(rel_orn),
+                childFrameOrientation=[0.0, 0.0, 0.0, 1.0],
+            )
+        )
+
+    def detach(self, constraint_id: int) -> None:
+        """Remove a constraint made by `attach`."""
+        self.client.removeConstraint(constraint_id)

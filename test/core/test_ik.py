@@ -1,0 +1,130 @@
+"""Numeric IK of the PR2 right arm: solutions reach the target within limits, several of them."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from numpy.typing import NDArray
+
+from m4m_core.geometry import Pose
+from m4m_core.robot.ik import IKOptions, IKSolver, IKStatus, solve
+from m4m_core.robot.kinematics import default_arm
+from m4m_core.robot.pr2 import ARM_LIMITS, GRASP_FRAME, HOME_ARM_POSITIONS, TOOL_FRAME
+
+FloatArray = NDArray[np.float64]
+
+
+def reachable_configurations(rng: np.random.Generator, count: int) -> FloatArray:
+    lower = np.array([-math.pi if lim.continuous else lim.soft_lower for lim in ARM_LIMITS])
+    upper = np.array([math.pi if lim.continuous else lim.soft_upper for lim in ARM_LIMITS])
+    return rng.uniform(lower, upper, size=(count, 7))
+
+
+def assert_reaches(
+    q: tuple[float, ...], target: FloatArray, frame: str, options: IKOptions
+) -> None:
+    pose = default_arm().fk(np.array(q), frame, torso=options.torso)
+    assert np.linalg.norm(pose[:3, 3] - target[:3, 3]) <= options.position_tolerance + 1e-12
+    cosine = (np.trace(pose[:3, :3].T @ target[:3, :3]) - 1) / 2
+    assert math.acos(min(1.0, cosine)) <= options.orientation_tolerance + 1e-9
+    for value, limit in zip(q, ARM_LIMITS, strict=True):
+        lower, upper = (
+            (limit.soft_lower, limit.soft_upper)
+            if options.limits == 'soft'
+            else (limit.lower, limit.upper)
+        )
+        assert lower <= value <= upper
+
+
+@pytest.mark.parametrize('frame', [GRASP_FRAME, TOOL_FRAME])
+def test_solutions_reach_reachable_targets_within_limits(frame: str) -> None:
+    rng = np.random.default_rng(11)
+    solver = IKSolver()
+    targets = default_arm().fk(reachable_configurations(rng, 20), frame)
+    for target in targets:
+        result = solver.solve(target, rng, frame)
+        assert result.status is IKStatus.SUCCESS
+        assert result.best is not None
+        assert_reaches(result.best.positions, target, frame, solver.options)
+
+
+def test_hard_limits_and_another_torso_height_are_respected() -> None:
+    rng = np.random.default_rng(12)
+    options = IKOptions(limits='hard', torso=0.25)
+    solver = IKSolver(options=options)
+    targets = default_arm().fk(reachable_configurations(rng, 8), GRASP_FRAME, torso=0.25)
+    for target in targets:
+        result = solver.solve(target, rng, max_solutions=2)
+        assert result.status is IKStatus.SUCCESS
+        for solution in result.solutions:
+            assert_reaches(solution.positions, target, GRASP_FRAME, options)
+
+
+def test_several_distinct_solutions_for_a_generic_target() -> None:
+    options = IKOptions()
+    target = Pose.from_xyz_rpy(0.65, -0.45, 0.92, yaw=math.radians(20)).matrix()
+    result = solve(target, np.random.default_rng(13), max_solutions=5, options=options)
+    assert result.status is IKStatus.SUCCESS
+    assert len(result.solutions) >= 3
+    configurations = np.array([s.positions for s in result.solutions])
+    for i in range(len(configurations)):
+        assert_reaches(result.solutions[i].positions, target, GRASP_FRAME, options)
+        for j in range(i):
+            difference = np.abs(configurations[i] - configurations[j])
+            assert difference.max() > options.distinct_tolerance
+    elbows = default_arm().fk(configurations, 'r_elbow_flex_link')[:, :3, 3]
+    assert np.ptp(elbows, axis=0).max() > 0.02  # the redundancy is really explored
+
+
+def test_solutions_are_sorted_by_distance_to_the_seed() -> None:
+    seed = np.array(HOME_ARM_POSITIONS)
+    target = default_arm().fk(seed + 0.05)
+    result = solve(target, np.random.default_rng(14), seed_q=seed, max_solutions=4)
+    assert result.status is IKStatus.SUCCESS
+    distances = [np.linalg.norm(np.array(s.positions) - seed) for s in result.solutions]
+    assert distances == sorted(distances)
+    assert distances[0] < 0.5  # the seed start converges to the nearby solution
+
+
+def test_unreachable_target_has_no_solution() -> None:
+    options = IKOptions(restarts=32)
+    far = Pose.from_xyz_rpy(2.0, -0.5, 0.9)
+    result = solve(far, np.random.default_rng(15), options=options)
+    assert result.status is IKStatus.NO_SOLUTION
+    assert result.solutions == ()
+    assert result.best is None
+    assert result.starts == 32
+
+
+def test_same_seed_gives_the_same_solutions() -> None:
+    target = Pose.from_xyz_rpy(0.7, -0.3, 0.85, yaw=math.radians(-30))
+    first = solve(target, np.random.default_rng(16), max_solutions=3)
+    second = solve(target, np.random.default_rng(16), max_solutions=3)
+    assert first.status is IKStatus.SUCCESS
+    assert first == second
+
+
+@pytest.mark.parametrize(
+    ('field', 'value', 'message'),
+    [
+        ('position_tolerance', 0.0, 'position_tolerance'),
+        ('restarts', 0, 'restarts'),
+        ('limits', 'loose', 'limits'),
+        ('torso', 0.5, 'torso'),
+    ],
+)
+def test_invalid_options_are_rejected(field: str, value: object, message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        IKOptions(**{field: value})  # type: ignore[arg-type]
+
+
+def test_invalid_queries_are_rejected() -> None:
+    rng = np.random.default_rng(17)
+    with pytest.raises(ValueError, match='IK frame'):
+        solve(Pose(), rng, frame='r_elbow_flex_link')
+    with pytest.raises(ValueError, match='4x4'):
+        solve(np.eye(3), rng)
+    with pytest.raises(ValueError, match='seed_q'):
+        solve(Pose(), rng, seed_q=[0.0, 1.0])

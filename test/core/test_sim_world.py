@@ -1,0 +1,131 @@
+"""The PyBullet world: bodies match the scene, the PR2's posture, poses and saved states."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pybullet
+import pytest
+from conftest_sim import LANE_Y, box, cylinder, lane_scene
+from matplotlib import image as mpl_image
+
+from m4m_core.geometry import Pose
+from m4m_core.render.snapshot import render_snapshot
+from m4m_core.robot.kinematics import default_arm
+from m4m_core.robot.pr2 import (
+    HOME_ARM_POSITIONS,
+    LEFT_ARM_JOINTS,
+    LEFT_ARM_REST,
+    TOOL_FRAME,
+    TORSO_JOINT,
+    TORSO_POSITION,
+)
+from m4m_core.scene.model import ObjectKind, Shape
+from m4m_core.sim.world import TIME_STEP, SimWorld
+
+
+@pytest.fixture(scope='module')
+def world() -> Iterator[SimWorld]:
+    scene = lane_scene(
+        box(7, ObjectKind.MOVABLE, 0.6, LANE_Y, (0.03, 0.05, 0.09), mass=0.25, yaw=0.4),
+        cylinder(8, ObjectKind.IMMOVABLE, 0.8, -0.3, 0.04, 0.18, mass=0.45),
+    )
+    sim = SimWorld(scene)
+    yield sim
+    sim.close()
+
+
+def test_every_object_becomes_a_body_with_its_shape_mass_and_friction(world: SimWorld) -> None:
+    client = world.client
+    assert set(world.body_of) == {o.id for o in world.scene.objects}
+    for obj in world.scene.objects:
+        body = world.body_of[obj.id]
+        (shape,) = client.getCollisionShapeData(body, -1)
+        mass, friction = client.getDynamicsInfo(body, -1)[:2]
+        assert mass == pytest.approx(0.0 if obj.kind is ObjectKind.SHELF else obj.mass)
+        assert friction == pytest.approx(obj.friction)
+        if obj.shape is Shape.BOX:
+            assert shape[2] == pybullet.GEOM_BOX
+            assert shape[3] == pytest.approx([2 * h for h in obj.half_extents])
+        else:
+            assert shape[2] == pybullet.GEOM_CYLINDER
+            assert shape[3][:2] == pytest.approx([obj.height, obj.half_extents[0]])
+        position, orientation = client.getBasePositionAndOrientation(body)
+        assert position == pytest.approx(obj.pose.position, abs=1e-12)
+        assert orientation == pytest.approx(obj.pose.orientation, abs=1e-12)
+
+
+def test_physics_settings(world: SimWorld) -> None:
+    parameters = world.client.getPhysicsEngineParameters()
+    assert parameters['fixedTimeStep'] == pytest.approx(TIME_STEP)
+    assert parameters['gravityAccelerationZ'] == pytest.approx(-9.81)
+    assert TIME_STEP == 1 / 240
+
+
+def test_pr2_posture_and_tool_frame_agree_with_the_kinematics(world: SimWorld) -> None:
+    client, body = world.client, world.robot.body
+    joints = {
+        client.getJointInfo(body, i)[1].decode(): i for i in range(client.getNumJoints(body))
+    }
+    assert client.getBasePositionAndOrientation(body)[0] == pytest.approx((0, 0, 0))
+    assert client.getJointState(body, joints[TORSO_JOINT])[0] == pytest.approx(TORSO_POSITION)
+    left = [client.getJointState(body, joints[n])[0] for n in LEFT_ARM_JOINTS]
+    assert left == pytest.approx(LEFT_ARM_REST)
+    q = np.array(HOME_ARM_POSITIONS) + np.linspace(-0.2, 0.2, 7)
+    world.reset_arm(tuple(q), fingers=0.2)
+    assert world.arm_positions() == pytest.approx(q, abs=1e-12)
+    assert world.finger_positions() == pytest.approx([0.2] * 4)
+    expected = Pose.from_matrix(default_arm().fk(q, TOOL_FRAME))
+    tool = world.link_pose(world.robot.tool_link)
+    assert tool.position == pytest.approx(expected.position, abs=1e-5)
+    dot = abs(float(np.dot(tool.orientation, expected.orientation)))
+    assert dot == pytest.approx(1.0, abs=1e-6)
+
+
+def test_set_object_poses_and_restore_state(world: SimWorld) -> None:
+    state = world.save_state()
+    before = world.object_poses()
+    moved = Pose.from_xyz_rpy(0.62, -0.45, 0.86, yaw=1.0)
+    world.set_object_poses({7: moved})
+    assert world.object_pose(7).position == pytest.approx(moved.position, abs=1e-12)
+    for _ in range(24):
+        world.step()
+    assert world.object_pose(7) != moved  # it settles onto the floor (it was 1 cm above)
+    world.restore_state(state)
+    assert world.object_poses() == before
+    with pytest.raises(ValueError, match='shelf part'):
+        world.set_object_poses({1: moved})
+
+
+def test_resting_objects_stay_put(world: SimWorld) -> None:
+    state = world.save_state()
+    world.reset_arm(HOME_ARM_POSITIONS, fingers=0.2)
+    before = world.object_poses()
+    for _ in range(240):
+        world.step()
+    after = world.object_poses()
+    world.restore_state(state)
+    assert max(math.dist(before[k].position, after[k].position) for k in before) < 1e-3
+
+
+def test_building_a_world_prints_nothing_on_stdout(capfd: pytest.CaptureFixture[str]) -> None:
+    SimWorld(lane_scene()).close()
+    assert capfd.readouterr().out == ''
+
+
+def test_snapshot_shows_each_kind_in_its_colour(tmp_path: Path) -> None:
+    scene = lane_scene(
+        box(7, ObjectKind.MOVABLE, 0.6, LANE_Y, (0.05, 0.05, 0.09)),
+        cylinder(8, ObjectKind.IMMOVABLE, 0.8, -0.3, 0.05, 0.18),
+    )
+    path = render_snapshot(scene, tmp_path / 'snap.png', width=160, height=120)
+    rgb = mpl_image.imread(path)[:, :, :3]
+    assert rgb.shape == (120, 160, 3)
+    red, green, blue = rgb[:, :, 0], rgb[:, :, 1], rgb[:, :, 2]
+    yellow = (red > 0.6) & (green > 0.55) & (blue < 0.3)
+    reds = (red > 0.5) & (green < 0.2) & (blue < 0.2)
+    blues = (blue > 0.5) & (red < 0.3) & (green < 0.45)
+    assert yellow.sum() > 3 and reds.sum() > 3 and blues.sum() > 3

@@ -1,0 +1,257 @@
+"""The PyBullet validator with the real PR2 URDF: violations, pushes, retrieval, determinism.
+
+Trajectories move the tool along a straight lane into the shelf (see `conftest_sim`); each
+scenario is checked against a control (the same motion without the object involved) or against
+a quantity computed independently of the constraint checker (final poses).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Iterator
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from conftest_sim import (
+    LANE_Y,
+    OOI_ID,
+    PUSH_Z,
+    box,
+    cylinder,
+    displacement,
+    lane_configurations,
+    lane_push,
+    lane_scene,
+    shelf_objects,
+    still,
+)
+
+from m4m_core.cli.bench_sim_cmd import timed_trajectory, tool_line
+from m4m_core.geometry import tilt_angle
+from m4m_core.plan.model import JointTrajectory, PlanError, PlanStep, StepKind
+from m4m_core.robot.pr2 import HOME_ARM_POSITIONS
+from m4m_core.scene.library import load_reference_scene
+from m4m_core.scene.model import ObjectKind, Scene, SceneObject
+from m4m_core.sim.constraints import ConstraintOptions, Violation, ViolationKind
+from m4m_core.sim.validator import ExecutionOptions, PushStatus, SimulationStatus, Validator
+
+FAR = 8
+"""Id of a movable box far from the lane in every lane scene."""
+LANE_END = 0.60
+
+
+def _far_box() -> SceneObject:
+    return box(FAR, ObjectKind.MOVABLE, 0.9, -0.2, (0.03, 0.03, 0.09))
+
+
+def _push(trajectory: JointTrajectory, object_id: int = FAR) -> PlanStep:
+    return PlanStep(StepKind.PUSH, trajectory, object_id=object_id)
+
+
+def _kinds(violations: Iterable[Violation]) -> set[tuple[ViolationKind, int | None]]:
+    return {(v.kind, v.object_id) for v in violations}
+
+
+@pytest.fixture(scope='module')
+def free_lane() -> Iterator[Validator]:
+    """The lane holds nothing; only the OoI (back right) and a far movable box."""
+    validator = Validator(lane_scene(_far_box()))
+    yield validator
+    validator.close()
+
+
+@pytest.fixture(scope='module')
+def push_lane() -> Iterator[Validator]:
+    """A low-friction movable cylinder (id 7) in the lane, 3 cm ahead of the tool."""
+    pushed = cylinder(7, ObjectKind.MOVABLE, 0.55, LANE_Y, 0.05, 0.15)
+    pushed = replace(pushed, friction=0.4)
+    validator = Validator(lane_scene(pushed, _far_box()))
+    yield validator
+    validator.close()
+
+
+def test_free_lane_sweep_reports_nothing(free_lane: Validator) -> None:
+    report = free_lane.run([_push(lane_push(LANE_END, speed=0.1))])
+    assert report.violations == ()
+    assert report.status is SimulationStatus.OK and report.ok
+    moved = {k: displacement(p, free_lane.scene[k].pose) for k, p in report.final_poses.items()}
+    assert max(moved.values()) < 1e-3
+    # 1.3 s of motion (13 segments of 0.1 s) plus the 2 s settle.
+    assert report.steps_executed == 13 * 24 + 480
+    assert report.simulated_time == pytest.approx(report.steps_executed / 240)
+
+
+def test_driving_into_an_immovable_reports_its_contact() -> None:
+    obstacle = box(7, ObjectKind.IMMOVABLE, 0.58, LANE_Y, (0.03, 0.03, 0.09))
+    step = _push(lane_push(LANE_END, speed=0.1))
+    with Validator(lane_scene(obstacle, _far_box())) as validator:
+        report = validator.run([step])
+        first = validator.run([step], stop_at_first=True)
+    contacts = [v for v in report.violations if v.kind is ViolationKind.IMMOVABLE_CONTACT]
+    assert [v.object_id for v in contacts] == [7]
+    assert contacts[0].step_index == 0
+    # The tool starts 8 cm before the obstacle's face and moves at 0.1 m/s: no contact before
+    # ~0.8 s minus the gripper's reach beyond the tool frame.
+    assert 0.3 < contacts[0].time < 1.3
+    assert not report.ok and report.status is SimulationStatus.VIOLATION
+    assert first.stopped_early and len(first.violations) == 1
+    assert first.violations[0] == report.violations[0]
+    assert first.steps_executed < report.steps_executed
+
+
+def test_knocking_a_tall_object_over_reports_tilt() -> None:
+    tall = box(7, ObjectKind.MOVABLE, 0.56, LANE_Y, (0.015, 0.03, 0.15), mass=0.1)
+    scene = lane_scene(tall, _far_box())
+    step = _push(lane_push(0.62, speed=0.6, z=0.95), object_id=7)
+    with Validator(scene) as validator:
+        report = validator.run([step])
+    tilts = [v for v in report.violations if v.kind is ViolationKind.TILT]
+    assert [v.object_id for v in tilts] == [7]
+    final_tilt = tilt_angle(tall.pose.orientation, report.final_poses[7].orientation)
+    assert final_tilt > math.radians(25)
+    assert {v.object_id for v in report.violations} == {7}
+
+
+def test_speed_checks_can_be_disabled() -> None:
+    tall = box(7, ObjectKind.MOVABLE, 0.56, LANE_Y, (0.015, 0.03, 0.15), mass=0.1)
+    step = _push(lane_push(0.62, speed=0.6, z=0.95), object_id=7)
+    options = ConstraintOptions(check_linear_speed=False, check_angular_speed=False)
+    with Validator(lane_scene(tall, _far_box()), constraints=options) as validator:
+        kinds = {v.kind for v in validator.run([step]).violations}
+    assert kinds == {ViolationKind.TILT}
+
+
+def test_pressing_into_the_shelf_floor_reports_shelf_contact(free_lane: Validator) -> None:
+    start = lane_configurations(LANE_END)[-1]
+    down = tool_line(
+        (LANE_END, LANE_Y, PUSH_Z),
+        (LANE_END, LANE_Y, 0.74),
+        seed_q=start,
+        rng=np.random.default_rng(1),
+    )
+    report = free_lane.run([_push(timed_trajectory(down, [0.1] * (len(down) - 1)))])
+    assert (ViolationKind.SHELF_CONTACT, 1) in _kinds(report.violations)
+    assert all(v.kind is ViolationKind.SHELF_CONTACT for v in report.violations)
+
+
+def test_holding_still_in_a_level_3_scene_moves_nothing() -> None:
+    scene = load_reference_scene('300000')
+    assert scene.level == 15
+    with Validator(scene) as validator:
+        report = validator.run([_push(still(HOME_ARM_POSITIONS, 0.5), scene.movables[0].id)])
+    assert report.violations == ()
+    assert set(report.final_poses) == {
+        o.id for o in scene.objects if o.kind is not ObjectKind.SHELF
+    }
+    assert max(displacement(p, scene[k].pose) for k, p in report.final_poses.items()) < 1e-3
+
+
+def test_a_push_moves_the_pushed_object_and_nothing_else(push_lane: Validator) -> None:
+    trajectory = lane_push(LANE_END, speed=0.1)
+    report = push_lane.run([_push(trajectory, 7)])
+    assert report.violations == ()
+    scene = push_lane.scene
+    before, after = scene[7].pose, report.final_poses[7]
+    assert displacement(before, after) > 0.01
+    assert after.position[0] > before.position[0] + 0.01  # pushed along +x, into the shelf
+    assert abs(after.position[1] - before.position[1]) < 0.02
+    assert after != before
+    for oid in (OOI_ID, FAR):
+        assert displacement(report.final_poses[oid], scene[oid].pose) < 1e-3
+    outcome = push_lane.simulate_push({}, trajectory.arm_positions(0), trajectory, 7)
+    assert outcome.status is PushStatus.VALID and outcome.valid
+    assert outcome.displacement == pytest.approx(displacement(before, after), abs=1e-9)
+    assert outcome.poses == report.final_poses
+
+
+def test_a_push_that_moves_nothing_is_not_valid(free_lane: Validator) -> None:
+    trajectory = lane_push(LANE_END, speed=0.1)
+    outcome = free_lane.simulate_push({}, trajectory.arm_positions(0), trajectory, FAR)
+    assert outcome.status is PushStatus.NOT_MOVED and not outcome.valid
+    assert outcome.displacement < 1e-3
+
+
+def test_simulate_push_is_bit_identical(push_lane: Validator) -> None:
+    trajectory = lane_push(LANE_END, speed=0.1)
+    start = trajectory.arm_positions(0)
+    scene = push_lane.scene
+    shifted = {7: scene[7].pose.with_position(0.54, LANE_Y + 0.01, scene[7].pose.position[2])}
+    first = push_lane.simulate_push(shifted, start, trajectory, 7)
+    other = push_lane.simulate_push({}, start, trajectory, 7)
+    again = push_lane.simulate_push(shifted, start, trajectory, 7)
+    assert again.poses == first.poses  # exact float equality, after an unrelated rollout
+    assert other.poses[7] != first.poses[7]  # the given start poses were used
+    with Validator(scene) as fresh:
+        assert fresh.simulate_push(shifted, start, trajectory, 7).poses == first.poses
+
+
+def test_a_jump_between_trajectories_is_a_discontinuity(free_lane: Validator) -> None:
+    trajectory = lane_push(LANE_END, speed=0.1)
+    report = free_lane.run([_push(trajectory), _push(still(HOME_ARM_POSITIONS, 0.1))])
+    assert [(v.kind, v.step_index) for v in report.violations] == [
+        (ViolationKind.DISCONTINUOUS_TRAJECTORY, 1)
+    ]
+    outcome = free_lane.simulate_push({}, HOME_ARM_POSITIONS, trajectory, FAR)
+    assert outcome.status is PushStatus.VIOLATION
+    assert outcome.violations[0].kind is ViolationKind.DISCONTINUOUS_TRAJECTORY
+
+
+def _retrieval(ooi_x: float) -> JointTrajectory:
+    """Pre-grasp 13 cm before ``ooi_x``, grasp, lift 4 cm, back out to x 0.45 m, then home."""
+    rng = np.random.default_rng(3)
+
+    def line(
+        a: tuple[float, ...], b: tuple[float, ...], seed: tuple[float, ...]
+    ) -> list[tuple[float, ...]]:
+        return tool_line(a, b, seed_q=seed, rng=rng)  # type: ignore[arg-type]
+
+    tool_x = ooi_x - 0.02  # the grasp frame is 2 cm ahead of the tool frame
+    pre = line((ooi_x - 0.13, LANE_Y, PUSH_Z), (ooi_x - 0.13, LANE_Y, PUSH_Z), HOME_ARM_POSITIONS)
+    grasp = line((tool_x, LANE_Y, PUSH_Z), (tool_x, LANE_Y, PUSH_Z), pre[0])
+    lift = line((tool_x, LANE_Y, PUSH_Z), (tool_x, LANE_Y, PUSH_Z + 0.04), grasp[0])
+    back = line((tool_x, LANE_Y, PUSH_Z + 0.04), (0.45, LANE_Y, PUSH_Z + 0.04), lift[-1])
+    configurations = [pre[0], grasp[0], *lift[1:], *back[1:], HOME_ARM_POSITIONS]
+    durations = [1.0] + [0.1] * (len(lift) - 1 + len(back) - 1) + [1.5]
+    return timed_trajectory(configurations, durations)
+
+
+def test_retrieval_grasps_and_carries_the_ooi_out() -> None:
+    ooi = cylinder(OOI_ID, ObjectKind.IMMOVABLE, 0.57, LANE_Y, 0.03, 0.15)
+    scene = Scene((*shelf_objects(), ooi, _far_box()), ooi_id=OOI_ID)
+    step = PlanStep(StepKind.RETRIEVE, _retrieval(0.57), grasp_index=0)
+    with Validator(scene) as validator:
+        report = validator.run([step])
+    assert report.violations == ()
+    assert report.retrieval_attempted and report.retrieved and report.ok
+    assert report.final_poses[OOI_ID].position[0] < 0.43
+    assert report.final_poses[OOI_ID].position[2] > 0.85  # held, not dropped
+
+
+def test_closing_the_gripper_on_nothing_is_a_failed_grasp(free_lane: Validator) -> None:
+    step = PlanStep(StepKind.RETRIEVE, _retrieval(0.57), grasp_index=0)
+    report = free_lane.run([step])
+    assert _kinds(report.violations) == {(ViolationKind.GRASP_FAILED, OOI_ID)}
+    assert not report.retrieved and report.status is SimulationStatus.VIOLATION
+    assert displacement(report.final_poses[OOI_ID], free_lane.scene.ooi.pose) < 1e-3
+
+
+def test_pushing_an_unknown_or_immovable_object_is_bad_input(free_lane: Validator) -> None:
+    trajectory = still(HOME_ARM_POSITIONS, 0.1)
+    with pytest.raises(PlanError, match='pushed object 99 is not in the scene') as info:
+        free_lane.run([_push(trajectory), _push(trajectory, 99)])
+    assert info.value.location == 'step 1 field object_id'
+    with pytest.raises(PlanError, match='is not movable'):
+        free_lane.run([_push(trajectory, OOI_ID)])
+
+
+def test_options_are_validated() -> None:
+    with pytest.raises(ValueError, match='max_tilt'):
+        ConstraintOptions(max_tilt=0.0)
+    with pytest.raises(ValueError, match='max_linear_speed'):
+        ConstraintOptions(max_linear_speed=-1.0)
+    with pytest.raises(ValueError, match='settle_duration'):
+        ExecutionOptions(settle_duration=-0.5)
+    with pytest.raises(ValueError, match='finger_speed'):
+        ExecutionOptions(finger_speed=0.0)
+    assert ExecutionOptions().settle_steps == 480
