@@ -25,7 +25,9 @@ ros: $(ROS_STAMP)
 msgs: ros
 	$(PY) m4m_msgs_py/build_interfaces.py
 
+# The ament index layout (marker, lib/m4m_ros launchers, share/m4m_ros) so `ros2 run` finds us.
 setup: msgs
+	$(PY) -m m4m_ros.install_layout --prefix $(VENV)
 
 demo: setup
 	$(PY) -m m4m_core.cli.main demo --out out/demo

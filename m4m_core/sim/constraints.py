@@ -29,6 +29,11 @@ from m4m_core.scene.model import ObjectKind
 from m4m_core.scene.shelf import FLOOR_TOP_Z
 from m4m_core.sim.world import SimWorld
 
+_ANY_BODY = -1
+_ANY_LINK = -2
+"""``getContactPoints`` filter values meaning any body / any link (positional arguments are
+parsed faster than keywords in the per-step queries)."""
+
 
 class ViolationKind(enum.IntEnum):
     """The kinds of constraint violation (mirrored constant for constant in the ROS messages)."""
@@ -152,18 +157,22 @@ class ConstraintChecker:
         self._options = options
         scene = world.scene
         self._objects = tuple(o.id for o in scene.objects if o.kind is not ObjectKind.SHELF)
-        self._spawn_z = {
-            oid: tuple(float(v) for v in rotation_matrix(spawn_orientations[oid])[:, 2])
-            for oid in self._objects
-        }
+        self._spawn_z: dict[int, tuple[float, float, float]] = {}
+        for oid in self._objects:
+            zx, zy, zz = (float(v) for v in rotation_matrix(spawn_orientations[oid])[:, 2])
+            self._spawn_z[oid] = (zx, zy, zz)
         self._immovable_ids = frozenset(o.id for o in scene.immovables)
         self._cos_tilt = math.cos(options.max_tilt)
         self._reported: set[tuple[ViolationKind, int | None]] = set()
         self._step_index = 0
         self._exempt: int | None = None
         self._immovable_bodies: frozenset[int] = frozenset()
-        self._checked: tuple[tuple[int, int], ...] = ()
+        self._immovable_order: tuple[int, ...] = ()
+        self._checked: tuple[tuple[int, int, float, float, float], ...] = ()
         self._flag_other_contacts = False
+        # (body, body) -> the two in the order of their PyBullet contact pair, which Bullet
+        # keeps for the life of the world.
+        self._pair_order: dict[tuple[int, int], tuple[int, int]] = {}
         self.reset()
 
     def reset(self) -> None:
@@ -190,10 +199,13 @@ class ConstraintChecker:
         self._exempt = exempt
         self._flag_other_contacts = flag_other_robot_contacts
         body_of = self._world.body_of
-        self._immovable_bodies = frozenset(
-            body_of[oid] for oid in self._immovable_ids if oid != exempt
+        self._immovable_order = tuple(
+            sorted(body_of[oid] for oid in self._immovable_ids if oid != exempt)
         )
-        self._checked = tuple((oid, body_of[oid]) for oid in self._objects if oid != exempt)
+        self._immovable_bodies = frozenset(self._immovable_order)
+        self._checked = tuple(
+            (oid, body_of[oid], *self._spawn_z[oid]) for oid in self._objects if oid != exempt
+        )
 
     def check(self, time: float) -> list[Violation]:
         """Violations in the world's current state not yet reported for this step.
@@ -215,37 +227,99 @@ class ConstraintChecker:
             found.append(Violation(kind, oid, time, self._step_index, text))
 
     def _check_objects(self, time: float, found: list[Violation]) -> None:
+        # The hot loop of a simulation: two queries per object, plain float arithmetic, and
+        # nothing else unless a threshold is crossed.
         cid, options = self._world.client_id, self._options
         velocity_of = pybullet.getBaseVelocity
         pose_of = pybullet.getBasePositionAndOrientation
-        max_v2 = options.max_linear_speed**2
-        max_w = options.max_angular_speed
+        max_v2 = options.max_linear_speed**2 if options.check_linear_speed else math.inf
+        max_w = options.max_angular_speed if options.check_angular_speed else math.inf
         fall_z = options.fall_height
-        for oid, body in self._checked:
-            linear, angular = velocity_of(body, physicsClientId=cid)
-            if options.check_linear_speed:
-                v2 = linear[0] * linear[0] + linear[1] * linear[1] + linear[2] * linear[2]
-                if v2 > max_v2:
-                    text = f'linear speed {math.sqrt(v2):.3f} m/s > {options.max_linear_speed}'
-                    self._report(found, ViolationKind.SPEED, oid, time, text)
-            if options.check_angular_speed and max(abs(angular[0]), abs(angular[1])) > max_w:
-                text = f'angular speed (x, y) ({angular[0]:.3f}, {angular[1]:.3f}) rad/s > {max_w}'
+        cos_limit = self._cos_tilt
+        for oid, body, sx, sy, sz in self._checked:
+            (vx, vy, vz), (wx, wy, _) = velocity_of(body, cid)
+            v2 = vx * vx + vy * vy + vz * vz
+            if v2 > max_v2:
+                text = f'linear speed {math.sqrt(v2):.3f} m/s > {options.max_linear_speed}'
+                self._report(found, ViolationKind.SPEED, oid, time, text)
+            if wx > max_w or wx < -max_w or wy > max_w or wy < -max_w:
+                text = f'angular speed (x, y) ({wx:.3f}, {wy:.3f}) rad/s > {max_w}'
                 self._report(found, ViolationKind.ANGULAR_SPEED, oid, time, text)
-            position, (x, y, z, w) = pose_of(body, physicsClientId=cid)
-            if position[2] < fall_z:
-                text = f'centre at z {position[2]:.3f} m < {fall_z:.3f} m'
+            (_, _, pz), (x, y, z, w) = pose_of(body, cid)
+            if pz < fall_z:
+                text = f'centre at z {pz:.3f} m < {fall_z:.3f} m'
                 self._report(found, ViolationKind.FELL_OFF_SHELF, oid, time, text)
             # Current body z axis (third column of the rotation matrix) against the spawn one.
-            zx, zy, zz = 2 * (x * z + y * w), 2 * (y * z - x * w), 1 - 2 * (x * x + y * y)
-            sx, sy, sz = self._spawn_z[oid]
-            cos_tilt = zx * sx + zy * sy + zz * sz
-            if cos_tilt < self._cos_tilt:
+            cos_tilt = 2 * (x * z + y * w) * sx + 2 * (y * z - x * w) * sy
+            cos_tilt += (1 - 2 * (x * x + y * y)) * sz
+            if cos_tilt < cos_limit:
                 angle = math.degrees(math.acos(max(-1.0, min(1.0, cos_tilt))))
                 limit = math.degrees(options.max_tilt)
                 text = f'tilted {angle:.1f} deg from its spawn orientation (> {limit:.1f} deg)'
                 self._report(found, ViolationKind.TILT, oid, time, text)
 
     def _check_contacts(self, time: float, found: list[Violation]) -> None:
+        """Robot and immovable contacts, from per-body contact queries.
+
+        Querying the robot's and each immovable's contacts skips the many contacts of objects
+        resting on the shelf. Those queries lose the order of PyBullet's contact list, which
+        decides, when one step has several new contact violations (or the same one with
+        different details, or two immovables touching), which is found first; only then is the
+        whole list scanned, so the result is always that of `_scan_all_contacts`.
+        """
+        world = self._world
+        cid = world.client_id
+        robot = world.robot.body
+        shelf = world.shelf_bodies
+        immovable = self._immovable_bodies
+        object_of = world.object_of
+        reported = self._reported
+        threshold = self._options.contact_distance
+        contacts_of = pybullet.getContactPoints
+        candidates: list[tuple[ViolationKind, int, str]] = []
+        for point in contacts_of(robot, _ANY_BODY, _ANY_LINK, _ANY_LINK, cid):
+            if point[8] >= threshold:
+                continue
+            other = object_of.get(point[2])
+            if other is None:
+                continue  # the ground plane
+            if point[2] in shelf:
+                kind, text = ViolationKind.SHELF_CONTACT, 'robot touched the shelf'
+            elif point[2] in immovable:
+                kind, text = ViolationKind.IMMOVABLE_CONTACT, 'robot touched an immovable object'
+            elif self._flag_other_contacts and other != self._exempt:
+                kind = ViolationKind.WRONG_OBJECT_GRASPED
+                text = 'robot touched another object after the grasp'
+            else:
+                continue
+            if (kind, other) not in reported:
+                candidates.append((kind, other, text))
+        for body in self._immovable_order:
+            for point in contacts_of(body, _ANY_BODY, _ANY_LINK, _ANY_LINK, cid):
+                b = point[2]
+                if point[8] >= threshold or b == robot or b in shelf or b not in object_of:
+                    continue
+                if b in immovable:
+                    # Which of two touching immovables is reported depends on their order in
+                    # PyBullet's contact pair, which only the whole list shows.
+                    pair = self._pair_order.get((body, b))
+                    if pair is None:
+                        self._scan_all_contacts(time, found)
+                        return
+                    toucher, touched = pair
+                else:
+                    toucher, touched = b, body
+                key = (ViolationKind.IMMOVABLE_CONTACT, object_of[touched])
+                if key not in reported:
+                    candidates.append((*key, f'touched by object {object_of[toucher]}'))
+        if len(set(candidates)) > 1:
+            self._scan_all_contacts(time, found)
+        elif candidates:
+            kind, oid, text = candidates[0]
+            self._report(found, kind, oid, time, text)
+
+    def _scan_all_contacts(self, time: float, found: list[Violation]) -> None:
+        """Contact violations from PyBullet's whole contact list, in its order."""
         world = self._world
         robot = world.robot.body
         shelf = world.shelf_bodies
@@ -274,6 +348,8 @@ class ConstraintChecker:
                     self._report(found, ViolationKind.WRONG_OBJECT_GRASPED, other, time, text)
                 continue
             if b in immovable:
+                if a in immovable:
+                    self._pair_order[a, b] = self._pair_order[b, a] = (a, b)
                 a, b = b, a
             if a in immovable and b not in shelf and b in object_of:
                 text = f'touched by object {object_of[b]}'

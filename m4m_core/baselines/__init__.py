@@ -1,0 +1,1 @@
+"""Baseline MAMO planners the paper compares M4M against (paper §V, "Baselines")."""

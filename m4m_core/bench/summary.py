@@ -1,0 +1,449 @@
+"""Table I of the paper from benchmark records: success rates, times and pushes, side by side.
+
+Per algorithm and level: success rate over all runs; min / median / max of the total planning
+time and of the simulation time over the SUCCESSFUL runs only (as the paper, §V "Results");
+mean pushes per solution. The paper's numbers are in `PAPER_TABLE`. Output: Markdown
+(`render_markdown`) and PNG plots (`write_plots`, matplotlib's Agg backend).
+"""
+
+from __future__ import annotations
+
+import statistics
+from collections import Counter
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import NamedTuple
+
+from m4m_core.bench.algorithms import PAPER_ALGORITHMS
+from m4m_core.bench.records import ResultsData, ResultsProblem, RunRecord
+
+
+class Spread(NamedTuple):
+    """Min, median and max of some values, seconds."""
+
+    min: float
+    median: float
+    max: float
+
+
+@dataclass(frozen=True, slots=True)
+class PaperCell:
+    """One algorithm at one level in the paper's Table I.
+
+    Attributes:
+        success_percent: success rate, % of 100 problems.
+        planning_time: total planning time of successful runs, seconds.
+        simulation_time: simulation time of successful runs, seconds.
+        pushes_per_solution: mean pushes executed per solution (given for M4M only).
+    """
+
+    success_percent: int
+    planning_time: Spread
+    simulation_time: Spread
+    pushes_per_solution: float | None = None
+
+
+def _paper(
+    success: tuple[int, int, int],
+    planning: tuple[Spread, Spread, Spread],
+    simulation: tuple[Spread, Spread, Spread],
+    pushes: tuple[float, float, float] | None = None,
+) -> dict[int, PaperCell]:
+    return {
+        level: PaperCell(success[i], planning[i], simulation[i], pushes[i] if pushes else None)
+        for i, level in enumerate((5, 10, 15))
+    }
+
+
+_S = Spread
+_PAPER_BY_ALGORITHM: dict[str, dict[int, PaperCell]] = {
+    'm4m': _paper(
+        (92, 73, 62),
+        (_S(1.0, 2.6, 102.5), _S(1.2, 6.6, 115.4), _S(1.3, 7.2, 116.1)),
+        (_S(0, 0, 58.6), _S(0, 0.4, 75.9), _S(0, 0.4, 55.1)),
+        (0.8, 1.9, 3.1),
+    ),
+    'm4m_hat': _paper(
+        (79, 54, 36),
+        (_S(1.0, 2.4, 103.8), _S(1.3, 2.6, 100.3), _S(1.6, 2.4, 72.6)),
+        (_S(0, 0, 20.1), _S(0, 0, 37.0), _S(0, 0, 24.3)),
+    ),
+    'dogar': _paper(
+        (40, 20, 6),
+        (_S(0.1, 0.9, 115.3), _S(0.3, 0.5, 113.5), _S(0.2, 0.4, 55.0)),
+        (_S(0, 0, 42.0), _S(0, 0, 20.9), _S(0, 0, 20.0)),
+    ),
+    'selsim': _paper(
+        (33, 21, 16),
+        (_S(0.004, 0.02, 0.03), _S(0.002, 0.008, 0.2), _S(0.004, 0.01, 0.03)),
+        (_S(27.3, 35.0, 43.6), _S(36.7, 44.1, 58.3), _S(47.3, 55.7, 76.0)),
+    ),
+    'kpiece': _paper(
+        (48, 33, 17),
+        (_S(7.4, 23.4, 117.8), _S(9.3, 28.2, 112.0), _S(10.6, 32.0, 98.5)),
+        (_S(0, 10.6, 99.0), _S(0, 16.1, 95.4), _S(0, 18.3, 79.3)),
+    ),
+    'rrt': _paper(
+        (55, 40, 26),
+        (_S(7.1, 15.8, 101.4), _S(8.6, 27.6, 104.9), _S(10.3, 26.7, 113.4)),
+        (_S(0, 4.4, 87.2), _S(0, 16.7, 83.7), _S(0, 15.3, 101.2)),
+    ),
+}
+
+PAPER_TABLE: dict[tuple[str, int], PaperCell] = {
+    (algorithm, level): cell
+    for algorithm, cells in _PAPER_BY_ALGORITHM.items()
+    for level, cell in cells.items()
+}
+"""The paper's Table I by (algorithm, movables): Saxena & Likhachev, "Planning for Manipulation
+among Movable Objects: Deciding Which Objects Go Where, in What Order, and How", §V Table I
+(100 problems a level, 120 s budget, C++ on one 4 GHz i7-4790K core); pushes per solution from
+the §V "Results" text. Levels 1-3 of the paper are 5, 10 and 15 movable objects."""
+
+PAPER_SOURCE = (
+    'Saxena & Likhachev, M4M paper, §V Table I (100 problems a level, 120 s budget, '
+    'C++ on one 4 GHz i7-4790K core)'
+)
+"""Where `PAPER_TABLE` comes from, as printed in the summary."""
+
+DISPLAY_NAMES: dict[str, str] = {
+    'm4m': 'M4M',
+    'm4m_hat': 'M4M-hat',
+    'dogar': 'Dogar',
+    'selsim': 'SelSim',
+    'kpiece': 'KPIECE',
+    'rrt': 'RRT',
+}
+"""Column titles of the paper's algorithms."""
+
+PAPER_LEVEL_NUMBERS: dict[int, int] = {5: 1, 10: 2, 15: 3}
+"""The paper's level number of each number of movables."""
+
+REPLAY_FAILURE = 'REPLAY_FAILED'
+"""Failure kind of a reported success whose plan did not replay."""
+
+
+@dataclass(frozen=True, slots=True)
+class CellStats:
+    """One algorithm at one level.
+
+    Attributes:
+        runs: runs recorded.
+        successes: successful runs (replay included).
+        planning_times: planning times of the successful runs, sorted, seconds.
+        simulation_times: simulation times of the successful runs, sorted, seconds.
+        pushes: pushes of the successful runs, in `planning_times`' run order.
+    """
+
+    runs: int
+    successes: int
+    planning_times: tuple[float, ...]
+    simulation_times: tuple[float, ...]
+    pushes: tuple[int, ...]
+
+    @property
+    def success_percent(self) -> float:
+        """Successes in % of the runs."""
+        return 100.0 * self.successes / self.runs if self.runs else 0.0
+
+    @property
+    def planning(self) -> Spread | None:
+        """Min/median/max planning time over successes (None without success)."""
+        return _spread(self.planning_times)
+
+    @property
+    def simulation(self) -> Spread | None:
+        """Min/median/max simulation time over successes (None without success)."""
+        return _spread(self.simulation_times)
+
+    @property
+    def mean_pushes(self) -> float | None:
+        """Mean pushes per solution (None without success)."""
+        return statistics.fmean(self.pushes) if self.pushes else None
+
+
+def _spread(values: Sequence[float]) -> Spread | None:
+    if not values:
+        return None
+    return Spread(min(values), statistics.median(values), max(values))
+
+
+def failure_kind(record: RunRecord) -> str:
+    """The status of a failed run, or `REPLAY_FAILED` for a success that did not replay."""
+    return REPLAY_FAILURE if record.replay_ok is False else record.status
+
+
+@dataclass(frozen=True, slots=True)
+class Summary:
+    """Table I numbers of a set of runs, with where they came from.
+
+    Attributes:
+        cells: statistics by (algorithm, movables).
+        algorithms: algorithm order of the table (paper order first, others by name).
+        levels: numbers of movables present, ascending.
+        failures: failed runs by algorithm and failure kind.
+        runs: number of records.
+        machines: distinct machines of the runs.
+        commands: distinct commands of the runs.
+        budgets: distinct budgets, seconds.
+        seeds: distinct seeds.
+        first_started: earliest start time (ISO 8601 UTC; '' without runs).
+        last_started: latest start time.
+        problems: unusable results lines (each counted, none dropped silently).
+        sources: the results files read.
+    """
+
+    cells: Mapping[tuple[str, int], CellStats] = field(hash=False)
+    algorithms: tuple[str, ...]
+    levels: tuple[int, ...]
+    failures: Mapping[str, Mapping[str, int]] = field(hash=False)
+    runs: int
+    machines: tuple[str, ...]
+    commands: tuple[str, ...]
+    budgets: tuple[float, ...]
+    seeds: tuple[int, ...]
+    first_started: str
+    last_started: str
+    problems: tuple[ResultsProblem, ...]
+    sources: tuple[str, ...]
+
+    @property
+    def successes(self) -> int:
+        """Successful runs in all cells."""
+        return sum(cell.successes for cell in self.cells.values())
+
+
+def summarize(data: ResultsData) -> Summary:
+    """The Table I statistics of the records read from results files."""
+    records = data.records
+    groups: dict[tuple[str, int], list[RunRecord]] = {}
+    for record in records:
+        groups.setdefault((record.algorithm, record.level), []).append(record)
+    cells = {}
+    for key, group in groups.items():
+        wins = sorted((r for r in group if r.success), key=lambda r: (r.planning_time, r.key))
+        cells[key] = CellStats(
+            runs=len(group),
+            successes=len(wins),
+            planning_times=tuple(r.planning_time for r in wins),
+            simulation_times=tuple(sorted(r.simulation_time for r in wins)),
+            pushes=tuple(r.pushes for r in wins),
+        )
+    names = {algorithm for algorithm, _ in groups}
+    order = [a for a in PAPER_ALGORITHMS if a in names] + sorted(names - set(PAPER_ALGORITHMS))
+    failures: dict[str, Counter[str]] = {a: Counter() for a in order}
+    for record in records:
+        if not record.success:
+            failures[record.algorithm][failure_kind(record)] += 1
+    starts = sorted(r.started_at for r in records)
+    return Summary(
+        cells=cells,
+        algorithms=tuple(order),
+        levels=tuple(sorted({level for _, level in groups})),
+        failures={a: dict(c) for a, c in failures.items()},
+        runs=len(records),
+        machines=tuple(sorted({r.machine for r in records})),
+        commands=tuple(sorted({r.command for r in records if r.command})),
+        budgets=tuple(sorted({r.budget for r in records})),
+        seeds=tuple(sorted({r.seed for r in records})),
+        first_started=starts[0] if starts else '',
+        last_started=starts[-1] if starts else '',
+        problems=data.problems,
+        sources=data.sources,
+    )
+
+
+def _level_title(level: int) -> str:
+    number = PAPER_LEVEL_NUMBERS.get(level)
+    return f'{number} ({level} movable)' if number else f'- ({level} movable)'
+
+
+def _seconds(value: float) -> str:
+    return f'{value:.1f}' if value >= 1 else f'{value:.3g}'
+
+
+def _spread_text(spread: Spread | None) -> str:
+    if spread is None:
+        return 'no success'
+    return ' / '.join(_seconds(v) for v in spread)
+
+
+CellText = Callable[[CellStats], str]
+PaperText = Callable[[PaperCell], str | None]
+
+
+def _table(summary: Summary, title: str, cell_text: CellText, paper_text: PaperText) -> list[str]:
+    header = ' | '.join(DISPLAY_NAMES.get(a, a) for a in summary.algorithms)
+    lines = [f'### {title}', '', f'| Level | {header} |', '|---' * (len(summary.algorithms) + 1)]
+    lines[-1] += '|'
+    for level in summary.levels:
+        row = []
+        for algorithm in summary.algorithms:
+            cell = summary.cells.get((algorithm, level))
+            ours = cell_text(cell) if cell is not None else 'not run'
+            paper = PAPER_TABLE.get((algorithm, level))
+            theirs = paper_text(paper) if paper is not None else None
+            row.append(f'{ours}; paper {theirs}' if theirs is not None else ours)
+        lines.append(f'| {_level_title(level)} | {" | ".join(row)} |')
+    return [*lines, '']
+
+
+def render_markdown(summary: Summary) -> str:
+    """The summary as Markdown: provenance, the three Table I blocks, pushes, failures."""
+    failed = summary.runs - summary.successes
+    lines = [
+        '# Benchmark summary (paper Table I layout)',
+        '',
+        f'- results files: {", ".join(f"`{s}`" for s in summary.sources) or "none"}',
+        f'- machines: {"; ".join(summary.machines) or "none"}',
+        f'- runs started: {summary.first_started or "-"} to {summary.last_started or "-"} (UTC)',
+        f'- budgets: {", ".join(f"{b:g} s" for b in summary.budgets) or "-"}; '
+        f'seeds: {", ".join(map(str, summary.seeds)) or "-"}',
+        f'- runs: {summary.runs} ({summary.successes} successes, {failed} failures); '
+        f'unusable results lines: {len(summary.problems)}',
+        '- commands:',
+        *[f'  - `{command}`' for command in summary.commands],
+        f'- paper numbers: {PAPER_SOURCE}',
+        '',
+        'Each cell: ours; paper. Times are min / median / max over successful runs only.',
+        '',
+    ]
+    lines += _table(
+        summary,
+        'Success rate (%)',
+        lambda c: f'{c.success_percent:.0f} ({c.successes}/{c.runs})',
+        lambda p: f'{p.success_percent}',
+    )
+    lines += _table(
+        summary,
+        'Total planning time (s)',
+        lambda c: _spread_text(c.planning),
+        lambda p: _spread_text(p.planning_time),
+    )
+    lines += _table(
+        summary,
+        'Simulation time (s)',
+        lambda c: _spread_text(c.simulation),
+        lambda p: _spread_text(p.simulation_time),
+    )
+    lines += _table(
+        summary,
+        'Pushes per solution (mean)',
+        lambda c: f'{c.mean_pushes:.2f}' if c.mean_pushes is not None else '-',
+        lambda p: f'{p.pushes_per_solution}' if p.pushes_per_solution is not None else None,
+    )
+    lines += _failure_lines(summary)
+    return '\n'.join(lines) + '\n'
+
+
+def _failure_lines(summary: Summary) -> list[str]:
+    kinds = sorted({kind for counts in summary.failures.values() for kind in counts})
+    lines = ['### Failures by kind', '']
+    if kinds:
+        lines += [
+            f'| algorithm | runs | failures | {" | ".join(kinds)} |',
+            '|---' * (len(kinds) + 3) + '|',
+        ]
+        for algorithm in summary.algorithms:
+            counts = summary.failures.get(algorithm, {})
+            runs = sum(c.runs for (a, _), c in summary.cells.items() if a == algorithm)
+            row = ' | '.join(str(counts.get(kind, 0)) for kind in kinds)
+            lines.append(
+                f'| {DISPLAY_NAMES.get(algorithm, algorithm)} | {runs} | '
+                f'{sum(counts.values())} | {row} |'
+            )
+    else:
+        lines.append('No failed run.')
+    lines.append('')
+    if summary.problems:
+        lines += [f'### Unusable results lines ({len(summary.problems)})', '']
+        lines += [f'- `{problem}`' for problem in summary.problems]
+        lines.append('')
+    return lines
+
+
+def write_plots(summary: Summary, out_dir: str | Path) -> tuple[Path, Path]:
+    """Success rate by level (grouped bars, paper values as markers) and planning times.
+
+    The planning-time figure has one panel per level: a box and the individual runs per
+    algorithm (successes only), the paper's median as a black diamond.
+
+    Returns:
+        The paths of ``success_by_level.png`` and ``planning_time.png``.
+    """
+    import matplotlib
+
+    matplotlib.use('Agg')
+    from matplotlib import pyplot as plt
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    algorithms, levels = summary.algorithms, summary.levels
+    width = 0.8 / max(1, len(algorithms))
+    figure, axes = plt.subplots(figsize=(8, 4.5))
+    for i, algorithm in enumerate(algorithms):
+        xs = [j + (i - (len(algorithms) - 1) / 2) * width for j in range(len(levels))]
+        ours = [_cell_percent(summary, algorithm, level) for level in levels]
+        bars = axes.bar(xs, ours, width, label=DISPLAY_NAMES.get(algorithm, algorithm))
+        paper = [(x, PAPER_TABLE.get((algorithm, lv))) for x, lv in zip(xs, levels, strict=True)]
+        marked = [(x, cell.success_percent) for x, cell in paper if cell is not None]
+        if marked:
+            axes.plot(
+                [x for x, _ in marked],
+                [y for _, y in marked],
+                'D',
+                color=bars.patches[0].get_facecolor(),
+                markeredgecolor='black',
+                label=f'{DISPLAY_NAMES.get(algorithm, algorithm)} (paper)',
+            )
+    axes.set_xticks(range(len(levels)), [_level_title(level) for level in levels])
+    axes.set_ylabel('success rate (%)')
+    axes.set_ylim(0, 100)
+    axes.set_title('Success rate by level (bars: ours, diamonds: paper Table I)')
+    axes.legend(fontsize='small', ncols=2)
+    figure.tight_layout()
+    success_path = out / 'success_by_level.png'
+    figure.savefig(success_path, dpi=120)
+    plt.close(figure)
+
+    figure, panels = plt.subplots(1, max(1, len(levels)), figsize=(4 * len(levels) + 1, 4))
+    panel_list = list(panels) if len(levels) > 1 else [panels]
+    for panel, level in zip(panel_list, levels, strict=True):
+        data = [_cell_times(summary, algorithm, level) for algorithm in algorithms]
+        positions = list(range(1, len(algorithms) + 1))
+        filled = [(p, d) for p, d in zip(positions, data, strict=True) if d]
+        if filled:
+            panel.boxplot([d for _, d in filled], positions=[p for p, _ in filled], widths=0.6)
+        for position, times in filled:
+            offsets = [(k / max(1, len(times) - 1) - 0.5) * 0.3 for k in range(len(times))]
+            panel.plot([position + o for o in offsets], times, '.', alpha=0.6)
+        medians = [
+            (p, cell.planning_time.median)
+            for p, a in zip(positions, algorithms, strict=True)
+            if (cell := PAPER_TABLE.get((a, level))) is not None
+        ]
+        if medians:
+            panel.plot(
+                [p for p, _ in medians], [m for _, m in medians], 'kD', label='paper median'
+            )
+            panel.legend(fontsize='small')
+        panel.set_ylim(bottom=0)
+        panel.set_xticks(positions, [DISPLAY_NAMES.get(a, a) for a in algorithms], rotation=45)
+        panel.set_title(f'level {_level_title(level)}')
+        panel.set_ylabel('planning time of successes (s)')
+    figure.tight_layout()
+    time_path = out / 'planning_time.png'
+    figure.savefig(time_path, dpi=120)
+    plt.close(figure)
+    return success_path, time_path
+
+
+def _cell_percent(summary: Summary, algorithm: str, level: int) -> float:
+    cell = summary.cells.get((algorithm, level))
+    return cell.success_percent if cell is not None else 0.0
+
+
+def _cell_times(summary: Summary, algorithm: str, level: int) -> list[float]:
+    cell = summary.cells.get((algorithm, level))
+    return list(cell.planning_times) if cell is not None else []

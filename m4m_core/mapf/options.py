@@ -1,0 +1,121 @@
+"""Options of the MAPF solver (paper §IV-A; reference notes §5.2-5.4)."""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from m4m_core.mapf.errors import InvalidProblemError
+
+
+class ConstraintKind(enum.Enum):
+    """How CBS splits a conflict between two agents into two child constraints."""
+
+    VERTEX = 'vertex'
+    """Classic CBS: 'agent a is not at location l at time t' (and 'does not move l -> l2 between t
+    and t + 1' for swept conflicts) for each agent. Sound: CBS stays complete and optimal, but
+    large agents need one split per 1 cm shift, so it is slow on shelf problems."""
+    DISJUNCTIVE = 'disjunctive'
+    """'a must not collide with b at b's conflicting pose' / 'b is not at that location': the two
+    children cover every valid solution (sound, optimal), and the first prunes like the
+    reference's constraint."""
+    GEOMETRIC = 'geometric'
+    """The reference's constraint (notes §5.3), for each agent: 'a must not collide with b
+    placed at b's conflicting pose at time t'. Prunes much more per split, but is not sound: a
+    solution in which both agents left their conflicting poses can be cut off, so optimality
+    and completeness are lost."""
+
+
+@dataclass(frozen=True, slots=True)
+class CbsOptions:
+    """Options of Conflict-Based Search and its low-level search.
+
+    The defaults are the reference's CBS (notes §5): geometric constraints and the goal test
+    that avoids the other agents' paths, with an optimal (w = 1) high level. That combination
+    is fast on shelf problems (tens of ms for 15 objects) but not guaranteed optimal or
+    complete. `CbsOptions.optimal()` gives CBS that is optimal on the sum of costs (as the
+    paper states), at a much higher run time on cluttered shelves.
+
+    Attributes:
+        time_limit: CBS wall-time limit in seconds (> 0; reference 30 s), on top of the
+            caller's `Deadline`.
+        focal_weight: high-level suboptimality bound w (>= 1). 1 is plain optimal CBS (the
+            paper); w > 1 expands, among the nodes whose cost is at most w times the lowest,
+            the one with the fewest conflicting agent pairs (bounded-suboptimal, as the
+            reference's ECBS intends).
+        max_time_steps: largest path duration in time steps (>= 1); bounds every low-level
+            search so it terminates.
+        cost_scale: multiplier of every step cost (> 0; reference ``mapf/cost_mult`` 1000).
+        proximity_cost: add the obstacle-proximity term to each step's cost.
+        proximity_weight: weight of the proximity term (>= 0; reference 1).
+        proximity_scale: distance in metres over which the proximity term halves (> 0;
+            reference 0.15 m). A step to a cell at clearance d costs
+            ``cost_scale * (1 + proximity_weight * 2 ** (1 - d / proximity_scale))``.
+        constraint_kind: how conflicts are split (see `ConstraintKind`; VERTEX and DISJUNCTIVE
+            keep CBS optimal, GEOMETRIC is the reference's choice).
+        goal_avoids_other_paths: the reference's extra goal condition: an agent may only end at
+            a location that does not collide with the other agents' current paths from then
+            on. Far fewer conflicts, but CBS is then no longer optimal.
+        check_swept: also detect conflicts during a step (agents' midpoint poses between t
+            and t + 1 colliding), not only at integer time steps.
+    """
+
+    time_limit: float = 30.0
+    focal_weight: float = 1.0
+    max_time_steps: int = 300
+    cost_scale: float = 1000.0
+    proximity_cost: bool = True
+    proximity_weight: float = 1.0
+    proximity_scale: float = 0.15
+    constraint_kind: ConstraintKind = ConstraintKind.GEOMETRIC
+    goal_avoids_other_paths: bool = True
+    check_swept: bool = True
+
+    def __post_init__(self) -> None:
+        def require(ok: bool, name: str, bound: str) -> None:
+            if not ok:
+                value = getattr(self, name)
+                msg = f'CbsOptions.{name} must be {bound}, got {value!r}'
+                raise InvalidProblemError(msg)
+
+        require(self.time_limit > 0, 'time_limit', '> 0 s')
+        require(
+            math.isfinite(self.focal_weight) and self.focal_weight >= 1, 'focal_weight', '>= 1'
+        )
+        require(self.max_time_steps >= 1, 'max_time_steps', '>= 1')
+        require(
+            math.isfinite(self.cost_scale) and self.cost_scale > 0, 'cost_scale', 'finite, > 0'
+        )
+        require(
+            math.isfinite(self.proximity_weight) and self.proximity_weight >= 0,
+            'proximity_weight',
+            'finite, >= 0',
+        )
+        require(
+            math.isfinite(self.proximity_scale) and self.proximity_scale > 0,
+            'proximity_scale',
+            'finite, > 0 m',
+        )
+
+    @classmethod
+    def optimal(cls, **overrides: Any) -> CbsOptions:
+        """Options for CBS that is optimal on the sum of costs (sound constraints, plain goals).
+
+        Args:
+            **overrides: other fields to set.
+        """
+        fields: dict[str, Any] = {
+            'constraint_kind': ConstraintKind.DISJUNCTIVE,
+            'goal_avoids_other_paths': False,
+        }
+        fields.update(overrides)
+        return cls(**fields)
+
+    def step_cost(self, clearance: float) -> float:
+        """Cost of one action (move or wait) ending at a cell with this static clearance (m)."""
+        penalty = 0.0
+        if self.proximity_cost:
+            penalty = self.proximity_weight * 2.0 ** (1.0 - clearance / self.proximity_scale)
+        return self.cost_scale * (1.0 + penalty)

@@ -1,0 +1,1 @@
+"""Motion planning for the retrieval: grasps, joint-space search, trajectories, the NGR."""

@@ -1,0 +1,123 @@
+"""Bindings of the planning ports to the project's kinematics, IK and arm collision checkers.
+
+`NumericIK` adapts `m4m_core.robot.ik.IKSolver` to the `IKSolver` port; `ArmCollisionWorld`
+builds `m4m_core.collision.arm` checkers (exact FCL primitives, or the conservative sphere
+model) per obstacle set and held object, and caches them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from m4m_core.collision.arm import (
+    ArmCollisionOptions,
+    ArmSphereModel,
+    AttachedObject,
+    ExactArmChecker,
+)
+from m4m_core.geometry import Pose
+from m4m_core.planning.ports import ArmCollisionChecker, Attachment
+from m4m_core.robot.ik import IKSolver as NumericIKSolver
+from m4m_core.robot.pr2 import GRASP_FRAME
+from m4m_core.scene.model import Scene
+
+FloatArray = NDArray[np.float64]
+CheckerKind = Literal['exact', 'sphere']
+
+
+class NumericIK:
+    """The `IKSolver` port over `m4m_core.robot.ik.IKSolver`.
+
+    Args:
+        solver: the numeric solver (default: the project's PR2 with default options).
+    """
+
+    def __init__(self, solver: NumericIKSolver | None = None) -> None:
+        self.solver = solver if solver is not None else NumericIKSolver()
+
+    def solutions(
+        self,
+        target: Pose,
+        frame: str,
+        rng: np.random.Generator,
+        seed_q: FloatArray | None,
+        max_solutions: int,
+    ) -> Sequence[FloatArray]:
+        """Up to `max_solutions` configurations (rad) placing `frame` at `target`."""
+        result = self.solver.solve(target, rng, frame, seed_q, max_solutions)
+        return [np.asarray(s.positions, dtype=np.float64) for s in result.solutions]
+
+
+@dataclass(frozen=True, slots=True)
+class ArmCollisionWorld:
+    """The `CollisionWorld` port over the arm checkers of `m4m_core.collision.arm`.
+
+    Attributes:
+        kind: 'exact' (FCL on the URDF primitives) or 'sphere' (the conservative sphere model).
+        padding: clearance in metres required between the arm (and held object) and obstacles,
+            in [0, 0.2].
+        virtual_table: keep the arm above the virtual table in front of the shelf.
+        finger_angle: opening of the gripper fingers the checkers model, rad, in [0, 0.548]
+            (0 = closed; the validator opens the fingers to 0.5 rad for the grasp).
+    """
+
+    kind: CheckerKind = 'exact'
+    padding: float = 0.005
+    virtual_table: bool = True
+    finger_angle: float = 0.0
+    _cache: dict[tuple[object, ...], ArmCollisionChecker] = field(
+        default_factory=dict, init=False, repr=False, compare=False, hash=False
+    )
+
+    def __post_init__(self) -> None:
+        if self.kind not in ('exact', 'sphere'):
+            msg = f"kind must be 'exact' or 'sphere', got {self.kind!r}"
+            raise ValueError(msg)
+        if not 0.0 <= self.padding <= 0.2:
+            msg = f'padding must be in [0, 0.2] m, got {self.padding}'
+            raise ValueError(msg)
+        if not 0.0 <= self.finger_angle <= 0.548:
+            msg = f'finger_angle must be in [0, 0.548] rad, got {self.finger_angle}'
+            raise ValueError(msg)
+
+    def with_finger_angle(self, angle: float) -> ArmCollisionWorld:
+        """The same world with the fingers opened to `angle` rad (its own, empty cache)."""
+        return replace(self, finger_angle=angle)
+
+    def checker(
+        self, scene: Scene, obstacle_ids: frozenset[int], attached: Attachment | None
+    ) -> ArmCollisionChecker:
+        """A checker of the arm (and `attached`) against the shelf and `obstacle_ids`."""
+        key = (scene, obstacle_ids, attached)
+        cached = self._cache.get(key)
+        if cached is not None:
+            return cached
+        if len(self._cache) > 64:
+            self._cache.clear()
+        ids = frozenset(o.id for o in scene.shelf_parts) | obstacle_ids
+        held = None
+        if attached is not None:
+            if attached.frame != GRASP_FRAME:
+                msg = f'objects can only be attached to {GRASP_FRAME}, not {attached.frame}'
+                raise ValueError(msg)
+            held = AttachedObject(attached.object, attached.frame_to_object)
+            ids = ids - {attached.object.id}
+        options = ArmCollisionOptions(
+            object_ids=ids,
+            padding=self.padding,
+            virtual_table=self.virtual_table,
+            attached=held,
+            finger_angle=self.finger_angle,
+        )
+        built: ArmCollisionChecker = (
+            ExactArmChecker(scene, options)
+            if self.kind == 'exact'
+            else ArmSphereModel(scene, options)
+        )
+        self._cache[key] = built
+        return built

@@ -1,0 +1,164 @@
+"""Straight-line Cartesian motions of one arm frame, by damped least-squares IK stepping.
+
+Used for the retrieval's straight phases (reference notes §3.4-3.5): pre-grasp → grasp, the lift
+and the extraction out of the shelf. The frame's position is interpolated linearly and its
+orientation by slerp in steps of at most `position_step` / `angle_step`; each intermediate pose
+is reached from the previous joint state by damped least-squares iterations (Wampler 1986) on the
+geometric Jacobian, within the soft limits. A step that needs a large joint change (a branch
+flip) or does not converge ends the motion with a failure instead of jumping.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation, Slerp
+
+from m4m_core.planning.joint_planner import JointSpace
+from m4m_core.planning.ports import ArmKinematics
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True, slots=True)
+class CartesianOptions:
+    """Options of `straight_line`.
+
+    Attributes:
+        position_step: largest frame translation between consecutive states, metres (> 0).
+        angle_step: largest frame rotation between consecutive states, rad (> 0).
+        position_tolerance: accepted position error of each state, metres (> 0).
+        angle_tolerance: accepted orientation error of each state, rad (> 0).
+        max_iterations: damped least-squares iterations per state (>= 1).
+        damping: damping factor λ of the least-squares step (>= 0), in m.
+        max_joint_step: largest change of any joint between consecutive states, rad (> 0);
+            a larger one is treated as a kinematic branch flip and fails the motion.
+    """
+
+    position_step: float = 0.01
+    angle_step: float = math.radians(2.0)
+    position_tolerance: float = 1e-3
+    angle_tolerance: float = 0.01
+    max_iterations: int = 30
+    damping: float = 0.02
+    max_joint_step: float = 0.25
+
+    def __post_init__(self) -> None:
+        for name in ('position_step', 'angle_step', 'position_tolerance', 'angle_tolerance'):
+            if not getattr(self, name) > 0:
+                msg = f'{name} must be > 0, got {getattr(self, name)}'
+                raise ValueError(msg)
+        if self.max_iterations < 1:
+            msg = f'max_iterations must be >= 1, got {self.max_iterations}'
+            raise ValueError(msg)
+        if not self.damping >= 0:
+            msg = f'damping must be >= 0, got {self.damping}'
+            raise ValueError(msg)
+        if not self.max_joint_step > 0:
+            msg = f'max_joint_step must be > 0 rad, got {self.max_joint_step}'
+            raise ValueError(msg)
+
+
+@dataclass(frozen=True, slots=True)
+class CartesianPath:
+    """Result of `straight_line`.
+
+    Attributes:
+        reached: True if every intermediate pose, the target included, was reached.
+        states: (N, 7) joint states, the start first; on failure, the reached prefix.
+        message: why the motion stopped, if it failed.
+    """
+
+    reached: bool
+    states: FloatArray
+    message: str = ''
+
+
+def pose_error(current: FloatArray, target: FloatArray) -> FloatArray:
+    """(6,) error (position m, rotation vector rad) from one 4x4 pose to another, base frame."""
+    rotation = target[:3, :3] @ current[:3, :3].T
+    angle_axis = Rotation.from_matrix(rotation).as_rotvec()
+    return np.concatenate([target[:3, 3] - current[:3, 3], angle_axis])
+
+
+def solve_near(
+    kinematics: ArmKinematics,
+    q_seed: FloatArray,
+    target: FloatArray,
+    frame: str,
+    space: JointSpace,
+    options: CartesianOptions,
+) -> FloatArray | None:
+    """Joint state near `q_seed` placing `frame` at the 4x4 `target`, or None.
+
+    Damped least squares from `q_seed`, clamped to the space's bounds on bounded joints.
+    """
+    q = np.array(q_seed, dtype=np.float64, copy=True)
+    lower, upper = np.asarray(space.lower), np.asarray(space.upper)
+    bounded = ~np.asarray(space.continuous)
+    damping2 = options.damping**2
+    for _ in range(options.max_iterations):
+        error = pose_error(kinematics.fk(q, frame), target)
+        if (
+            np.linalg.norm(error[:3]) <= options.position_tolerance
+            and np.linalg.norm(error[3:]) <= options.angle_tolerance
+        ):
+            return q
+        jac = kinematics.jacobian(q, frame)
+        step = jac.T @ np.linalg.solve(jac @ jac.T + damping2 * np.eye(6), error)
+        q = q + step
+        q[bounded] = np.clip(q[bounded], lower[bounded], upper[bounded])
+    error = pose_error(kinematics.fk(q, frame), target)
+    if (
+        np.linalg.norm(error[:3]) <= options.position_tolerance
+        and np.linalg.norm(error[3:]) <= options.angle_tolerance
+    ):
+        return q
+    return None
+
+
+def straight_line(
+    kinematics: ArmKinematics,
+    q_start: FloatArray,
+    target: FloatArray,
+    frame: str,
+    space: JointSpace,
+    options: CartesianOptions | None = None,
+) -> CartesianPath:
+    """Joint states moving `frame` on a straight line from its pose at `q_start` to `target`.
+
+    Args:
+        kinematics: forward kinematics and Jacobians.
+        q_start: (7,) start state in rad.
+        target: 4x4 goal pose of `frame` in the base frame.
+        frame: the moving frame (e.g. the grasp frame).
+        space: joint limits (bounded joints are kept inside).
+        options: step sizes and tolerances.
+    """
+    options = options if options is not None else CartesianOptions()
+    q_start = np.asarray(q_start, dtype=np.float64)
+    start = kinematics.fk(q_start, frame)
+    distance = float(np.linalg.norm(target[:3, 3] - start[:3, 3]))
+    angle = float(np.linalg.norm(pose_error(start, target)[3:]))
+    count = max(1, math.ceil(max(distance / options.position_step, angle / options.angle_step)))
+    rotations = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([start[:3, :3], target[:3, :3]])))
+    fractions = np.arange(1, count + 1, dtype=np.float64) / count
+    orientations = rotations(fractions).as_matrix()
+    states = [q_start]
+    for k, fraction in enumerate(fractions):
+        waypoint = np.eye(4)
+        waypoint[:3, :3] = orientations[k]
+        waypoint[:3, 3] = start[:3, 3] + fraction * (target[:3, 3] - start[:3, 3])
+        q = solve_near(kinematics, states[-1], waypoint, frame, space, options)
+        if q is None:
+            msg = f'IK did not converge at {fraction * distance:.3f} m of {distance:.3f} m'
+            return CartesianPath(False, np.asarray(states), msg)
+        jump = float(np.max(np.abs(space.difference(states[-1], q))))
+        if jump > options.max_joint_step:
+            msg = f'joint jump of {jump:.3f} rad at {fraction * distance:.3f} m (branch flip)'
+            return CartesianPath(False, np.asarray(states), msg)
+        states.append(states[-1] + space.difference(states[-1], q))
+    return CartesianPath(True, np.asarray(states))

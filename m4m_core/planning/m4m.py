@@ -1,0 +1,760 @@
+"""The M4M loop (paper Algorithm 1) and M4M-hat (paper §V), written against small ports.
+
+M4M (Algorithm 1):
+
+1. π̂ = PlanRetrieval(O_I): retrieve the object of interest with only the immovables as obstacles;
+   the negative goal region (NGR) is the volume the arm sweeps along π̂.
+2. While time remains: if ``replan``, try PlanRetrieval(O_I ∪ O_M) from the arm's current state;
+   success ends the search. Otherwise call CBS on the movables' latest poses with the NGR as
+   goal condition, and clear ``replan``. Then, for each object that moves in the MAPF solution,
+   PlanPush along its path and SimulatePush; the first valid push is committed to Ψ, every
+   object takes its simulated pose, the arm its end state, ``replan`` is set, and the loop
+   restarts.
+
+Object order: ``'paper'`` loops over the moving objects in MAPF problem (object id) order, as
+Algorithm 1; ``'random'`` makes one push attempt per iteration for a uniformly drawn moving
+object, as the reference code (notes §7.2).
+
+M4M-hat (paper §V, reference notes §7.3): CBS is called once. Push attempts then go along the
+first CBS paths — an object already pushed is pushed from where it is toward its first MAPF goal,
+and skipped once it is outside the NGR — and the final retrieval is tried after every committed
+push.
+
+One `Deadline` flows through every stage; all randomness comes from one generator seeded with
+`M4MOptions.seed`, so the same scene, options and seed give the same plan (as long as no stage is
+cut short by the deadline).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import time
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from typing import Literal, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from m4m_core.collision.arm import ArmCollisionOptions, ArmSphereModel
+from m4m_core.deadline import Deadline
+from m4m_core.geometry import Pose
+from m4m_core.mapf.cbs import MapfResult, MapfStatus
+from m4m_core.mapf.cbs import solve as cbs_solve
+from m4m_core.mapf.options import CbsOptions
+from m4m_core.mapf.ports import GoalRegion
+from m4m_core.mapf.problem import MapfProblem
+from m4m_core.mapf.scene_adapter import SceneCollisionModel
+from m4m_core.plan.model import JointTrajectory, Plan, PlanStep, StepKind
+from m4m_core.planning.adapters import ArmCollisionWorld, NumericIK
+from m4m_core.planning.joint_planner import JointPlanner, JointSpace
+from m4m_core.planning.ngr import NGR, NGROptions, build_ngr
+from m4m_core.planning.ports import ArmKinematics as ArmKinematicsModel
+from m4m_core.planning.ports import Attachment
+from m4m_core.planning.push import (
+    FclObjectCollision,
+    PushCandidate,
+    PushOptions,
+    PushPlanner,
+    PushPlanResult,
+    PushPorts,
+)
+from m4m_core.planning.push_validation import PushValidation, Selection, ValidationResult
+from m4m_core.planning.retrieval import RetrievalPlannerImpl
+from m4m_core.planning.status import PlanningStatus
+from m4m_core.robot.ik import IKOptions, IKSolver
+from m4m_core.robot.kinematics import default_arm
+from m4m_core.robot.pr2 import GRASP_FRAME, HOME_ARM_POSITIONS
+from m4m_core.scene.model import ObjectKind, Scene
+from m4m_core.sim.validator import SimulationReport, Validator
+
+JointArray = NDArray[np.float64]
+Algorithm = Literal['m4m', 'm4m_hat']
+ObjectOrder = Literal['paper', 'random']
+XY = tuple[float, float]
+
+
+class RetrievalAttempt(Protocol):
+    """What the loop reads from a retrieval planning result."""
+
+    @property
+    def status(self) -> PlanningStatus:
+        """SUCCESS, or why no retrieval was found."""
+        ...
+
+    @property
+    def message(self) -> str:
+        """What happened, in words."""
+        ...
+
+    @property
+    def trajectory(self) -> JointTrajectory | None:
+        """Approach, grasp, lift and extraction (None unless SUCCESS)."""
+        ...
+
+    @property
+    def grasp_index(self) -> int | None:
+        """Index of the trajectory point where the gripper opens (None unless SUCCESS)."""
+        ...
+
+
+class RetrievalPort(Protocol):
+    """PlanRetrieval of Algorithm 1."""
+
+    def plan_retrieval(
+        self,
+        scene: Scene,
+        obstacle_ids: frozenset[int],
+        start_q: JointArray,
+        deadline: Deadline,
+        rng: np.random.Generator,
+    ) -> RetrievalAttempt:
+        """Retrieve ``scene.ooi`` from ``start_q`` avoiding the shelf and ``obstacle_ids``."""
+        ...
+
+
+class NgrPort(Protocol):
+    """Builds the negative goal region from the retrieval π̂ (paper §IV)."""
+
+    def goal_region(self, scene: Scene, retrieval: RetrievalAttempt) -> GoalRegion:
+        """The NGR 𝒱(π̂): movables must end outside it."""
+        ...
+
+
+class RearrangementPort(Protocol):
+    """CBS over the movables of a scene (paper §IV-A)."""
+
+    def solve(self, scene: Scene, goal_region: GoalRegion, deadline: Deadline) -> MapfResult:
+        """Paths for every movable of ``scene`` (latest poses) ending outside the NGR."""
+        ...
+
+
+class PushPlannerPort(Protocol):
+    """PlanPush of Algorithm 1 (`m4m_core.planning.push.plan_push` with its ports)."""
+
+    def plan_push(
+        self,
+        scene: Scene,
+        object_id: int,
+        path: Sequence[XY],
+        q_start: JointArray,
+        rng: np.random.Generator,
+        deadline: Deadline,
+    ) -> PushPlanResult:
+        """A kinematically valid push of ``object_id`` along its MAPF ``path``, or why not."""
+        ...
+
+
+class PushValidationPort(Protocol):
+    """SimulatePush of Algorithm 1 over a batch of candidates (`PushValidation`)."""
+
+    def validate(
+        self,
+        candidates: Sequence[PushCandidate],
+        committed: Sequence[PlanStep],
+        poses: Mapping[int, Pose],
+        deadline: Deadline,
+    ) -> ValidationResult:
+        """Simulate each candidate after the committed pushes and choose one (or none)."""
+        ...
+
+    def simulate(self, steps: Sequence[PlanStep], deadline: Deadline) -> SimulationReport | None:
+        """Simulate a plan from the initial state; None if it would end after the deadline."""
+        ...
+
+
+@dataclass(frozen=True, slots=True)
+class M4MPorts:
+    """The stages the loop calls.
+
+    Attributes:
+        retrieval: PlanRetrieval.
+        ngr: the NGR builder.
+        mapf: CBS.
+        push_planner: PlanPush.
+        push_validation: SimulatePush.
+    """
+
+    retrieval: RetrievalPort
+    ngr: NgrPort
+    mapf: RearrangementPort
+    push_planner: PushPlannerPort
+    push_validation: PushValidationPort
+
+
+@dataclass(frozen=True, slots=True)
+class M4MOptions:
+    """Options of `plan_m4m`.
+
+    Attributes:
+        budget: total planning time, seconds (> 0; paper 120, reference HEAD 300).
+        seed: seed of the one random generator (any integer >= 0).
+        algorithm: ``'m4m'`` (Algorithm 1) or ``'m4m_hat'`` (CBS once).
+        object_order: ``'paper'`` (every moving object in order until a valid push) or
+            ``'random'`` (one uniformly drawn moving object per iteration, the reference).
+        candidates_per_push: push candidates planned per object and simulated as one batch
+            (>= 1; 1 is the paper's one ψ per PlanPush). The plan depends on this, not on
+            ``workers``.
+        workers: simulator processes validating a batch in parallel (>= 1).
+        selection: which valid candidate of a batch is committed: ``'first'`` in candidate
+            order or ``'closest'`` to the MAPF goal (see `m4m_core.planning.push_validation`).
+        simulate_final: simulate the whole plan before accepting a retrieval (the reference
+            did not at HEAD); a plan then succeeds only if it replays without violation.
+        retrieval_attempts: retrievals planned per final attempt while the simulation rejects
+            them (>= 1).
+        push: PlanPush parameters.
+        start_q: the arm's start configuration, radians (default the home configuration).
+    """
+
+    budget: float = 120.0
+    seed: int = 0
+    algorithm: Algorithm = 'm4m'
+    object_order: ObjectOrder = 'paper'
+    candidates_per_push: int = 1
+    workers: int = 1
+    selection: Selection = 'first'
+    simulate_final: bool = True
+    retrieval_attempts: int = 2
+    push: PushOptions = field(default_factory=PushOptions)
+    start_q: tuple[float, ...] = HOME_ARM_POSITIONS
+
+    def __post_init__(self) -> None:
+        if not (self.budget > 0 and math.isfinite(self.budget)):
+            msg = f'M4MOptions.budget must be a finite number of seconds > 0, got {self.budget}'
+            raise ValueError(msg)
+        if self.seed < 0:
+            msg = f'M4MOptions.seed must be >= 0, got {self.seed}'
+            raise ValueError(msg)
+        if self.algorithm not in ('m4m', 'm4m_hat'):
+            msg = f"M4MOptions.algorithm must be 'm4m' or 'm4m_hat', got {self.algorithm!r}"
+            raise ValueError(msg)
+        if self.object_order not in ('paper', 'random'):
+            msg = f"M4MOptions.object_order must be 'paper' or 'random', got {self.object_order!r}"
+            raise ValueError(msg)
+        if self.candidates_per_push < 1:
+            msg = f'M4MOptions.candidates_per_push must be >= 1, got {self.candidates_per_push}'
+            raise ValueError(msg)
+        if self.workers < 1:
+            msg = f'M4MOptions.workers must be >= 1, got {self.workers}'
+            raise ValueError(msg)
+        if self.selection not in ('first', 'closest'):
+            msg = f"M4MOptions.selection must be 'first' or 'closest', got {self.selection!r}"
+            raise ValueError(msg)
+        if self.retrieval_attempts < 1:
+            msg = f'M4MOptions.retrieval_attempts must be >= 1, got {self.retrieval_attempts}'
+            raise ValueError(msg)
+        if len(self.start_q) != len(HOME_ARM_POSITIONS) or not all(
+            math.isfinite(v) for v in self.start_q
+        ):
+            msg = f'M4MOptions.start_q must be 7 finite joint positions (rad), got {self.start_q}'
+            raise ValueError(msg)
+
+
+@dataclass(frozen=True, slots=True)
+class M4MStats:
+    """Where the time went, and how much work was done.
+
+    Attributes:
+        planning_time: wall time of the whole call, seconds.
+        retrieval_time: time in PlanRetrieval (π̂ and the final attempts), seconds.
+        mapf_time: time in CBS, seconds.
+        push_planning_time: time in PlanPush, seconds.
+        simulation_time: time in SimulatePush (waiting for the pool included), seconds.
+        cbs_calls: number of CBS calls.
+        retrieval_calls: number of PlanRetrieval calls.
+        pushes_planned: push candidates PlanPush produced.
+        pushes_simulated: push simulations completed.
+        pushes_committed: pushes in the plan.
+        iterations: iterations of the outer loop.
+    """
+
+    planning_time: float = 0.0
+    retrieval_time: float = 0.0
+    mapf_time: float = 0.0
+    push_planning_time: float = 0.0
+    simulation_time: float = 0.0
+    cbs_calls: int = 0
+    retrieval_calls: int = 0
+    pushes_planned: int = 0
+    pushes_simulated: int = 0
+    pushes_committed: int = 0
+    iterations: int = 0
+
+    def to_dict(self) -> dict[str, float | int]:
+        """The statistics as a JSON-ready dictionary (seconds and counts)."""
+        return {name: getattr(self, name) for name in self.__dataclass_fields__}
+
+
+@dataclass(frozen=True, slots=True)
+class M4MTrace:
+    """Intermediate results of a run.
+
+    Attributes:
+        goal_region: the NGR built from π̂ (None if π̂ failed).
+        simple_retrieval: π̂, the retrieval with the immovables only (None before it ran).
+        mapf: every CBS result, in call order.
+        scenes: the scene before the first push and after each committed push.
+        pushes: the committed push candidates, in order.
+    """
+
+    goal_region: GoalRegion | None = None
+    simple_retrieval: RetrievalAttempt | None = None
+    mapf: tuple[MapfResult, ...] = ()
+    scenes: tuple[Scene, ...] = ()
+    pushes: tuple[PushCandidate, ...] = ()
+
+
+@dataclass(frozen=True, slots=True)
+class M4MResult:
+    """Outcome of `plan_m4m`.
+
+    Attributes:
+        status: SUCCESS, TIMEOUT, NO_GRASP, NO_RETRIEVAL_PATH, MAPF_FAILED or INVALID_INPUT.
+        message: the stage and object concerned, and the reason.
+        plan: Ψ: the committed pushes, then (on SUCCESS only) the retrieval.
+        stats: timing and counts.
+        seed: the seed the run used.
+        algorithm: ``'m4m'`` or ``'m4m_hat'``.
+        poses: every non-shelf object's pose after the committed pushes (as simulated).
+        trace: what the search saw, for figures and debugging.
+    """
+
+    status: PlanningStatus
+    message: str
+    plan: Plan
+    stats: M4MStats
+    seed: int
+    algorithm: Algorithm
+    poses: Mapping[int, Pose] = field(hash=False, default_factory=dict)
+    trace: M4MTrace = field(hash=False, compare=False, default_factory=M4MTrace)
+
+    @property
+    def succeeded(self) -> bool:
+        """True if the plan retrieves the object of interest."""
+        return self.status is PlanningStatus.SUCCESS
+
+
+class _Clock:
+    """Accumulates per-stage wall time."""
+
+    def __init__(self) -> None:
+        self.totals: dict[str, float] = {}
+
+    @contextmanager
+    def stage(self, name: str) -> Iterator[None]:
+        started = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.totals[name] = self.totals.get(name, 0.0) + time.perf_counter() - started
+
+
+class _Run:
+    """The state of one planning call: scene, arm, committed pushes and counters."""
+
+    def __init__(self, scene: Scene, ports: M4MPorts, options: M4MOptions) -> None:
+        self.scene = scene
+        self.ports = ports
+        self.options = options
+        self.deadline = Deadline(options.budget)
+        self.rng = np.random.default_rng(options.seed)
+        self.q = np.asarray(options.start_q, dtype=np.float64)
+        self.steps: list[PlanStep] = []
+        self.clock = _Clock()
+        self.counts = {
+            'cbs_calls': 0,
+            'retrieval_calls': 0,
+            'pushes_planned': 0,
+            'pushes_simulated': 0,
+            'iterations': 0,
+        }
+        self.last_failure = ''
+        self.goal_region: GoalRegion | None = None
+        self.simple: RetrievalAttempt | None = None
+        self.mapf_results: list[MapfResult] = []
+        self.scenes: list[Scene] = [scene]
+        self.pushes: list[PushCandidate] = []
+
+    # Stages -------------------------------------------------------------------------------
+
+    def retrieve(self, obstacle_ids: frozenset[int]) -> RetrievalAttempt:
+        self.counts['retrieval_calls'] += 1
+        with self.clock.stage('retrieval'):
+            return self.ports.retrieval.plan_retrieval(
+                self.scene, obstacle_ids, self.q, self.deadline, self.rng
+            )
+
+    def cbs(self, goal_region: GoalRegion) -> MapfResult:
+        self.counts['cbs_calls'] += 1
+        with self.clock.stage('mapf'):
+            result = self.ports.mapf.solve(self.scene, goal_region, self.deadline)
+        self.mapf_results.append(result)
+        return result
+
+    def try_push(self, object_id: int, path: Sequence[XY]) -> bool:
+        """Plan a batch of candidates for one object, simulate, commit the chosen one."""
+        candidates: list[PushCandidate] = []
+        with self.clock.stage('push_planning'):
+            for _ in range(self.options.candidates_per_push):
+                if self.deadline.expired:
+                    break
+                planned = self.ports.push_planner.plan_push(
+                    self.scene, object_id, path, self.q, self.rng, self.deadline
+                )
+                if planned.candidate is not None:
+                    candidates.append(planned.candidate)
+                else:
+                    self.last_failure = f'stage PlanPush, object {object_id}: {planned.describe()}'
+        self.counts['pushes_planned'] += len(candidates)
+        if not candidates or self.deadline.expired:
+            return False
+        poses = {o.id: o.pose for o in self.scene.objects if o.kind is not ObjectKind.SHELF}
+        with self.clock.stage('simulation'):
+            validation = self.ports.push_validation.validate(
+                candidates, self.steps, poses, self.deadline
+            )
+        self.counts['pushes_simulated'] += validation.simulated
+        outcome = validation.outcome
+        if validation.chosen is None or outcome is None:
+            self.last_failure = f'stage SimulatePush, object {object_id}: {validation.describe()}'
+            return False
+        chosen = candidates[validation.chosen]
+        self.steps.append(PlanStep(StepKind.PUSH, chosen.trajectory, object_id=object_id))
+        known = {oid: pose for oid, pose in outcome.poses.items() if oid in self.scene}
+        self.scene = self.scene.with_poses(known)
+        self.q = chosen.final_configuration
+        self.scenes.append(self.scene)
+        self.pushes.append(chosen)
+        return True
+
+    # Results ------------------------------------------------------------------------------
+
+    def result(
+        self, status: PlanningStatus, message: str, retrieval: RetrievalAttempt | None = None
+    ) -> M4MResult:
+        steps = list(self.steps)
+        if retrieval is not None and retrieval.trajectory is not None:
+            steps.append(
+                PlanStep(
+                    StepKind.RETRIEVE, retrieval.trajectory, grasp_index=retrieval.grasp_index
+                )
+            )
+        totals = self.clock.totals
+        stats = M4MStats(
+            planning_time=self.deadline.elapsed,
+            retrieval_time=totals.get('retrieval', 0.0),
+            mapf_time=totals.get('mapf', 0.0),
+            push_planning_time=totals.get('push_planning', 0.0),
+            simulation_time=totals.get('simulation', 0.0),
+            pushes_committed=len(self.steps),
+            **self.counts,
+        )
+        plan = Plan(
+            scene=self.scene.name,
+            steps=tuple(steps),
+            seed=self.options.seed,
+            algorithm=self.options.algorithm,
+        )
+        poses = {o.id: o.pose for o in self.scene.objects if o.kind is not ObjectKind.SHELF}
+        trace = M4MTrace(
+            self.goal_region,
+            self.simple,
+            tuple(self.mapf_results),
+            tuple(self.scenes),
+            tuple(self.pushes),
+        )
+        return M4MResult(
+            status, message, plan, stats, self.options.seed, self.options.algorithm, poses, trace
+        )
+
+    def timeout(self, stage: str) -> M4MResult:
+        detail = f'; last failure: {self.last_failure}' if self.last_failure else ''
+        message = (
+            f'time budget of {self.options.budget:g} s ran out in stage {stage} after '
+            f'{len(self.steps)} committed push(es){detail}'
+        )
+        return self.result(PlanningStatus.TIMEOUT, message)
+
+
+def _retrieval_failure(run: _Run, attempt: RetrievalAttempt, stage: str) -> M4MResult:
+    status = attempt.status
+    if status is PlanningStatus.SUCCESS:  # a success without a trajectory
+        status = PlanningStatus.NO_RETRIEVAL_PATH
+    if status is PlanningStatus.TIMEOUT or run.deadline.expired:
+        return run.timeout(stage)
+    if status not in (
+        PlanningStatus.NO_GRASP,
+        PlanningStatus.NO_RETRIEVAL_PATH,
+        PlanningStatus.INVALID_INPUT,
+    ):
+        status = PlanningStatus.NO_RETRIEVAL_PATH
+    message = f'stage {stage}, object {run.scene.ooi_id} (OoI): {attempt.message}'
+    return run.result(status, message)
+
+
+def _mapf_failure(run: _Run, mapf: MapfResult) -> M4MResult:
+    if mapf.status is MapfStatus.TIMEOUT and run.deadline.expired:
+        return run.timeout('CBS')
+    which = f', object {mapf.failed_agent}' if mapf.failed_agent is not None else ''
+    message = f'stage CBS{which}: {mapf.status.value}: {mapf.message}'
+    return run.result(PlanningStatus.MAPF_FAILED, message)
+
+
+def _agent_path_xy(mapf: MapfResult, object_id: int) -> list[XY]:
+    path = mapf.path(object_id)
+    return [(path.pose(t).position[0], path.pose(t).position[1]) for t in range(len(path.cells))]
+
+
+def plan_m4m(scene: Scene, ports: M4MPorts, options: M4MOptions | None = None) -> M4MResult:
+    """Plan the retrieval of ``scene.ooi`` with M4M or M4M-hat (see the module docstring).
+
+    Args:
+        scene: the problem, with the objects' initial poses.
+        ports: the stages (retrieval, NGR, CBS, PlanPush, SimulatePush).
+        options: budget, seed, algorithm and stage options.
+
+    Returns:
+        The result; on SUCCESS its plan is the committed pushes followed by the retrieval.
+    """
+    options = options or M4MOptions()
+    run = _Run(scene, ports, options)
+    immovable_ids = frozenset(o.id for o in scene.immovables)
+    every_id = frozenset(o.id for o in scene.objects if o.kind is not ObjectKind.SHELF)
+    simple = run.retrieve(immovable_ids)
+    run.simple = simple
+    if simple.status is not PlanningStatus.SUCCESS or simple.trajectory is None:
+        return _retrieval_failure(run, simple, 'PlanRetrieval(O_I) (π̂)')
+    with run.clock.stage('retrieval'):
+        goal_region = ports.ngr.goal_region(run.scene, simple)
+    run.goal_region = goal_region
+    if options.algorithm == 'm4m':
+        return _m4m_loop(run, goal_region, every_id)
+    return _m4m_hat_loop(run, goal_region, every_id)
+
+
+def _final_retrieval(run: _Run, every_id: frozenset[int]) -> RetrievalAttempt | None:
+    """PlanRetrieval(O_I ∪ O_M) from the current state; the attempt if it succeeded.
+
+    With `M4MOptions.simulate_final`, the whole plan (committed pushes, then this retrieval) is
+    also simulated, and a retrieval that violates a constraint or fails to extract the OoI is
+    replanned, up to `M4MOptions.retrieval_attempts` times.
+    """
+    for _ in range(run.options.retrieval_attempts):
+        if run.deadline.expired:
+            return None
+        attempt = run.retrieve(every_id)
+        if attempt.status is not PlanningStatus.SUCCESS or attempt.trajectory is None:
+            run.last_failure = f'stage PlanRetrieval(O_I ∪ O_M): {attempt.message}'
+            return None
+        if not run.options.simulate_final:
+            return attempt
+        step = PlanStep(StepKind.RETRIEVE, attempt.trajectory, grasp_index=attempt.grasp_index)
+        with run.clock.stage('simulation'):
+            report = run.ports.push_validation.simulate([*run.steps, step], run.deadline)
+        if report is None:
+            run.last_failure = 'stage final simulation: not enough time left to simulate the plan'
+            return None
+        if report.ok:
+            return attempt
+        found = '; '.join(
+            f'{v.kind.name.lower()} (object {v.object_id})' for v in report.violations[:3]
+        )
+        run.last_failure = (
+            f'stage final simulation, object {run.scene.ooi_id} (OoI): the retrieval found '
+            f'does not replay: {found or "the OoI was not extracted"}'
+        )
+    return None
+
+
+def _moving_objects(run: _Run, mapf: MapfResult) -> list[int]:
+    moved = list(mapf.moved_agents)
+    if run.options.object_order == 'random' and moved:
+        return [moved[int(run.rng.integers(len(moved)))]]
+    return moved
+
+
+def _m4m_loop(run: _Run, goal_region: GoalRegion, every_id: frozenset[int]) -> M4MResult:
+    replan = True
+    mapf: MapfResult | None = None
+    while not run.deadline.expired:
+        run.counts['iterations'] += 1
+        if replan:
+            final = _final_retrieval(run, every_id)
+            if final is not None:
+                return run.result(PlanningStatus.SUCCESS, 'retrieval found', final)
+            if run.deadline.expired:
+                break
+            mapf = run.cbs(goal_region)
+            if not mapf:
+                return _mapf_failure(run, mapf)
+            replan = False
+            if not mapf.moved_agents:
+                message = (
+                    f'stage PlanRetrieval(O_I ∪ O_M), object {run.scene.ooi_id} (OoI): CBS '
+                    'moves no object (all are outside the NGR) but no retrieval avoids them; '
+                    f'{run.last_failure}'
+                )
+                return run.result(PlanningStatus.NO_RETRIEVAL_PATH, message)
+        assert mapf is not None
+        for object_id in _moving_objects(run, mapf):
+            if run.deadline.expired:
+                break
+            if run.try_push(object_id, _agent_path_xy(mapf, object_id)):
+                replan = True
+                break
+    return run.timeout('M4M loop')
+
+
+def _m4m_hat_loop(run: _Run, goal_region: GoalRegion, every_id: frozenset[int]) -> M4MResult:
+    final = _final_retrieval(run, every_id)
+    if final is not None:
+        return run.result(PlanningStatus.SUCCESS, 'retrieval found', final)
+    if run.deadline.expired:
+        return run.timeout('PlanRetrieval(O_I ∪ O_M)')
+    mapf = run.cbs(goal_region)
+    if not mapf:
+        return _mapf_failure(run, mapf)
+    if not mapf.moved_agents:
+        message = (
+            f'stage PlanRetrieval(O_I ∪ O_M), object {run.scene.ooi_id} (OoI): CBS moves no '
+            f'object but no retrieval avoids them; {run.last_failure}'
+        )
+        return run.result(PlanningStatus.NO_RETRIEVAL_PATH, message)
+    pushed: set[int] = set()
+    while not run.deadline.expired:
+        run.counts['iterations'] += 1
+        for object_id in _moving_objects(run, mapf):
+            if run.deadline.expired:
+                break
+            path = _hat_path(run, mapf, object_id, pushed, goal_region)
+            if path is None or not run.try_push(object_id, path):
+                continue
+            pushed.add(object_id)
+            final = _final_retrieval(run, every_id)
+            if final is not None:
+                return run.result(PlanningStatus.SUCCESS, 'retrieval found', final)
+    return run.timeout('M4M-hat loop')
+
+
+def _hat_path(
+    run: _Run, mapf: MapfResult, object_id: int, pushed: set[int], goal_region: GoalRegion
+) -> list[XY] | None:
+    """The first CBS path, or for an object already pushed: from where it is to its goal."""
+    if object_id not in pushed:
+        return _agent_path_xy(mapf, object_id)
+    pose = run.scene[object_id].pose
+    if goal_region.is_outside(object_id, pose):
+        return None
+    goal = mapf.path(object_id).final_pose.position
+    here = (pose.position[0], pose.position[1])
+    if math.dist(here, goal[:2]) < 0.01:
+        return None
+    return [here, (goal[0], goal[1])]
+
+
+# Bindings of the ports to the project's planners ----------------------------------------------
+
+
+class SceneGoalRegion:
+    """The MAPF `GoalRegion` port over an `NGR`: agents are the scene's objects by id.
+
+    Args:
+        scene: the scene whose objects (shapes and sizes) the agent ids name.
+        ngr: the negative goal region.
+    """
+
+    def __init__(self, scene: Scene, ngr: NGR) -> None:
+        self.scene = scene
+        self.ngr = ngr
+
+    def is_outside(self, agent_id: int, pose: Pose) -> bool:
+        """True if object ``agent_id`` at ``pose`` does not touch the NGR."""
+        return self.ngr.is_outside(self.scene[agent_id], pose)
+
+
+@dataclass(frozen=True, slots=True)
+class NgrFromRetrieval:
+    """The `NgrPort`: the volume the arm's spheres and the carried OoI sweep along π̂.
+
+    Attributes:
+        kinematics: the arm, for the grasp frame's pose (the OoI is attached at the grasp).
+        options: NGR grid and sweep options.
+    """
+
+    kinematics: ArmKinematicsModel
+    options: NGROptions = field(default_factory=NGROptions)
+
+    def goal_region(self, scene: Scene, retrieval: RetrievalAttempt) -> GoalRegion:
+        """`build_ngr` over π̂, the OoI held from the grasp state (the point after ``grasp_index``).
+
+        The gripper opens at ``grasp_index`` and closes on the OoI at ``grasp_index + 1``, so the
+        held object's transform is taken at the closing point.
+        """
+        trajectory = retrieval.trajectory
+        grasp_index = retrieval.grasp_index
+        if trajectory is None or grasp_index is None or grasp_index < 0:
+            msg = 'the NGR needs a successful retrieval with a grasp index'
+            raise ValueError(msg)
+        states = np.array([trajectory.arm_positions(i) for i in range(len(trajectory.points))])
+        attach_index = grasp_index + 1
+        grasp_frame = self.kinematics.fk(states[attach_index], GRASP_FRAME)
+        in_frame = Pose.from_matrix(np.linalg.inv(grasp_frame) @ scene.ooi.pose.matrix())
+        held = Attachment(scene.ooi, GRASP_FRAME, in_frame)
+        spheres = ArmSphereModel(scene, ArmCollisionOptions(object_ids=frozenset()))
+        ngr = build_ngr(states, spheres, self.kinematics, held, attach_index, self.options)
+        return SceneGoalRegion(scene, ngr)
+
+
+@dataclass(frozen=True, slots=True)
+class CbsRearrangement:
+    """The `RearrangementPort`: CBS over the scene's movables at their latest poses.
+
+    Attributes:
+        options: CBS options.
+    """
+
+    options: CbsOptions = field(default_factory=CbsOptions)
+
+    def solve(self, scene: Scene, goal_region: GoalRegion, deadline: Deadline) -> MapfResult:
+        """`m4m_core.mapf.cbs.solve` on `MapfProblem.from_scene`."""
+        problem = MapfProblem.from_scene(scene)
+        return cbs_solve(problem, SceneCollisionModel(scene), goal_region, self.options, deadline)
+
+
+def default_ports(scene: Scene, options: M4MOptions) -> tuple[M4MPorts, PushValidation]:
+    """The project's planners bound to the ports, for one scene.
+
+    Returns:
+        The ports, and the push validation (close it when done: it may hold a process pool).
+    """
+    kinematics = default_arm()
+    world = ArmCollisionWorld()
+    retrieval = RetrievalPlannerImpl(kinematics, NumericIK(), world)
+    push_ports = PushPorts(
+        kinematics,
+        NumericIK(IKSolver(kinematics, IKOptions(restarts=32))),
+        world,
+        FclObjectCollision(),
+        JointPlanner(JointSpace.pr2_right_arm()),
+    )
+    validation = PushValidation(
+        functools.partial(Validator, scene), options.workers, options.selection
+    )
+    ports = M4MPorts(
+        retrieval=retrieval,
+        ngr=NgrFromRetrieval(kinematics),
+        mapf=CbsRearrangement(),
+        push_planner=PushPlanner(push_ports, options.push),
+        push_validation=validation,
+    )
+    return ports, validation
+
+
+def plan_scene(scene: Scene, options: M4MOptions | None = None) -> M4MResult:
+    """Plan with M4M or M4M-hat using the project's planners (`default_ports`)."""
+    options = options or M4MOptions()
+    ports, validation = default_ports(scene, options)
+    with validation:
+        return plan_m4m(scene, ports, options)

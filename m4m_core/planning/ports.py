@@ -1,0 +1,134 @@
+"""Ports (small typing Protocols) the planning algorithms depend on.
+
+The planners never import a concrete kinematics, IK or collision implementation: they take these
+ports, so they run in-process, behind ROS services, or against toy implementations in tests.
+Arrays are numpy float64; joint vectors are in `m4m_core.robot.pr2.ARM_JOINTS` order, in rad;
+lengths in metres; poses 4x4 homogeneous transforms in ``base_footprint``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from m4m_core.deadline import Deadline
+from m4m_core.geometry import Pose
+from m4m_core.scene.model import Scene, SceneObject
+
+if TYPE_CHECKING:
+    from m4m_core.planning.retrieval import RetrievalResult
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+
+class ArmCollisionChecker(Protocol):
+    """Collision test of arm configurations against one fixed world."""
+
+    def in_collision(self, q_batch: FloatArray) -> BoolArray:
+        """(N,) True where configuration row of the (N, 7) batch collides."""
+        ...
+
+    def colliding_objects(self, q: FloatArray) -> frozenset[int]:
+        """Ids of the objects one (7,) configuration collides with (empty if free)."""
+        ...
+
+
+class ArmKinematics(Protocol):
+    """Forward kinematics and Jacobians of the arm (torso fixed)."""
+
+    def fk(self, q: FloatArray, frame: str) -> FloatArray:
+        """Base-frame pose of `frame`: (N, 7) -> (N, 4, 4), or (7,) -> (4, 4)."""
+        ...
+
+    def jacobian(self, q: FloatArray, frame: str) -> FloatArray:
+        """Geometric Jacobian of `frame`'s origin: rows linear (m/rad) then angular (rad/rad)."""
+        ...
+
+
+class SphereModel(Protocol):
+    """The arm's collision spheres: their centres for a batch of configurations."""
+
+    @property
+    def radii(self) -> FloatArray:
+        """(S,) sphere radii in metres."""
+        ...
+
+    def sphere_centres(self, q_batch: FloatArray) -> FloatArray:
+        """(N, S, 3) base-frame sphere centres of an (N, 7) batch, in metres."""
+        ...
+
+
+class IKSolver(Protocol):
+    """Inverse kinematics of one frame of the arm, returning limit-respecting solutions."""
+
+    def solutions(
+        self,
+        target: Pose,
+        frame: str,
+        rng: np.random.Generator,
+        seed_q: FloatArray | None,
+        max_solutions: int,
+    ) -> Sequence[FloatArray]:
+        """Up to `max_solutions` (7,) configurations placing `frame` at `target`.
+
+        Solutions closest to `seed_q` (if given) come first; an empty sequence means none found.
+        """
+        ...
+
+
+@dataclass(frozen=True, slots=True)
+class Attachment:
+    """An object rigidly held by the gripper.
+
+    Attributes:
+        object: the held object (its pose field is ignored: the transform below places it).
+        frame: the robot frame the object is fixed to (the grasp frame).
+        frame_to_object: the object's pose in `frame`, as a `Pose`.
+    """
+
+    object: SceneObject
+    frame: str
+    frame_to_object: Pose
+
+
+class CollisionWorld(Protocol):
+    """Builds collision checkers for a scene, per obstacle set and held object."""
+
+    def checker(
+        self, scene: Scene, obstacle_ids: frozenset[int], attached: Attachment | None
+    ) -> ArmCollisionChecker:
+        """A checker of the arm (and `attached`, if any) against shelf + `obstacle_ids`.
+
+        The shelf parts (and any virtual table of the implementation) are always obstacles;
+        `obstacle_ids` adds scene objects; the attached object is never its own obstacle.
+        """
+        ...
+
+
+class RetrievalPlanner(Protocol):
+    """``PlanRetrieval`` of the paper's Algorithm 1."""
+
+    def plan_retrieval(
+        self,
+        scene: Scene,
+        obstacle_ids: frozenset[int],
+        start_q: FloatArray,
+        deadline: Deadline,
+        rng: np.random.Generator,
+    ) -> RetrievalResult:
+        """Plan approach, grasp, lift and extraction of ``scene.ooi`` from `start_q`.
+
+        Args:
+            scene: the scene at its current object poses.
+            obstacle_ids: the objects treated as obstacles (the immovables for π̂, every object
+                for the final plan); the OoI is handled by the planner and may be included.
+            start_q: (7,) current arm state in rad.
+            deadline: the time budget.
+            rng: the only source of randomness.
+        """
+        ...

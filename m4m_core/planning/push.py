@@ -1,0 +1,656 @@
+"""PlanPush: a non-prehensile push of one movable object along its MAPF path (paper §IV-B).
+
+Given the path of a movable object from the MAPF solution, the planner
+
+1. shortcuts the path against the immovable world (immovable obstacles, the object of interest
+   and the shelf) into straight segments with corners x^1 = start, ..., x^n = end (the paper); with
+   ``shortcut=False`` only the start and end are kept (the reference code, notes §6.1);
+2. intersects the ray from x^1 along the direction from x^2 to x^1 (behind the object, opposite
+   the motion) with the object's tight axis-aligned bounding box, giving x^aabb;
+3. samples the push points x_push^i ~ N(x^i, σ² I) in (x, y), σ = 2.5 cm, with x^0 = x^aabb moved
+   a stand-off further back (reference: 5 cm) so the gripper starts clear of the object; z is fixed
+   3 cm above the shelf floor for the whole push (paper footnote);
+4. plans a collision-free approach in joint space, with every object as an obstacle, from the
+   current arm state to an IK solution at x_push^0;
+5. follows each segment (x_push^{i-1}, x_push^i) in Cartesian steps of ~1 cm, each solved by damped
+   least squares from the previous configuration with the tool's orientation held (the
+   reference's Jacobian controller), checking only the immovable world (touching movables is
+   the point of a push);
+6. appends the retreat, the push configurations in reverse, so the tool backs out to x_push^0.
+
+The tool frame (`m4m_core.robot.pr2.TOOL_FRAME`) keeps one orientation during the push. The paper
+fixes none; the reference aimed at yaw along the push with a 30° downward pitch (notes §6.3), but
+its approach goal constrained only the position, so it pushed with whatever orientation the arm
+arrived at. Here full-pose IK is tried first at yaw = push direction and the pitches of
+`PushOptions.tool_pitches` (30°, 45°, 60°), then position-only solutions within
+`PushOptions.max_tool_deviation` of the reference orientation, closest first; the first
+collision-free start whose push passes every check is used. (Measured on the benchmark's
+clutter: at 3 cm above the floor few reachable starts are collision-free, whatever the
+orientation.)
+
+All randomness comes from the injected generator; the planner never reads the clock except
+through the deadline, so with a deadline that does not expire the result is a function of the
+inputs and the generator state.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from m4m_core.collision.objects import ObjectCollisionChecker
+from m4m_core.deadline import Deadline
+from m4m_core.geometry import Pose, quaternion_from_rpy, rotation_matrix
+from m4m_core.plan.model import JointTrajectory
+from m4m_core.planning.cartesian import CartesianOptions, straight_line
+from m4m_core.planning.joint_planner import JointPath, JointSpace
+from m4m_core.planning.ports import (
+    ArmCollisionChecker,
+    ArmKinematics,
+    CollisionWorld,
+    IKSolver,
+)
+from m4m_core.planning.status import PlanningStatus
+from m4m_core.planning.trajectory import TimingOptions, profile
+from m4m_core.robot.pr2 import TOOL_FRAME
+from m4m_core.scene.model import Scene
+from m4m_core.scene.shelf import FLOOR_TOP_Z
+
+JointArray = NDArray[np.float64]
+"""Joint positions in radians: shape (7,) for one configuration, (n, 7) for a path."""
+
+XY = tuple[float, float]
+
+
+class ObjectCollision(Protocol):
+    """Collision checks of one object, moved, against the immovable world."""
+
+    def object_collides(self, scene: Scene, object_id: int, pose: Pose) -> bool:
+        """Would object ``object_id`` at ``pose`` touch an immovable obstacle or the shelf?
+
+        Immovable obstacles include the object of interest; other movables are ignored.
+        """
+        ...
+
+
+class JointPathPlanner(Protocol):
+    """A collision-free joint-space path planner (`m4m_core.planning.joint_planner`)."""
+
+    def plan(
+        self,
+        start: JointArray,
+        goal: JointArray,
+        checker: ArmCollisionChecker,
+        deadline: Deadline,
+        rng: np.random.Generator,
+    ) -> JointPath:
+        """A path from ``start`` to ``goal`` whose states ``checker`` finds free."""
+        ...
+
+
+@dataclass(frozen=True, slots=True)
+class PushPorts:
+    """Everything the push planner needs from the robot and the world.
+
+    Attributes:
+        kinematics: forward kinematics and Jacobians of the tool frame (push start and
+            Cartesian push segments).
+        ik: full-pose inverse kinematics of the tool frame (push start at the preferred
+            orientations).
+        collision_world: arm checkers against a chosen set of scene objects (shelf always).
+        object_collision: moved-object-versus-immovable-world checks (for shortcutting).
+        joint_planner: the approach planner.
+        space: the joint limits the push configurations must respect.
+        timing: how the joint waypoints are timed (default 10 % of the velocity limits).
+    """
+
+    kinematics: ArmKinematics
+    ik: IKSolver
+    collision_world: CollisionWorld
+    object_collision: ObjectCollision
+    joint_planner: JointPathPlanner
+    space: JointSpace = field(default_factory=JointSpace.pr2_right_arm)
+    timing: TimingOptions = field(default_factory=TimingOptions)
+
+
+@dataclass(frozen=True, slots=True)
+class PushOptions:
+    """Parameters of `plan_push`.
+
+    Attributes:
+        sigma: standard deviation of the push-point noise per axis, metres (>= 0; paper 0.025).
+        push_height: height of the tool frame above the shelf floor during the push, metres
+            (> 0; paper 0.03).
+        standoff: distance x_push^0 is moved back from x^aabb along the push direction so the
+            gripper starts clear of the object, metres (>= 0; reference 0.05).
+        overshoot: extra distance beyond the last push point along the last segment, metres
+            (>= 0). The push points already sit on the path corners, so the tool ends where the
+            object's centre should be; the reference's 5 cm extension compensated for its
+            stand-off, which x_push^0 already includes here.
+        shortcut: shortcut the MAPF path into several straight segments (paper); False keeps only
+            start and end (one straight push, as the reference code).
+        shortcut_resolution: spacing of the object poses checked along a shortcut, metres (> 0).
+        cartesian_step: spacing of the IK targets along each push segment, metres (> 0).
+        max_joint_step: largest change of any joint between consecutive push configurations,
+            radians (> 0); a larger jump means IK changed branch and the push is rejected.
+        tool_pitches: preferred downward pitches of the tool frame, radians, each in
+            [0, π/2] (reference π/6); the preferred yaw is the push direction, roll 0. Full-pose
+            IK at these orientations is tried first, in order.
+        ik_solutions: IK solutions requested per preferred orientation (>= 1).
+        max_tool_deviation: largest rotation between the push-start orientation and the
+            preferred one, radians, in (0, π].
+        start_seeds: position-only damped least-squares starts for the push-start
+            configuration, tried after the preferred orientations (>= 1): the current arm
+            state, then uniform samples within the joint limits.
+        start_iterations: damped least-squares iterations per start (>= 1).
+        start_candidates: collision-free push-start configurations tried per sample, best
+            orientation first (>= 1).
+        approach_budget: time allowed to the approach planner per attempt, seconds (> 0).
+        samples: push-point samples tried per `plan_push` call before giving up (>= 1; the
+            paper's PlanPush returns one ψ, the M4M loop calls it again when time remains).
+        require_contact: reject pushes whose arm motion never touches the pushed object
+            (reference §6.7).
+    """
+
+    sigma: float = 0.025
+    push_height: float = 0.03
+    standoff: float = 0.05
+    overshoot: float = 0.0
+    shortcut: bool = True
+    shortcut_resolution: float = 0.01
+    cartesian_step: float = 0.01
+    max_joint_step: float = 0.3
+    tool_pitches: tuple[float, ...] = (math.pi / 6, math.pi / 4, math.pi / 3)
+    ik_solutions: int = 4
+    max_tool_deviation: float = math.pi / 2
+    start_seeds: int = 64
+    start_iterations: int = 50
+    start_candidates: int = 3
+    approach_budget: float = 1.0
+    samples: int = 1
+    require_contact: bool = True
+
+    def __post_init__(self) -> None:
+        non_negative = {
+            'sigma': self.sigma,
+            'standoff': self.standoff,
+            'overshoot': self.overshoot,
+        }
+        positive = {
+            'push_height': self.push_height,
+            'shortcut_resolution': self.shortcut_resolution,
+            'cartesian_step': self.cartesian_step,
+            'max_joint_step': self.max_joint_step,
+            'approach_budget': self.approach_budget,
+        }
+        for name, value in non_negative.items():
+            if not (math.isfinite(value) and value >= 0):
+                msg = f'PushOptions.{name} must be a finite number >= 0 m, got {value}'
+                raise ValueError(msg)
+        for name, value in positive.items():
+            if not (math.isfinite(value) and value > 0):
+                msg = f'PushOptions.{name} must be a finite number > 0, got {value}'
+                raise ValueError(msg)
+        if not self.tool_pitches or not all(0 <= p <= math.pi / 2 for p in self.tool_pitches):
+            msg = (
+                f'PushOptions.tool_pitches must be angles in [0, π/2] rad, got {self.tool_pitches}'
+            )
+            raise ValueError(msg)
+        if self.ik_solutions < 1:
+            msg = f'PushOptions.ik_solutions must be >= 1, got {self.ik_solutions}'
+            raise ValueError(msg)
+        if not 0 < self.max_tool_deviation <= math.pi:
+            msg = (
+                f'PushOptions.max_tool_deviation must be in (0, π] rad, got '
+                f'{self.max_tool_deviation}'
+            )
+            raise ValueError(msg)
+        if min(self.start_seeds, self.start_iterations, self.start_candidates) < 1:
+            msg = (
+                'PushOptions.start_seeds, start_iterations and start_candidates must be >= 1, '
+                f'got {self.start_seeds}, {self.start_iterations}, {self.start_candidates}'
+            )
+            raise ValueError(msg)
+        if self.samples < 1:
+            msg = f'PushOptions.samples must be >= 1, got {self.samples}'
+            raise ValueError(msg)
+
+
+class PushFailure(enum.Enum):
+    """Why a push sample produced no candidate."""
+
+    DEGENERATE_PATH = 'the MAPF path does not move the object'
+    START_IK = 'no collision-free IK solution at the push start'
+    APPROACH = 'no collision-free approach to the push start'
+    PUSH_IK = 'IK failed along the push (unreachable, branch jump or immovable contact)'
+    NO_CONTACT = 'the push never touches the object'
+    TIMEOUT = 'the time budget ran out'
+
+
+@dataclass(frozen=True, slots=True)
+class PushCandidate:
+    """A kinematically valid push, not yet simulated.
+
+    Attributes:
+        object_id: the pushed object.
+        trajectory: approach, push and retreat as one timed trajectory.
+        waypoints: the same configurations as an (n, 7) array, radians.
+        approach_end: index of the push-start configuration in ``waypoints``.
+        push_end: index of the last push configuration (the retreat follows).
+        push_points: tool positions x_push^0..x_push^n in the planning frame, metres.
+        goal_xy: where the MAPF path wants the object's centre, metres.
+    """
+
+    object_id: int
+    trajectory: JointTrajectory
+    waypoints: JointArray
+    approach_end: int
+    push_end: int
+    push_points: tuple[tuple[float, float, float], ...]
+    goal_xy: XY
+
+    @property
+    def final_configuration(self) -> JointArray:
+        """The arm configuration at the end of the trajectory (after the retreat), radians."""
+        return np.asarray(self.waypoints[-1], dtype=np.float64)
+
+
+@dataclass(frozen=True, slots=True)
+class PushPlanResult:
+    """Outcome of `plan_push`.
+
+    Attributes:
+        object_id: the object the push is for.
+        candidate: the push found, or None.
+        failures: the reason each unsuccessful sample failed, in sample order.
+    """
+
+    object_id: int
+    candidate: PushCandidate | None
+    failures: tuple[PushFailure, ...] = ()
+
+    @property
+    def found(self) -> bool:
+        """True if a candidate was produced."""
+        return self.candidate is not None
+
+    def describe(self) -> str:
+        """A one-line reason for a failure (or 'found')."""
+        if self.candidate is not None:
+            return 'found'
+        if not self.failures:
+            return 'no sample tried'
+        counts = {f: self.failures.count(f) for f in dict.fromkeys(self.failures)}
+        return '; '.join(f'{f.value} ({n}x)' for f, n in counts.items())
+
+
+def deduplicate_path(path: Sequence[XY]) -> tuple[XY, ...]:
+    """The path without consecutive repeats (MAPF wait actions), as float pairs in metres."""
+    out: list[XY] = []
+    for x, y in path:
+        point = (float(x), float(y))
+        if not out or math.dist(out[-1], point) > 1e-9:
+            out.append(point)
+    return tuple(out)
+
+
+def shortcut_path(
+    scene: Scene,
+    object_id: int,
+    path: Sequence[XY],
+    object_collision: ObjectCollision,
+    resolution: float,
+) -> tuple[XY, ...]:
+    """Shortcut an object path into straight segments that avoid the immovable world (§IV-B).
+
+    Greedy: from the current corner, jump to the furthest later path point whose straight segment
+    is free for the object (checked every ``resolution`` metres, orientation and height kept);
+    consecutive path points are always joinable since the MAPF path itself is collision-free.
+
+    Args:
+        scene: the current scene (the object's pose gives its orientation and height).
+        object_id: the moving object.
+        path: the object's centre positions (x, y) in metres, start first.
+        object_collision: moved-object checks against immovables and the shelf.
+        resolution: check spacing along a segment, metres.
+
+    Returns:
+        The corners x^1 = start, ..., x^n = end (at least two if the path moves).
+    """
+    points = deduplicate_path(path)
+    if len(points) <= 2:
+        return points
+    pose = scene[object_id].pose
+
+    def segment_free(a: XY, b: XY) -> bool:
+        steps = max(1, math.ceil(math.dist(a, b) / resolution))
+        for k in range(1, steps):
+            s = k / steps
+            x, y = a[0] + s * (b[0] - a[0]), a[1] + s * (b[1] - a[1])
+            if object_collision.object_collides(
+                scene, object_id, pose.with_position(x, y, pose.position[2])
+            ):
+                return False
+        return True
+
+    corners = [points[0]]
+    current = 0
+    last = len(points) - 1
+    while current < last:
+        nxt = last
+        while nxt > current + 1 and not segment_free(points[current], points[nxt]):
+            nxt -= 1
+        corners.append(points[nxt])
+        current = nxt
+    return tuple(corners)
+
+
+def aabb_exit_point(
+    lower: NDArray[np.float64], upper: NDArray[np.float64], origin: XY, direction: XY
+) -> XY:
+    """Where the ray from ``origin`` (inside the box) along ``direction`` leaves the xy box.
+
+    Args:
+        lower: the box's lower corner (x, y, ...), metres.
+        upper: the box's upper corner, metres.
+        origin: a point inside the box's xy footprint, metres.
+        direction: a non-zero xy direction.
+    """
+    dx, dy = direction
+    t = math.inf
+    for o, d, lo, hi in ((origin[0], dx, lower[0], upper[0]), (origin[1], dy, lower[1], upper[1])):
+        if abs(d) > 1e-12:
+            bound = hi if d > 0 else lo
+            t = min(t, (bound - o) / d)
+    t = max(t, 0.0)
+    return origin[0] + t * dx, origin[1] + t * dy
+
+
+def _unit(a: XY, b: XY) -> XY:
+    """Unit vector from a to b."""
+    length = math.dist(a, b)
+    return (b[0] - a[0]) / length, (b[1] - a[1]) / length
+
+
+def plan_push(
+    scene: Scene,
+    object_id: int,
+    path: Sequence[XY],
+    q_start: JointArray,
+    ports: PushPorts,
+    options: PushOptions,
+    rng: np.random.Generator,
+    deadline: Deadline,
+) -> PushPlanResult:
+    """PlanPush (paper §IV-B, Fig. 3): a push of ``object_id`` along its MAPF ``path``.
+
+    Tries up to ``options.samples`` noisy push-point samples and returns the first that is
+    kinematically valid and collision-free against the immovable world.
+
+    Args:
+        scene: the scene with the objects' latest poses.
+        object_id: the movable object to push.
+        path: the object's MAPF path as centre positions (x, y), metres, start first.
+        q_start: the arm's current configuration, radians (7,).
+        ports: kinematics, collision checking, approach planner and time profiler.
+        options: push parameters.
+        rng: the only source of randomness.
+        deadline: the shared time budget.
+
+    Returns:
+        The candidate found, or the failure reason of every sample.
+    """
+    if options.shortcut:
+        corners = shortcut_path(
+            scene, object_id, path, ports.object_collision, options.shortcut_resolution
+        )
+    else:
+        points = deduplicate_path(path)
+        corners = (points[0], points[-1]) if len(points) >= 2 else points
+    if len(corners) < 2:
+        return PushPlanResult(object_id, None, (PushFailure.DEGENERATE_PATH,))
+    failures: list[PushFailure] = []
+    for _ in range(options.samples):
+        if deadline.expired:
+            failures.append(PushFailure.TIMEOUT)
+            break
+        outcome = _sample_push(scene, object_id, corners, q_start, ports, options, rng, deadline)
+        if isinstance(outcome, PushCandidate):
+            return PushPlanResult(object_id, outcome, tuple(failures))
+        failures.append(outcome)
+    return PushPlanResult(object_id, None, tuple(failures))
+
+
+def sample_push_points(
+    scene: Scene,
+    object_id: int,
+    corners: Sequence[XY],
+    options: PushOptions,
+    rng: np.random.Generator,
+) -> tuple[tuple[float, float, float], ...]:
+    """The push points x_push^0..x_push^n for shortcut corners x^1..x^n (paper Fig. 3).
+
+    x_push^0 ~ N(x^aabb, σ² I) moved ``standoff`` back along the first segment's reverse;
+    x_push^i ~ N(x^i, σ² I); the last point is extended by ``overshoot`` along the last segment.
+    All at z = shelf floor + ``push_height``.
+    """
+    z = FLOOR_TOP_Z + options.push_height
+    first_dir = _unit(corners[0], corners[1])
+    lower, upper = scene[object_id].world_aabb()
+    hit = aabb_exit_point(lower, upper, corners[0], (-first_dir[0], -first_dir[1]))
+    noise = rng.normal(0.0, 1.0, size=(len(corners), 2)) * options.sigma
+    x0 = (
+        hit[0] + float(noise[0, 0]) - options.standoff * first_dir[0],
+        hit[1] + float(noise[0, 1]) - options.standoff * first_dir[1],
+        z,
+    )
+    points = [x0]
+    for i, corner in enumerate(corners[1:], start=1):
+        points.append((corner[0] + float(noise[i, 0]), corner[1] + float(noise[i, 1]), z))
+    if options.overshoot > 0:
+        last_dir = _unit(corners[-2], corners[-1])
+        x, y, _ = points[-1]
+        points[-1] = (x + options.overshoot * last_dir[0], y + options.overshoot * last_dir[1], z)
+    return tuple(points)
+
+
+def push_start_configurations(
+    ports: PushPorts,
+    target: JointArray,
+    preferred: JointArray,
+    q_start: JointArray,
+    options: PushOptions,
+    rng: np.random.Generator,
+) -> list[JointArray]:
+    """Arm configurations placing the tool at ``target`` (3,), best orientation first.
+
+    Position-only damped least squares from ``options.start_seeds`` starts (the current arm
+    state first), like the reference, whose approach goal constrained only the position. The
+    solutions within ``max_tool_deviation`` of the ``preferred`` tool rotation (3, 3) are
+    returned sorted by that deviation (ties by start order).
+    """
+    lower = np.asarray(ports.space.lower)
+    upper = np.asarray(ports.space.upper)
+    continuous = np.asarray(ports.space.continuous)
+    lo = np.where(continuous, -math.pi, lower)
+    hi = np.where(continuous, math.pi, upper)
+    q = rng.uniform(lo, hi, size=(options.start_seeds, len(lo)))
+    q[0] = q_start
+    damping2 = 0.02**2
+    for _ in range(options.start_iterations):
+        error = target[None, :] - ports.kinematics.fk(q, TOOL_FRAME)[:, :3, 3]
+        jac = ports.kinematics.jacobian(q, TOOL_FRAME)[:, :3, :]
+        gram = jac @ jac.transpose(0, 2, 1) + damping2 * np.eye(3)
+        step = (jac.transpose(0, 2, 1) @ np.linalg.solve(gram, error[:, :, None]))[:, :, 0]
+        scale = np.maximum(1.0, np.max(np.abs(step), axis=1) / 0.3)
+        q = np.clip(
+            q + step / scale[:, None],
+            np.where(continuous, -np.inf, lower),
+            np.where(continuous, np.inf, upper),
+        )
+    poses = ports.kinematics.fk(q, TOOL_FRAME)
+    reached = np.linalg.norm(poses[:, :3, 3] - target[None, :], axis=1) <= 1e-3
+    cosine = (np.trace(preferred.T[None] @ poses[:, :3, :3], axis1=1, axis2=2) - 1.0) / 2.0
+    deviation = np.arccos(np.clip(cosine, -1.0, 1.0))
+    keep = np.flatnonzero(reached & (deviation <= options.max_tool_deviation))
+    order = keep[np.argsort(deviation[keep], kind='stable')]
+    # Continuous joints are taken nearest the current state so the approach does not spin.
+    wrapped = q_start + np.where(
+        continuous, np.mod(q - q_start + math.pi, 2 * math.pi) - math.pi, q - q_start
+    )
+    return [np.asarray(wrapped[i], dtype=np.float64) for i in order]
+
+
+def _sample_push(
+    scene: Scene,
+    object_id: int,
+    corners: Sequence[XY],
+    q_start: JointArray,
+    ports: PushPorts,
+    options: PushOptions,
+    rng: np.random.Generator,
+    deadline: Deadline,
+) -> PushCandidate | PushFailure:
+    """One push sample: push points, push-start configurations, push IK, contact, approach."""
+    points = sample_push_points(scene, object_id, corners, options, rng)
+    first_dir = _unit(corners[0], corners[1])
+    yaw = math.atan2(first_dir[1], first_dir[0])
+    world = ports.collision_world
+    all_objects = world.checker(scene, frozenset(o.id for o in scene.objects), None)
+    immovable = world.checker(scene, frozenset(o.id for o in scene.immovables), None)
+    q_now = np.asarray(q_start, dtype=np.float64)
+    starts: list[JointArray] = []
+    for pitch in options.tool_pitches:
+        target = Pose(points[0], quaternion_from_rpy(0.0, pitch, yaw))
+        found = ports.ik.solutions(target, TOOL_FRAME, rng, q_now, options.ik_solutions)
+        starts.extend(np.asarray(q, dtype=np.float64) for q in found)
+    preferred = rotation_matrix(quaternion_from_rpy(0.0, options.tool_pitches[0], yaw))
+    starts += push_start_configurations(
+        ports, np.asarray(points[0]), preferred, q_now, options, rng
+    )
+    failure = PushFailure.START_IK
+    free = [q for q in starts if not bool(all_objects.in_collision(q[None, :])[0])]
+    for q_push0 in free[: options.start_candidates]:
+        push = _follow_segments(points, q_push0, immovable, ports, options)
+        if push is None:
+            failure = PushFailure.PUSH_IK
+            continue
+        if options.require_contact and not _touches(scene, object_id, push, world):
+            failure = PushFailure.NO_CONTACT
+            continue
+        # The first start that passes every check is planned to; others are not tried.
+        if deadline.expired:
+            return PushFailure.TIMEOUT
+        start = np.asarray(q_start, dtype=np.float64)
+        approach = ports.joint_planner.plan(
+            start, q_push0, all_objects, deadline.sub(options.approach_budget), rng
+        )
+        if approach.status is not PlanningStatus.SUCCESS:
+            return PushFailure.TIMEOUT if deadline.expired else PushFailure.APPROACH
+        approach_states = approach.as_array()
+        # The planner may shift continuous joints by 2π at the goal; push from where it ends.
+        push = push + (approach_states[-1] - q_push0)
+        waypoints = np.vstack([approach_states, push[1:], push[-2::-1]])
+        approach_end = len(approach_states) - 1
+        trajectory, _ = profile(waypoints, ports.timing)
+        return PushCandidate(
+            object_id=object_id,
+            trajectory=trajectory,
+            waypoints=waypoints,
+            approach_end=approach_end,
+            push_end=approach_end + len(push) - 1,
+            push_points=points,
+            goal_xy=corners[-1],
+        )
+    return failure
+
+
+def _touches(scene: Scene, object_id: int, push: JointArray, world: CollisionWorld) -> bool:
+    """Does the arm touch the pushed object anywhere along the push configurations?"""
+    target_only = world.checker(scene, frozenset({object_id}), None)
+    return bool(np.any(target_only.in_collision(push)))
+
+
+def _follow_segments(
+    points: Sequence[tuple[float, float, float]],
+    q_push0: JointArray,
+    immovable: ArmCollisionChecker,
+    ports: PushPorts,
+    options: PushOptions,
+) -> JointArray | None:
+    """Cartesian straight lines through the push points; configurations (m, 7), or None.
+
+    The tool keeps its push-start orientation; each step (at most ``cartesian_step``) is
+    solved by damped least squares from the previous configuration (the reference's
+    Jacobian-based controller, notes §6.6). The push may touch movables but not the immovable
+    world (immovables, the object of interest, the shelf).
+    """
+    cartesian = CartesianOptions(
+        position_step=options.cartesian_step, max_joint_step=options.max_joint_step
+    )
+    orientation = ports.kinematics.fk(q_push0, TOOL_FRAME)[:3, :3]
+    states = [q_push0[None, :]]
+    q = q_push0
+    for point in points[1:]:
+        target = np.eye(4)
+        target[:3, :3] = orientation
+        target[:3, 3] = point
+        line = straight_line(ports.kinematics, q, target, TOOL_FRAME, ports.space, cartesian)
+        if not line.reached:
+            return None
+        states.append(line.states[1:])
+        q = line.states[-1]
+    path = np.vstack(states)
+    if bool(np.any(immovable.in_collision(path))):
+        return None
+    return path
+
+
+class FclObjectCollision:
+    """The `ObjectCollision` port over `m4m_core.collision.objects.ObjectCollisionChecker`.
+
+    Static bodies are the immovables (the object of interest included) and the shelf walls,
+    top and back (not the floor the objects stand on); one checker is kept per scene.
+    """
+
+    def __init__(self) -> None:
+        self._scene: Scene | None = None
+        self._checker: ObjectCollisionChecker | None = None
+
+    def object_collides(self, scene: Scene, object_id: int, pose: Pose) -> bool:
+        """True if object ``object_id`` at ``pose`` touches a static body of ``scene``."""
+        if self._checker is None or self._scene is not scene:
+            self._scene = scene
+            self._checker = ObjectCollisionChecker(scene)
+        return self._checker.object_against_static(scene[object_id], pose)
+
+
+@dataclass(frozen=True, slots=True)
+class PushPlanner:
+    """PlanPush as a port of the M4M loop: `plan_push` with fixed ports and options.
+
+    Attributes:
+        ports: kinematics, collision checking, approach planner, timing.
+        options: push parameters.
+    """
+
+    ports: PushPorts
+    options: PushOptions = field(default_factory=PushOptions)
+
+    def plan_push(
+        self,
+        scene: Scene,
+        object_id: int,
+        path: Sequence[XY],
+        q_start: JointArray,
+        rng: np.random.Generator,
+        deadline: Deadline,
+    ) -> PushPlanResult:
+        """See `plan_push`."""
+        return plan_push(scene, object_id, path, q_start, self.ports, self.options, rng, deadline)

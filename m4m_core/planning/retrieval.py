@@ -1,0 +1,519 @@
+"""``PlanRetrieval`` of the paper's Algorithm 1: approach, grasp, lift and extract the OoI.
+
+Given the objects to treat as obstacles (the immovables for π̂, every object for the final plan)
+and the arm's current state, the planner (reference notes §3.4-3.5, §11.1, §12.8-12.9):
+
+1. samples grasps (`m4m_core.planning.grasps`): a horizontal side grasp with its straight
+   pre-grasp → grasp move and lift, all collision-free against the obstacles other than the OoI;
+   each grasp also has an **opening state** on the straight move in (`GripperOpening`: the
+   closed gripper is clear of the OoI up to it, the open gripper there too, and the open
+   gripper's single joint-space segment from it to the grasp state is free). The executor
+   (reference notes §2.3) keeps the fingers closed until `grasp_index`, opens them there,
+   moves along that one segment and closes them on the OoI at ``grasp_index + 1``, the grasp
+   state; a closed gripper moved all the way in would shove the OoI (the grasp frame ends
+   2.5 cm past its centre);
+2. plans the **approach** from the current state to the pre-grasp joint state with RRT-Connect
+   (`m4m_core.planning.joint_planner`); the OoI is an obstacle except within
+   `ooi_exempt_radius` (joint space) of the pre-grasp (0 by default: the executor counts any
+   touch of the OoI before the gripper opens as a violation);
+3. appends the straight move in up to the opening state, the open-gripper segment to the grasp
+   state and the lift;
+4. plans the **extraction** with the OoI attached: a straight Cartesian retreat, orientation
+   held (so roll and pitch stay within the reference's 5°), out of the shelf until the held
+   object is `retreat_clearance` in front of the shelf's open face, then optionally a
+   joint-space plan back to the home state (which also finishes a retreat cut short by the
+   arm's reach; that part holds no orientation constraint). Every carried state is checked
+   with the OoI held.
+
+The trajectory is then densified and time-profiled (`m4m_core.planning.trajectory`), except
+the open-gripper segment, which stays one segment. The reference searched each phase with MHA*
+on a 1° lattice; this is a sampling-based equivalent (faster, not resolution-complete). Shelf
+parts are always obstacles.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from m4m_core.deadline import Deadline
+from m4m_core.geometry import Pose
+from m4m_core.plan.model import JointTrajectory
+from m4m_core.planning.cartesian import CartesianOptions, straight_line
+from m4m_core.planning.grasps import (
+    GraspCandidate,
+    GraspOptions,
+    GripperOpening,
+    sample_grasps,
+)
+from m4m_core.planning.joint_planner import JointPlanner, JointPlannerOptions, JointSpace
+from m4m_core.planning.ports import (
+    ArmCollisionChecker,
+    ArmKinematics,
+    Attachment,
+    BoolArray,
+    CollisionWorld,
+    IKSolver,
+)
+from m4m_core.planning.status import PlanningStatus
+from m4m_core.planning.trajectory import TimingOptions, densify, segment_durations
+from m4m_core.robot.pr2 import ARM_JOINTS, GRASP_FRAME, HOME_ARM_POSITIONS
+from m4m_core.scene.model import Scene
+from m4m_core.scene.shelf import INTERIOR_MIN
+
+FloatArray = NDArray[np.float64]
+
+SHELF_FRONT_X = INTERIOR_MIN[0]
+"""x of the shelf's open face (front edge of the floor), in metres."""
+
+
+@dataclass(frozen=True, slots=True)
+class RetrievalOptions:
+    """Options of `RetrievalPlannerImpl`.
+
+    Attributes:
+        grasp: grasp sampling options.
+        joint_planner: RRT-Connect options (approach and return home).
+        cartesian: step sizes and tolerances of the straight retreat.
+        timing: time profiling of the output trajectory.
+        max_grasps: grasp candidates tried before giving up (>= 1; reference 20 retries).
+        approach_time: time limit of each approach search, seconds (> 0; reference 2 s).
+        home_time: time limit of each return-home search, seconds (> 0; reference 4 s).
+        ooi_exempt_radius: joint-space distance (Euclidean, rad) from the pre-grasp state
+            within which the approach may touch the OoI (>= 0; the reference removed the OoI
+            from the whole approach, but the executor flags any touch before the gripper
+            opens, so the default is 0).
+        finger_opening: finger angle the executor opens the gripper to, rad, in (0, 0.548]
+            (the validator: 0.5 rad/s for 1 s).
+        retreat_clearance: the held object's front-most point must end this far in front of
+            the shelf's open face (x < 0.48 m - clearance), metres (>= 0).
+        staging_clearance: the approach's staging state has the grasp frame this far in
+            front of the shelf's open face, metres (>= 0).
+        return_home: after the retreat, plan back to `home`.
+        home: the home arm state in rad (reference ``problem.yaml``).
+    """
+
+    grasp: GraspOptions = field(default_factory=GraspOptions)
+    joint_planner: JointPlannerOptions = field(default_factory=JointPlannerOptions)
+    cartesian: CartesianOptions = field(default_factory=CartesianOptions)
+    timing: TimingOptions = field(default_factory=TimingOptions)
+    max_grasps: int = 20
+    approach_time: float = 2.0
+    home_time: float = 4.0
+    ooi_exempt_radius: float = 0.0
+    finger_opening: float = 0.5
+    retreat_clearance: float = 0.03
+    staging_clearance: float = 0.08
+    return_home: bool = True
+    home: tuple[float, ...] = HOME_ARM_POSITIONS
+
+    def __post_init__(self) -> None:
+        if self.max_grasps < 1:
+            msg = f'max_grasps must be >= 1, got {self.max_grasps}'
+            raise ValueError(msg)
+        if not (self.approach_time > 0 and self.home_time > 0):
+            msg = 'approach_time and home_time must be > 0 s'
+            raise ValueError(msg)
+        if min(self.ooi_exempt_radius, self.retreat_clearance, self.staging_clearance) < 0:
+            msg = 'ooi_exempt_radius (rad), retreat and staging clearances (m) must be >= 0'
+            raise ValueError(msg)
+        if not 0 < self.finger_opening <= 0.548:
+            msg = f'finger_opening must be in (0, 0.548] rad, got {self.finger_opening}'
+            raise ValueError(msg)
+        if len(self.home) != 7 or not all(math.isfinite(v) for v in self.home):
+            msg = f'home must be 7 finite joint positions, got {self.home}'
+            raise ValueError(msg)
+
+
+@dataclass(frozen=True, slots=True)
+class RetrievalResult:
+    """Outcome of `plan_retrieval`.
+
+    Attributes:
+        status: SUCCESS, TIMEOUT, NO_GRASP, NO_RETRIEVAL_PATH or INVALID_INPUT.
+        message: what happened; on failure it names the stage (and blocking objects if known).
+        trajectory: the timed trajectory (joint names `ARM_JOINTS`), None unless SUCCESS.
+        grasp_index: point index at which the gripper opens, on the straight move in, clear
+            of the OoI; the next point, ``grasp_index + 1`` (`attach_index`), is the grasp
+            state, reached by one segment with the gripper open, where the gripper closes and
+            the OoI is attached. -1 unless SUCCESS.
+        grasp: the grasp used.
+        planning_time: wall time of the call in seconds.
+        obstacle_ids: the objects treated as obstacles (shelf parts always are).
+        grasps_tried: how many grasp candidates were planned for.
+    """
+
+    status: PlanningStatus
+    message: str
+    trajectory: JointTrajectory | None = None
+    grasp_index: int = -1
+    grasp: GraspCandidate | None = None
+    planning_time: float = 0.0
+    obstacle_ids: frozenset[int] = frozenset()
+    grasps_tried: int = 0
+
+    @property
+    def attach_index(self) -> int:
+        """Index of the grasp state, where the OoI is attached (-1 unless SUCCESS).
+
+        The OoI moves with the gripper from this point on; the grasp frame's pose here fixes
+        the held object's pose in the grasp frame.
+        """
+        return self.grasp_index + 1 if self.grasp_index >= 0 else -1
+
+    @property
+    def succeeded(self) -> bool:
+        """True on SUCCESS."""
+        return self.status is PlanningStatus.SUCCESS
+
+
+@runtime_checkable
+class FingerAwareCollisionWorld(Protocol):
+    """A `CollisionWorld` that can model the gripper's fingers at a given opening."""
+
+    def checker(
+        self, scene: Scene, obstacle_ids: frozenset[int], attached: Attachment | None
+    ) -> ArmCollisionChecker:
+        """As `CollisionWorld.checker`."""
+        ...
+
+    def with_finger_angle(self, angle: float) -> CollisionWorld:
+        """The same world with the fingers opened to `angle` rad (0 = closed)."""
+        ...
+
+
+class _ApproachChecker:
+    """Obstacles plus the OoI, except within a joint-space radius of the pre-grasp."""
+
+    def __init__(
+        self,
+        without_ooi: ArmCollisionChecker,
+        with_ooi: ArmCollisionChecker,
+        q_pregrasp: FloatArray,
+        radius: float,
+        space: JointSpace,
+    ) -> None:
+        self._without, self._with = without_ooi, with_ooi
+        self._pregrasp, self._radius, self._space = q_pregrasp, radius, space
+
+    def _near(self, q: FloatArray) -> BoolArray:
+        return np.asarray(self._space.distance(q, self._pregrasp[None, :]) <= self._radius)
+
+    def in_collision(self, q_batch: FloatArray) -> BoolArray:
+        q = np.atleast_2d(np.asarray(q_batch, dtype=np.float64))
+        near = self._near(q)
+        out = np.zeros(len(q), dtype=bool)
+        if near.any():
+            out[near] = self._without.in_collision(q[near])
+        if (~near).any():
+            out[~near] = self._with.in_collision(q[~near])
+        return out
+
+    def colliding_objects(self, q: FloatArray) -> frozenset[int]:
+        near = bool(self._near(np.atleast_2d(q))[0])
+        return (self._without if near else self._with).colliding_objects(q)
+
+
+@dataclass(frozen=True, slots=True)
+class _Failure:
+    stage: str
+    detail: str
+
+
+class RetrievalPlannerImpl:
+    """The retrieval planner (the `RetrievalPlanner` port).
+
+    Args:
+        kinematics: forward kinematics and Jacobians of the arm.
+        ik: IK for the grasp poses.
+        collision: builds the collision checkers (fingers closed) per obstacle set and held
+            object.
+        options: planner options.
+        space: joint limits (default the PR2 right arm's soft limits).
+        open_collision: builds the checkers with the fingers open (`finger_opening`); default
+            ``collision.with_finger_angle(options.finger_opening)`` if `collision` is a
+            `FingerAwareCollisionWorld`, else `collision` itself.
+    """
+
+    def __init__(
+        self,
+        kinematics: ArmKinematics,
+        ik: IKSolver,
+        collision: CollisionWorld,
+        options: RetrievalOptions | None = None,
+        space: JointSpace | None = None,
+        open_collision: CollisionWorld | None = None,
+    ) -> None:
+        self.kinematics = kinematics
+        self.ik = ik
+        self.collision = collision
+        self.options = options if options is not None else RetrievalOptions()
+        if open_collision is None:
+            open_collision = (
+                collision.with_finger_angle(self.options.finger_opening)
+                if isinstance(collision, FingerAwareCollisionWorld)
+                else collision
+            )
+        self.open_collision = open_collision
+        self.space = space if space is not None else JointSpace.pr2_right_arm()
+        self.joint_planner = JointPlanner(self.space, self.options.joint_planner)
+
+    def plan_retrieval(
+        self,
+        scene: Scene,
+        obstacle_ids: frozenset[int],
+        start_q: FloatArray,
+        deadline: Deadline,
+        rng: np.random.Generator,
+    ) -> RetrievalResult:
+        """Plan the retrieval of ``scene.ooi`` from `start_q`; see the module docstring.
+
+        Args:
+            scene: the scene at its current object poses.
+            obstacle_ids: objects treated as obstacles; the OoI is handled separately and
+                may be included; unknown ids give INVALID_INPUT.
+            start_q: (7,) current arm state in rad.
+            deadline: the time budget.
+            rng: the only source of randomness.
+        """
+        began = time.perf_counter()
+        obstacles = frozenset(obstacle_ids) - {scene.ooi_id}
+        obstacles -= {o.id for o in scene.shelf_parts}
+        q_start = np.asarray(start_q, dtype=np.float64)
+
+        def result(status: PlanningStatus, message: str, **kw: object) -> RetrievalResult:
+            return RetrievalResult(
+                status,
+                message,
+                planning_time=time.perf_counter() - began,
+                obstacle_ids=obstacles,
+                **kw,  # type: ignore[arg-type]
+            )
+
+        unknown = sorted(i for i in obstacles if i not in scene)
+        if unknown:
+            return result(PlanningStatus.INVALID_INPUT, f'unknown obstacle ids {unknown}')
+        if q_start.shape != (7,) or not np.all(np.isfinite(q_start)):
+            msg = f'start state must be 7 finite joint positions, got shape {q_start.shape}'
+            return result(PlanningStatus.INVALID_INPUT, msg)
+        if not self.space.within_limits(q_start):
+            return result(PlanningStatus.INVALID_INPUT, 'start state is outside the soft limits')
+        without_ooi = self.collision.checker(scene, obstacles, None)
+        with_ooi = self.collision.checker(scene, obstacles | {scene.ooi_id}, None)
+        if with_ooi.in_collision(q_start[None, :])[0]:
+            hit = sorted(with_ooi.colliding_objects(q_start))
+            return result(PlanningStatus.INVALID_INPUT, f'start state collides with {hit}')
+        failures: list[_Failure] = []
+        tried = 0
+        opening = GripperOpening(
+            with_ooi,
+            self.open_collision.checker(scene, obstacles | {scene.ooi_id}, None),
+            self.open_collision.checker(scene, obstacles, None),
+            self.options.joint_planner.collision_step,
+        )
+        grasps = sample_grasps(
+            scene,
+            self.kinematics,
+            self.ik,
+            without_ooi,
+            deadline,
+            rng,
+            self.options.grasp,
+            self.space,
+            opening,
+        )
+        for grasp in grasps:
+            if tried >= self.options.max_grasps:
+                break
+            tried += 1
+            outcome = self._plan_with_grasp(
+                scene, obstacles, q_start, grasp, without_ooi, with_ooi, deadline, rng
+            )
+            if isinstance(outcome, _Failure):
+                failures.append(outcome)
+                continue
+            trajectory, grasp_index = outcome
+            msg = f'retrieval of object {scene.ooi_id} with grasp {tried}'
+            return result(
+                PlanningStatus.SUCCESS,
+                msg,
+                trajectory=trajectory,
+                grasp_index=grasp_index,
+                grasp=grasp,
+                grasps_tried=tried,
+            )
+        summary = '; '.join(f'{f.stage}: {f.detail}' for f in failures[:3])
+        if deadline.expired:
+            msg = f'time budget exhausted after {tried} grasps of object {scene.ooi_id}'
+            return result(
+                PlanningStatus.TIMEOUT,
+                f'{msg} ({summary})' if summary else msg,
+                grasps_tried=tried,
+            )
+        if tried == 0:
+            msg = (
+                f'no reachable, collision-free grasp of object {scene.ooi_id} (with pre-grasp, '
+                f'gripper opening and lift) at {len(self.options.grasp.yaw_offsets)} approach '
+                'yaws'
+            )
+            return result(PlanningStatus.NO_GRASP, msg)
+        msg = f'no retrieval path for object {scene.ooi_id} with {tried} grasps ({summary})'
+        return result(PlanningStatus.NO_RETRIEVAL_PATH, msg, grasps_tried=tried)
+
+    def _plan_with_grasp(
+        self,
+        scene: Scene,
+        obstacles: frozenset[int],
+        q_start: FloatArray,
+        grasp: GraspCandidate,
+        without_ooi: ArmCollisionChecker,
+        with_ooi: ArmCollisionChecker,
+        deadline: Deadline,
+        rng: np.random.Generator,
+    ) -> tuple[JointTrajectory, int] | _Failure:
+        options = self.options
+        approach_checker = _ApproachChecker(
+            without_ooi, with_ooi, grasp.q_pregrasp, options.ooi_exempt_radius, self.space
+        )
+        approach = self._approach(q_start, grasp, approach_checker, deadline, rng)
+        if isinstance(approach, _Failure):
+            return approach
+        q_grasp = grasp.q_grasp
+        held_at = Pose.from_matrix(
+            np.linalg.inv(self.kinematics.fk(q_grasp, GRASP_FRAME)) @ scene.ooi.pose.matrix()
+        )
+        carry = self.collision.checker(
+            scene, obstacles, Attachment(scene.ooi, GRASP_FRAME, held_at)
+        )
+        lifted = grasp.q_lift
+        if carry.in_collision(lifted[None, :])[0]:
+            hit = sorted(carry.colliding_objects(lifted))
+            return _Failure('lift', f'the lifted object collides with {hit}')
+        retreat = self._retreat(scene, grasp, carry)
+        if isinstance(retreat, _Failure):
+            return retreat
+        move_in = np.asarray(grasp.approach)
+        closed = [approach, move_in[1 : grasp.open_index + 1]]
+        carried = [move_in[-1:], np.asarray(grasp.lift)[1:], retreat[1:]]
+        if options.return_home:
+            home = self.joint_planner.plan(
+                retreat[-1], np.asarray(options.home), carry, deadline.sub(options.home_time), rng
+            )
+            if home.status is not PlanningStatus.SUCCESS:
+                return _Failure('return home with the object', home.message)
+            carried.append(home.as_array()[1:])
+        waypoints = self.space.unwrap(np.vstack(closed + carried))
+        split = sum(len(p) for p in closed)
+        return self._timed(waypoints[:split], waypoints[split:])
+
+    def _timed(self, closed: FloatArray, carried: FloatArray) -> tuple[JointTrajectory, int]:
+        """The timed trajectory and its opening index.
+
+        `closed` (approach and move in, up to the opening state) and `carried` (grasp state,
+        lift, extraction) are densified separately; the open-gripper segment between them
+        stays one segment.
+        """
+        timing = self.options.timing
+        before, _ = densify(closed, timing.max_waypoint_step, self.space)
+        after, _ = densify(carried, timing.max_waypoint_step, self.space)
+        dense = np.vstack([before, after])
+        times = np.concatenate([[0.0], np.cumsum(segment_durations(dense, timing))])
+        trajectory = JointTrajectory.from_arrays(times.tolist(), dense.tolist(), ARM_JOINTS)
+        return trajectory, len(before) - 1
+
+    def _approach(
+        self,
+        q_start: FloatArray,
+        grasp: GraspCandidate,
+        checker: ArmCollisionChecker,
+        deadline: Deadline,
+        rng: np.random.Generator,
+    ) -> FloatArray | _Failure:
+        """Joint states from the start to the pre-grasp.
+
+        First through a staging state in front of the shelf, reached from the pre-grasp by a
+        straight move out (toward -x, else back along the approach yaw), so the search only
+        has to reach free space; then, if that fails, by a direct search to the pre-grasp.
+        """
+        budget = deadline.sub(self.options.approach_time)
+        staging = self._straight_out(grasp, grasp.q_pregrasp, grasp.pregrasp_pose, checker)
+        if staging is not None:
+            outside = self.joint_planner.plan(
+                q_start, staging[-1], checker, budget.sub(budget.remaining / 2), rng
+            )
+            if outside.status is PlanningStatus.SUCCESS:
+                return np.vstack([outside.as_array(), staging[::-1][1:]])
+        direct = self.joint_planner.plan(q_start, grasp.q_pregrasp, checker, budget, rng)
+        if direct.status is not PlanningStatus.SUCCESS:
+            return _Failure('approach to the pre-grasp', direct.message)
+        return direct.as_array()
+
+    def _straight_out(
+        self,
+        grasp: GraspCandidate,
+        q_from: FloatArray,
+        pose: Pose,
+        checker: ArmCollisionChecker,
+        front: float | None = None,
+    ) -> FloatArray | None:
+        """A free straight move of the grasp frame out of the shelf, or None.
+
+        The frame keeps its orientation and moves toward -x (else back along the approach
+        yaw) until its x is `front` (default `staging_clearance` in front of the shelf).
+        """
+        limit = SHELF_FRONT_X - self.options.staging_clearance if front is None else front
+        needed = pose.position[0] - limit
+        if needed <= 0:
+            return q_from[None, :]
+        directions = [np.array([-1.0, 0.0, 0.0])]
+        back = np.array([-math.cos(grasp.yaw), -math.sin(grasp.yaw), 0.0])
+        if back[0] < -0.3:
+            directions.append(back)
+        for direction in directions:
+            target = pose.matrix()
+            target[:3, 3] += (needed / -direction[0]) * direction
+            path = straight_line(
+                self.kinematics, q_from, target, GRASP_FRAME, self.space, self.options.cartesian
+            )
+            if path.reached and not checker.in_collision(path.states[1:]).any():
+                return path.states
+        return None
+
+    def _retreat(
+        self, scene: Scene, grasp: GraspCandidate, carry: ArmCollisionChecker
+    ) -> FloatArray | _Failure:
+        """Straight carried retreat out of the shelf: toward -x, else back along the approach."""
+        lift_pose = grasp.lift_pose.matrix()
+        lifted_front = float(scene.ooi.world_aabb()[1][0])
+        needed = lifted_front - (SHELF_FRONT_X - self.options.retreat_clearance)
+        q_lift = grasp.q_lift
+        if needed <= 0:
+            return q_lift[None, :]
+        directions = [np.array([-1.0, 0.0, 0.0])]
+        back = np.array([-math.cos(grasp.yaw), -math.sin(grasp.yaw), 0.0])
+        if back[0] < -0.3:
+            directions.append(back)
+        detail = ''
+        for direction in directions:
+            distance = needed / -direction[0]
+            target = lift_pose.copy()
+            target[:3, 3] += distance * direction
+            path = straight_line(
+                self.kinematics, q_lift, target, GRASP_FRAME, self.space, self.options.cartesian
+            )
+            if not path.reached and not (self.options.return_home and len(path.states) > 1):
+                detail = path.message
+                continue
+            # A retreat cut short by the arm's reach is finished by the search to home.
+            hits = np.flatnonzero(carry.in_collision(path.states[1:]))
+            if hits.size:
+                blocking = sorted(carry.colliding_objects(path.states[1 + int(hits[0])]))
+                detail = f'the carried object or arm hits {blocking}'
+                continue
+            return path.states
+        return _Failure('extraction out of the shelf', detail)

@@ -1,0 +1,120 @@
+"""Time profiling of joint paths into `JointTrajectory` values (reference notes §3.3, §12.7).
+
+The reference profiled every path at 10 % of the URDF velocity limits: each segment between two
+waypoints lasts max over joints of |Δq| / (speed_fraction × velocity limit). Paths are first
+densified so that no joint moves more than `max_waypoint_step` between waypoints, which keeps a
+velocity-controlled execution close to the planned straight joint segments.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from m4m_core.plan.model import JointTrajectory
+from m4m_core.planning.joint_planner import JointSpace
+from m4m_core.robot.pr2 import ARM_JOINTS, ARM_LIMITS
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True, slots=True)
+class TimingOptions:
+    """How joint paths are timed.
+
+    Attributes:
+        speed_fraction: fraction of each joint's URDF velocity limit used, in (0, 1]
+            (reference default 0.1).
+        max_waypoint_step: largest change of any joint between consecutive output waypoints,
+            in rad (> 0; default 2°).
+        min_segment_duration: duration given to segments that do not move (e.g. the grasp
+            dwell), and the lower bound of every segment, in seconds (> 0).
+    """
+
+    speed_fraction: float = 0.1
+    max_waypoint_step: float = math.radians(2.0)
+    min_segment_duration: float = 0.05
+
+    def __post_init__(self) -> None:
+        if not 0 < self.speed_fraction <= 1:
+            msg = f'speed_fraction must be in (0, 1], got {self.speed_fraction}'
+            raise ValueError(msg)
+        if not self.max_waypoint_step > 0:
+            msg = f'max_waypoint_step must be > 0 rad, got {self.max_waypoint_step}'
+            raise ValueError(msg)
+        if not self.min_segment_duration > 0:
+            msg = f'min_segment_duration must be > 0 s, got {self.min_segment_duration}'
+            raise ValueError(msg)
+
+
+def densify(
+    waypoints: FloatArray, max_step: float, space: JointSpace | None = None
+) -> tuple[FloatArray, NDArray[np.int64]]:
+    """Insert states so no joint moves more than `max_step` rad between rows.
+
+    Args:
+        waypoints: (N, 7) joint states in rad (continuous joints already unwrapped).
+        max_step: largest per-joint change between output rows, in rad.
+        space: the joint space (for wrapping); default the PR2 right arm.
+
+    Returns:
+        The (M, 7) dense states and, per input waypoint, its row index in the output. Segments
+        that do not move are kept as a repeated row.
+    """
+    space = space if space is not None else JointSpace.pr2_right_arm()
+    waypoints = np.asarray(waypoints, dtype=np.float64)
+    rows = [waypoints[:1]]
+    index = [0]
+    count = 1
+    for a, b in itertools.pairwise(waypoints):
+        if np.allclose(a, b, atol=0.0, rtol=0.0):
+            segment = b[None, :]
+        else:
+            segment = space.interpolate(a, b, max_step)
+        rows.append(segment)
+        count += len(segment)
+        index.append(count - 1)
+    return np.vstack(rows), np.asarray(index, dtype=np.int64)
+
+
+def segment_durations(
+    waypoints: FloatArray,
+    options: TimingOptions,
+    velocity_limits: Sequence[float] | None = None,
+) -> FloatArray:
+    """(N-1,) durations in seconds: max_j |Δq_j| / (speed_fraction × v_j), floored.
+
+    Args:
+        waypoints: (N, 7) joint states in rad.
+        options: timing options.
+        velocity_limits: rad/s per joint (default the PR2 arm's URDF limits).
+    """
+    limits = np.asarray(
+        velocity_limits if velocity_limits is not None else [lim.velocity for lim in ARM_LIMITS]
+    )
+    steps = np.abs(np.diff(np.asarray(waypoints, dtype=np.float64), axis=0))
+    durations = np.max(steps / (options.speed_fraction * limits), axis=1, initial=0.0)
+    return np.asarray(np.maximum(durations, options.min_segment_duration), dtype=np.float64)
+
+
+def profile(
+    waypoints: FloatArray, options: TimingOptions | None = None
+) -> tuple[JointTrajectory, NDArray[np.int64]]:
+    """A timed, densified `JointTrajectory` (joint names `ARM_JOINTS`) through the waypoints.
+
+    Args:
+        waypoints: (N, 7) joint states in rad, N >= 1 (continuous joints already unwrapped).
+        options: timing options (default `TimingOptions()`).
+
+    Returns:
+        The trajectory, starting at time 0, and per input waypoint its point index in it.
+    """
+    options = options if options is not None else TimingOptions()
+    dense, index = densify(waypoints, options.max_waypoint_step)
+    times = np.concatenate([[0.0], np.cumsum(segment_durations(dense, options))])
+    return JointTrajectory.from_arrays(times.tolist(), dense.tolist(), ARM_JOINTS), index

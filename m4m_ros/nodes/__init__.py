@@ -1,0 +1,66 @@
+"""One module per executable; each has one Node subclass and a ``main()`` entry point.
+
+`run_node` is the shared ``main()`` body: init, build the node, spin until SIGINT or an
+external shutdown, then shut down in the order that never aborts (executor, node, context;
+platform_notes.md "rclpy behaviour seen here").
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable, Sequence
+
+import rclpy
+from rclpy.exceptions import ParameterException
+from rclpy.executors import (
+    Executor,
+    ExternalShutdownException,
+    MultiThreadedExecutor,
+    SingleThreadedExecutor,
+)
+from rclpy.logging import get_logger
+from rclpy.node import Node
+from rclpy.utilities import try_shutdown
+
+
+def run_node(
+    factory: Callable[[], Node],
+    name: str,
+    args: Sequence[str] | None = None,
+    *,
+    threads: int = 1,
+) -> int:
+    """Run one node until SIGINT (or SIGTERM, or a context shutdown).
+
+    Args:
+        factory: builds the node (after ``rclpy.init``); a `ValueError`, `OSError` or rclpy
+            ``ParameterException`` it raises (bad parameters, unreadable files) is logged as
+            fatal and gives exit code 1.
+        name: the node's name, for the fatal log line.
+        args: the command line (default ``sys.argv``), ROS arguments included.
+        threads: 1: a single-threaded executor; more: a multi-threaded one with that many
+            threads (for async callbacks in a ReentrantCallbackGroup).
+
+    Returns:
+        The process exit code: 0 after a clean shutdown, 1 if the node could not start.
+    """
+    rclpy.init(args=list(args) if args is not None else sys.argv)
+    try:
+        node = factory()
+    except (ValueError, OSError, ParameterException) as err:
+        get_logger(name).fatal(f'cannot start: {err}')  # type: ignore[no-untyped-call]
+        try_shutdown()
+        return 1
+    executor: Executor = (
+        SingleThreadedExecutor() if threads <= 1 else MultiThreadedExecutor(num_threads=threads)
+    )
+    executor.add_node(node)
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        executor.shutdown()
+        node.destroy_node()  # type: ignore[no-untyped-call]
+        try_shutdown()
+    return 0

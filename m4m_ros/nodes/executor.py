@@ -1,0 +1,496 @@
+"""executor: the ``ExecutePlan`` action, running a plan Ψ on the right arm controller.
+
+Design "executor"; ROS conventions §3.4. Each plan step's trajectory is published on
+``/<controller_name>/joint_trajectory`` (the fire-and-forget topic interface of a ros2_control
+``joint_trajectory_controller``, e.g. ``sim_pr2``), and ``/joint_states`` tells when it has been
+tracked: as the PR2's controller, a trajectory succeeds once every arm joint is within
+``goal_tolerance`` of its final point at or after the trajectory's duration, and fails
+(CONTROLLER_TIMEOUT) if that has not happened ``goal_time_tolerance`` later. Gripper commands go
+to ``/<gripper_controller_name>/joint_trajectory``. A retrieve step runs as the validator runs it
+(reference notes §2.3): fingers closed, the trajectory up to the waypoint ``grasp_point_index -
+1``, gripper open, on to waypoint ``grasp_point_index``, gripper closed (the grasp), then the
+rest. After each step the executor waits ``settle_duration``. All waits use the node clock, so
+with ``use_sim_time:=true`` they follow ``sim_pr2``'s ``/clock``.
+
+One goal at a time: a goal arriving while another runs is rejected (ExecutePlan has no BUSY
+code). Cancelling publishes an empty trajectory (the controller holds the arm where it is) and
+ends the goal CANCELED. Violations published by the simulator during the goal are collected
+(``step_index`` set to the plan step) and make the result CONSTRAINT_VIOLATED; ``retrieved``
+comes from the simulator's status.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import threading
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import rclpy
+from m4m_msgs.action import ExecutePlan
+from m4m_msgs.msg import Plan as PlanMsg
+from m4m_msgs.msg import Violation as ViolationMsg
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rclpy.action import ActionServer, CancelResponse, GoalResponse  # type: ignore[attr-defined]
+from rclpy.action.server import ServerGoalHandle
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
+from trajectory_msgs.msg import JointTrajectoryPoint
+
+from m4m_core.plan.model import JointTrajectory, Plan, StepKind, TrajectoryPoint
+from m4m_core.robot.pr2 import ARM_JOINTS, GRIPPER_JOINTS
+from m4m_core.sim.live import wrapped_joint_gap
+from m4m_ros.conversions import MessageError, duration_to_msg, plan_from_msg, trajectory_to_msg
+from m4m_ros.qos import LATCHED, RELIABLE_STREAM
+
+POLL = 0.005
+"""Wall-clock polling period of the execution loop, seconds."""
+FEEDBACK_PERIOD = 0.1
+"""Wall-clock period of feedback while a trajectory runs, seconds."""
+
+
+class ExecutionError(Exception):
+    """Execution stopped; carries the ExecutePlan result code and a message."""
+
+    def __init__(self, code: int, message: str) -> None:
+        super().__init__(message)
+        self.code = code
+        self.message = message
+
+
+@dataclass(frozen=True, slots=True)
+class _Arm:
+    trajectory: JointTrajectory
+    what: str
+
+
+@dataclass(frozen=True, slots=True)
+class _Gripper:
+    position: float
+    duration: float
+    what: str
+
+
+@dataclass(frozen=True, slots=True)
+class _Wait:
+    duration: float
+    what: str
+
+
+_Action = _Arm | _Gripper | _Wait
+
+
+def _duration(action: _Action) -> float:
+    if isinstance(action, _Arm):
+        return action.trajectory.duration
+    return action.duration
+
+
+def _part(trajectory: JointTrajectory, first: int, last: int) -> JointTrajectory | None:
+    """Points ``first..last`` (inclusive) re-timed to start at 0; None for a single point."""
+    if last <= first:
+        return None
+    start = trajectory.points[first].time_from_start
+    points = tuple(
+        TrajectoryPoint(p.time_from_start - start, p.positions)
+        for p in trajectory.points[first : last + 1]
+    )
+    return JointTrajectory(trajectory.joint_names, points)
+
+
+def validate_plan(msg: PlanMsg) -> Plan:
+    """The core plan of an ExecutePlan goal.
+
+    Raises:
+        ExecutionError: INVALID_JOINTS for joint names other than the seven arm joints,
+            INVALID_PLAN for an empty plan or a malformed step, naming step, point and field.
+    """
+    result = ExecutePlan.Result
+    if not msg.steps:
+        raise ExecutionError(result.INVALID_PLAN, 'the plan has no steps')
+    for index, step in enumerate(msg.steps):
+        names = list(step.trajectory.joint_names)
+        if sorted(names) != sorted(ARM_JOINTS):
+            text = (
+                f'steps[{index}].trajectory.joint_names: must be the arm joints '
+                f'{list(ARM_JOINTS)} (any order, each once), got {names}'
+            )
+            raise ExecutionError(result.INVALID_JOINTS, text)
+    try:
+        return plan_from_msg(msg)
+    except MessageError as err:
+        raise ExecutionError(result.INVALID_PLAN, str(err)) from err
+
+
+class ExecutorNode(Node):
+    """The ExecutePlan action server (see the module docstring)."""
+
+    def __init__(self) -> None:
+        super().__init__('executor')
+        self._log = self.get_logger()  # type: ignore[no-untyped-call]
+        self._declare_parameters()
+        value = self.get_parameter
+        controller = str(value('controller_name').value)
+        gripper = str(value('gripper_controller_name').value)
+        self._goal_tolerance = float(value('goal_tolerance').value)
+        self._goal_time_tolerance = float(value('goal_time_tolerance').value)
+        self._joint_states_timeout = float(value('joint_states_timeout').value)
+        self._settle = float(value('settle_duration').value)
+        self._push_fingers = float(value('push_gripper_position').value)
+        self._open_fingers = float(value('gripper_open_position').value)
+        self._finger_duration = float(value('gripper_motion_duration').value)
+        self._finger_speed = float(value('gripper_speed').value)
+        self._collect = bool(value('collect_violations').value)
+
+        group = ReentrantCallbackGroup()
+        self._lock = threading.Lock()
+        self._busy = False
+        self._positions: dict[str, float] = {}
+        self._state_wall = -math.inf
+        self._state_time = -math.inf
+        self._violations: list[ViolationMsg] | None = None
+        self._step_index = 0
+        self._status: dict[str, object] = {}
+        self._status_wall = -math.inf
+
+        self._arm_pub = self.create_publisher(
+            JointTrajectoryMsg, f'/{controller}/joint_trajectory', 10
+        )
+        self._gripper_pub = self.create_publisher(
+            JointTrajectoryMsg, f'/{gripper}/joint_trajectory', 10
+        )
+        self.create_subscription(
+            JointState,
+            str(value('joint_states_topic').value),
+            self._on_joint_state,
+            10,
+            callback_group=group,
+        )
+        if self._collect:
+            self.create_subscription(
+                ViolationMsg,
+                str(value('violations_topic').value),
+                self._on_violation,
+                RELIABLE_STREAM,
+                callback_group=group,
+            )
+            self.create_subscription(
+                String,
+                str(value('status_topic').value),
+                self._on_status,
+                LATCHED,
+                callback_group=group,
+            )
+        self._server = ActionServer(  # type: ignore[no-untyped-call]
+            self,
+            ExecutePlan,
+            'execute_plan',
+            execute_callback=self._execute,
+            goal_callback=self._on_goal,
+            cancel_callback=lambda _goal: CancelResponse.ACCEPT,
+            callback_group=group,
+        )
+
+    def _declare_parameters(self) -> None:
+        def declare(name: str, default: object, description: str, low: float = 0.0) -> None:
+            ranges = {}
+            if isinstance(default, float):
+                span = FloatingPointRange(from_value=low, to_value=1e6)
+                ranges['floating_point_range'] = [span]
+            descriptor = ParameterDescriptor(description=description, read_only=True, **ranges)
+            self.declare_parameter(name, default, descriptor)
+
+        declare('controller_name', 'r_arm_controller', 'arm controller receiving trajectories')
+        declare('gripper_controller_name', 'r_gripper_controller', 'gripper controller name')
+        declare('joint_states_topic', '/joint_states', 'sensor_msgs/JointState topic')
+        declare('goal_tolerance', 0.02, 'largest final error per arm joint, rad (PR2: 0.02)')
+        declare('goal_time_tolerance', 0.6, 'time allowed past a trajectory end, s (PR2: 0.6)')
+        declare(
+            'joint_states_timeout',
+            2.0,
+            'wall-clock seconds without /joint_states before CONTROLLER_TIMEOUT',
+            low=0.01,
+        )
+        declare('settle_duration', 2.0, 'wait after each plan step, s (validator: 2)')
+        declare('push_gripper_position', 0.2, 'finger angle during pushes, rad')
+        declare('gripper_open_position', 0.5, 'finger angle of the opened gripper, rad')
+        declare('gripper_motion_duration', 1.0, 'duration of the grasp opening and closing, s')
+        declare('gripper_speed', 0.5, 'finger speed of other gripper moves, rad/s', low=0.01)
+        declare('collect_violations', True, 'collect the simulator violations and status')
+        declare('violations_topic', '/sim_pr2/violations', 'm4m_msgs/Violation topic')
+        declare('status_topic', '/sim_pr2/status', 'simulator status (std_msgs/String JSON)')
+
+    # -- subscriptions --------------------------------------------------------------------------
+
+    def _on_joint_state(self, msg: JointState) -> None:
+        positions = dict(zip(msg.name, msg.position, strict=False))
+        now = self._clock_seconds()
+        with self._lock:
+            self._positions.update(positions)
+            self._state_wall = time.monotonic()
+            self._state_time = now
+
+    def _on_violation(self, msg: ViolationMsg) -> None:
+        with self._lock:
+            if self._violations is not None:
+                msg.step_index = self._step_index
+                self._violations.append(msg)
+
+    def _on_status(self, msg: String) -> None:
+        try:
+            status = json.loads(msg.data)
+        except json.JSONDecodeError:
+            self._log.warning(f'status is not JSON: {msg.data[:80]!r}')
+            return
+        if isinstance(status, dict):
+            with self._lock:
+                self._status = status
+                self._status_wall = time.monotonic()
+
+    def _on_goal(self, _goal: ExecutePlan.Goal) -> GoalResponse:
+        with self._lock:
+            if self._busy:
+                self._log.warning('goal rejected: another plan is being executed')
+                return GoalResponse.REJECT
+            self._busy = True
+        return GoalResponse.ACCEPT
+
+    # -- execution ------------------------------------------------------------------------------
+
+    def _clock_seconds(self) -> float:
+        return float(self.get_clock().now().nanoseconds) / 1e9
+
+    async def _execute(self, goal_handle: ServerGoalHandle) -> ExecutePlan.Result:
+        result = ExecutePlan.Result()
+        try:
+            plan = validate_plan(goal_handle.request.plan)
+            with self._lock:
+                self._violations = [] if self._collect else None
+            self._run(goal_handle, plan)
+            result.error_code = result.SUCCESS
+        except ExecutionError as err:
+            result.error_code = err.code
+            result.error_message = err.message
+        except Exception as err:  # the goal ends with INTERNAL_ERROR, not a crash
+            self._log.error(f'execution failed: {err!r}')
+            result.error_code = result.INTERNAL_ERROR
+            result.error_message = f'internal error: {err!r}'
+        with self._lock:
+            violations, self._violations = self._violations or [], None
+        result.violations = violations
+        if violations and result.error_code == result.SUCCESS:
+            first = violations[0]
+            result.error_code = result.CONSTRAINT_VIOLATED
+            result.error_message = (
+                f'{len(violations)} constraint violation(s); first in step {first.step_index}: '
+                f'kind {first.kind} object {first.object_id}: {first.detail}'
+            )
+        if result.error_code != result.CANCELED:
+            result.retrieved = self._retrieved()
+        if result.error_code == result.CANCELED:
+            goal_handle.canceled()  # type: ignore[no-untyped-call]
+        elif result.error_code in (result.SUCCESS, result.CONSTRAINT_VIOLATED):
+            goal_handle.succeed()  # type: ignore[no-untyped-call]
+        else:
+            goal_handle.abort()  # type: ignore[no-untyped-call]
+        if result.error_code != result.SUCCESS:
+            self._log.warning(f'ExecutePlan: {result.error_message}')
+        with self._lock:
+            self._busy = False
+        return result
+
+    def _actions(self, plan: Plan) -> list[tuple[int, _Action]]:
+        actions: list[tuple[int, _Action]] = []
+        for index, step in enumerate(plan.steps):
+            trajectory = step.trajectory
+            last = len(trajectory.points) - 1
+            name = f'step {index} ({step.kind.value})'
+            if step.kind is StepKind.PUSH:
+                actions.append((index, _Gripper(self._push_fingers, -1.0, f'{name} fingers')))
+                actions.append((index, _Arm(trajectory, f'{name} trajectory')))
+            else:
+                assert step.grasp_index is not None  # PlanStep guarantees it for retrievals
+                grasp = step.grasp_index
+                duration = self._finger_duration
+                pieces: list[_Action | None] = [
+                    _Gripper(0.0, -1.0, f'{name} fingers closed'),
+                    self._arm(_part(trajectory, 0, grasp), f'{name} approach'),
+                    _Gripper(self._open_fingers, duration, f'{name} gripper opening'),
+                    self._arm(_part(trajectory, grasp, grasp + 1), f'{name} to the grasp'),
+                    _Gripper(0.0, duration, f'{name} grasp'),
+                    self._arm(_part(trajectory, grasp + 1, last), f'{name} extraction'),
+                ]
+                actions.extend((index, piece) for piece in pieces if piece is not None)
+            actions.append((index, _Wait(self._settle, f'{name} settle')))
+        return actions
+
+    @staticmethod
+    def _arm(trajectory: JointTrajectory | None, what: str) -> _Arm | None:
+        return None if trajectory is None else _Arm(trajectory, what)
+
+    def _run(self, goal_handle: ServerGoalHandle, plan: Plan) -> None:
+        self._wait_for_joint_states()
+        actions = self._actions(plan)
+        total = sum(max(_duration(a), 0.0) for _, a in actions) or 1.0
+        done = 0.0
+        steps_total = len(plan.steps)
+        for index, action in actions:
+            with self._lock:
+                self._step_index = index
+            self._feedback(goal_handle, index, steps_total, done / total)
+            self._log.debug(
+                f'{action.what}: {_duration(action):.3f} s from t = {self._clock_seconds():.3f} s'
+            )
+            if isinstance(action, _Arm):
+                self._track(goal_handle, action, index, steps_total, done, total)
+            elif isinstance(action, _Gripper):
+                self._grip(goal_handle, action)
+            else:
+                self._wait(goal_handle, action.duration)
+            done += max(_duration(action), 0.0)
+        self._feedback(goal_handle, steps_total - 1, steps_total, 1.0)
+
+    def _feedback(
+        self, goal_handle: ServerGoalHandle, index: int, total: int, progress: float
+    ) -> None:
+        feedback = ExecutePlan.Feedback(
+            step_index=index, steps_total=total, progress=min(max(progress, 0.0), 1.0)
+        )
+        goal_handle.publish_feedback(feedback)  # type: ignore[no-untyped-call]
+
+    def _wait_for_joint_states(self) -> None:
+        deadline = time.monotonic() + self._joint_states_timeout
+        while time.monotonic() < deadline:
+            with self._lock:
+                have = all(n in self._positions for n in ARM_JOINTS)
+            if have and self._clock_seconds() > 0.0:
+                return
+            time.sleep(POLL)
+        raise ExecutionError(
+            ExecutePlan.Result.CONTROLLER_TIMEOUT,
+            f'no /joint_states with the arm joints within {self._joint_states_timeout} s',
+        )
+
+    def _check(self, goal_handle: ServerGoalHandle) -> None:
+        """Raise on cancel or when the joint states stopped coming."""
+        if goal_handle.is_cancel_requested:
+            self._arm_pub.publish(JointTrajectoryMsg(joint_names=list(ARM_JOINTS)))
+            raise ExecutionError(ExecutePlan.Result.CANCELED, 'canceled; the arm holds')
+        with self._lock:
+            silent = time.monotonic() - self._state_wall
+        if silent > self._joint_states_timeout:
+            self._arm_pub.publish(JointTrajectoryMsg(joint_names=list(ARM_JOINTS)))
+            raise ExecutionError(
+                ExecutePlan.Result.CONTROLLER_TIMEOUT,
+                f'no /joint_states for {silent:.1f} s',
+            )
+
+    def _wait(self, goal_handle: ServerGoalHandle, duration: float) -> None:
+        end = self._clock_seconds() + duration
+        while self._clock_seconds() < end:
+            self._check(goal_handle)
+            time.sleep(POLL)
+
+    def _grip(self, goal_handle: ServerGoalHandle, action: _Gripper) -> None:
+        duration = action.duration
+        if duration < 0.0:  # a preparatory move: at gripper_speed, skipped if already there
+            with self._lock:
+                current = self._positions.get(GRIPPER_JOINTS[0])
+            if current is not None and abs(current - action.position) < 0.01:
+                return
+            gap = 0.6 if current is None else abs(current - action.position)
+            duration = gap / self._finger_speed
+        point = JointTrajectoryPoint(
+            positions=[action.position] * len(GRIPPER_JOINTS),
+            time_from_start=duration_to_msg(duration),
+        )
+        self._gripper_pub.publish(
+            JointTrajectoryMsg(joint_names=list(GRIPPER_JOINTS), points=[point])
+        )
+        self._wait(goal_handle, duration + 0.05)
+
+    def _track(
+        self,
+        goal_handle: ServerGoalHandle,
+        action: _Arm,
+        index: int,
+        steps_total: int,
+        done: float,
+        total: float,
+    ) -> None:
+        trajectory = action.trajectory
+        final = trajectory.arm_positions(len(trajectory.points) - 1)
+        start = self._clock_seconds()
+        self._arm_pub.publish(trajectory_to_msg(trajectory))
+        end = start + trajectory.duration
+        next_feedback = time.monotonic() + FEEDBACK_PERIOD
+        while True:
+            self._check(goal_handle)
+            with self._lock:
+                state_time = self._state_time
+                current = [self._positions[n] for n in ARM_JOINTS]
+            if state_time >= end:
+                error = self._error(final, current)
+                worst = int(np.argmax(error))
+                if error[worst] <= self._goal_tolerance:
+                    return
+                if state_time > end + self._goal_time_tolerance:
+                    raise ExecutionError(
+                        ExecutePlan.Result.CONTROLLER_TIMEOUT,
+                        f'{action.what}: joint {ARM_JOINTS[worst]} is {error[worst]:.4f} rad '
+                        f'from the final point {self._goal_time_tolerance} s after the end '
+                        f'(goal tolerance {self._goal_tolerance} rad)',
+                    )
+            if time.monotonic() >= next_feedback:
+                elapsed = min(max(self._clock_seconds() - start, 0.0), trajectory.duration)
+                self._feedback(goal_handle, index, steps_total, (done + elapsed) / total)
+                next_feedback = time.monotonic() + FEEDBACK_PERIOD
+            time.sleep(POLL)
+
+    @staticmethod
+    def _error(target: Sequence[float], current: Sequence[float]) -> np.ndarray:
+        error: np.ndarray = np.abs(wrapped_joint_gap(target, current))
+        return error
+
+    def _retrieved(self) -> bool:
+        """The simulator's ``retrieved`` flag, from a status received after now (1 s wait)."""
+        if not self._collect:
+            return False
+        asked = time.monotonic()
+        while time.monotonic() < asked + 1.0:
+            with self._lock:
+                fresh = self._status_wall > asked
+                status = self._status
+            if fresh:
+                return bool(status.get('retrieved', False))
+            time.sleep(POLL)
+        return bool(status.get('retrieved', False))
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the node until SIGINT; returns the process exit code."""
+    rclpy.init(args=args if args is not None else sys.argv)
+    node = ExecutorNode()
+    executor = MultiThreadedExecutor(num_threads=4)
+    executor.add_node(node)
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        executor.shutdown()
+        node.destroy_node()  # type: ignore[no-untyped-call]
+        rclpy.try_shutdown()  # type: ignore[attr-defined]
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

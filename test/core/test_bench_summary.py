@@ -1,0 +1,167 @@
+"""The Table I summary: numbers against an independent computation, the paper's numbers, plots."""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+from pathlib import Path
+
+import numpy as np
+from matplotlib import image
+
+from m4m_core.bench.records import ResultsData, ResultsProblem, RunRecord, read_results
+from m4m_core.bench.summary import (
+    PAPER_TABLE,
+    REPLAY_FAILURE,
+    render_markdown,
+    summarize,
+    write_plots,
+)
+
+ALGORITHMS = ('m4m', 'm4m_hat', 'rrt')
+LEVEL_PREFIX = {5: '1', 10: '2', 15: '3'}
+
+
+def _records(rng: np.random.Generator, count: int = 20) -> list[RunRecord]:
+    records = []
+    for algorithm in ALGORITHMS:
+        for level in (5, 10, 15):
+            for index in range(count):
+                problem = f'{LEVEL_PREFIX[level]}{index:05d}'
+                kind = rng.choice(['ok', 'timeout', 'replay'], p=[0.6, 0.3, 0.1])
+                planning = float(rng.uniform(0.1, 60.0))
+                records.append(
+                    RunRecord(
+                        problem=problem,
+                        level=level,
+                        algorithm=algorithm,
+                        seed=0,
+                        budget=60.0,
+                        status='TIMEOUT' if kind == 'timeout' else 'SUCCESS',
+                        success=kind == 'ok',
+                        # failures are slow: they must not leak into the time statistics
+                        planning_time=planning if kind == 'ok' else 1000.0 + planning,
+                        simulation_time=float(rng.uniform(0.0, planning)),
+                        pushes=int(rng.integers(0, 5)),
+                        cbs_calls=1,
+                        failure_reason={'ok': '', 'timeout': 'ran out', 'replay': 'replay: x'}[
+                            str(kind)
+                        ],
+                        replay_ok={'ok': True, 'timeout': None, 'replay': False}[str(kind)],
+                        plan_file=None,
+                        machine='machine-a',
+                        started_at=f'2025-01-01T00:{index:02d}:00+00:00',
+                        command='m4m bench run --preset quick',
+                    )
+                )
+    return records
+
+
+def _data(records: list[RunRecord], problems: tuple[ResultsProblem, ...] = ()) -> ResultsData:
+    return ResultsData(tuple(records), problems, ('r.jsonl',))
+
+
+def test_the_numbers_equal_an_independent_computation() -> None:
+    records = _records(np.random.default_rng(4))
+    summary = summarize(_data(records))
+    for algorithm in ALGORITHMS:
+        for level in (5, 10, 15):
+            group = [r for r in records if r.algorithm == algorithm and r.level == level]
+            wins = [r for r in group if r.success]
+            cell = summary.cells[(algorithm, level)]
+            assert (cell.runs, cell.successes) == (len(group), len(wins))
+            assert cell.success_percent == 100.0 * len(wins) / len(group)
+            times = np.array([r.planning_time for r in wins])
+            simulated = np.array([r.simulation_time for r in wins])
+            assert cell.planning == (times.min(), np.median(times), times.max())
+            assert cell.simulation == (simulated.min(), np.median(simulated), simulated.max())
+            assert cell.planning is not None and cell.planning[2] < 1000.0
+            assert cell.mean_pushes == np.mean([r.pushes for r in wins])
+        failures = summary.failures[algorithm]
+        mine = [r for r in records if r.algorithm == algorithm]
+        assert failures.get('TIMEOUT', 0) == sum(r.status == 'TIMEOUT' for r in mine)
+        assert failures.get(REPLAY_FAILURE, 0) == sum(r.replay_ok is False for r in mine)
+    assert summary.algorithms == ALGORITHMS
+    assert summary.first_started == '2025-01-01T00:00:00+00:00'
+    assert summary.last_started == '2025-01-01T00:19:00+00:00'
+
+
+def _cells(markdown: str, title: str) -> dict[str, list[str]]:
+    """Rows of one table of the Markdown: level title -> cells."""
+    block = markdown.split(f'### {title}')[1].split('###')[0]
+    rows = [line for line in block.splitlines() if line.startswith('| ') and 'movable' in line]
+    return {row.split('|')[1].strip(): [c.strip() for c in row.split('|')[2:-1]] for row in rows}
+
+
+def test_the_markdown_shows_ours_next_to_the_paper() -> None:
+    records = _records(np.random.default_rng(5), count=10)
+    summary = summarize(_data(records))
+    markdown = render_markdown(summary)
+    success = _cells(markdown, 'Success rate (%)')
+    planning = _cells(markdown, 'Total planning time (s)')
+    for column, algorithm in enumerate(ALGORITHMS):
+        for level in (5, 10, 15):
+            title = f'{LEVEL_PREFIX[level]} ({level} movable)'
+            paper = PAPER_TABLE[(algorithm, level)]
+            cell = summary.cells[(algorithm, level)]
+            ours = f'{cell.success_percent:.0f} ({cell.successes}/{cell.runs})'
+            assert success[title][column] == f'{ours}; paper {paper.success_percent}'
+            assert planning[title][column].endswith(
+                'paper ' + ' / '.join(f'{v:.1f}' for v in paper.planning_time)
+            )
+    # the published M4M numbers (Table I and §V text)
+    assert success['1 (5 movable)'][0].endswith('paper 92')
+    assert success['3 (15 movable)'][1].endswith('paper 36')
+    assert planning['2 (10 movable)'][0].endswith('paper 1.2 / 6.6 / 115.4')
+    assert _cells(markdown, 'Pushes per solution (mean)')['3 (15 movable)'][0].endswith(
+        'paper 3.1'
+    )
+    assert '`m4m bench run --preset quick`' in markdown
+    assert 'machine-a' in markdown
+
+
+def test_failures_and_unusable_lines_are_counted_in_the_markdown(tmp_path: Path) -> None:
+    records = _records(np.random.default_rng(6), count=10)
+    problems = (ResultsProblem('r.jsonl', 7, 'not valid JSON: Unterminated string'),)
+    markdown = render_markdown(summarize(_data(records, problems)))
+    assert 'unusable results lines: 1' in markdown
+    assert '`r.jsonl:7: not valid JSON: Unterminated string`' in markdown
+    header = next(line for line in markdown.splitlines() if line.startswith('| algorithm |'))
+    kinds = [c.strip() for c in header.split('|')[4:-1]]
+    row = next(line for line in markdown.splitlines() if line.startswith('| M4M-hat |'))
+    counts = dict(zip(kinds, [int(c) for c in row.split('|')[4:-1]], strict=True))
+    mine = [r for r in records if r.algorithm == 'm4m_hat']
+    assert counts[REPLAY_FAILURE] == sum(r.replay_ok is False for r in mine)
+    assert counts['TIMEOUT'] == sum(r.status == 'TIMEOUT' for r in mine)
+    runs = int(row.split('|')[2])
+    assert runs == len(mine)
+
+
+def test_a_level_without_paper_numbers_and_an_unknown_algorithm_are_shown() -> None:
+    records = _records(np.random.default_rng(7), count=2)
+    extra = [r for r in records if r.algorithm == 'rrt' and r.level == 5]
+    renamed = [
+        dataclasses.replace(r, algorithm='mine', level=0, problem=f'0{r.problem[1:]}')
+        for r in extra
+    ]
+    summary = summarize(_data(records + renamed))
+    assert summary.algorithms == (*ALGORITHMS, 'mine')
+    markdown = render_markdown(summary)
+    success = _cells(markdown, 'Success rate (%)')
+    assert success['- (0 movable)'][0] == 'not run'
+    assert 'paper' not in success['- (0 movable)'][3]
+
+
+def test_plots_are_written_as_png_images(tmp_path: Path) -> None:
+    summary = summarize(_data(_records(np.random.default_rng(8), count=5)))
+    success, times = write_plots(summary, tmp_path / 'plots')
+    for path in (success, times):
+        pixels = image.imread(path)
+        assert pixels.ndim == 3 and pixels.shape[0] > 100 and pixels.shape[1] > 100
+    assert re.fullmatch(r'success_by_level\.png', success.name)
+
+
+def test_an_empty_results_file_gives_an_empty_summary(tmp_path: Path) -> None:
+    summary = summarize(read_results(tmp_path / 'missing.jsonl'))
+    assert (summary.runs, summary.successes, summary.cells) == (0, 0, {})
+    assert 'runs: 0 (0 successes, 0 failures)' in render_markdown(summary)

@@ -1,0 +1,268 @@
+"""Conflict-Based Search on hand-checked toy shelves, real level-3 scenes and limits."""
+
+from __future__ import annotations
+
+import math
+import statistics
+
+import numpy as np
+import pytest
+from mapf_toys import DiscWorld, Rect, problem_of
+
+from m4m_core.deadline import Deadline
+from m4m_core.geometry import Pose
+from m4m_core.mapf import (
+    CbsOptions,
+    ConstraintKind,
+    InvalidProblemError,
+    MapfProblem,
+    MapfStatus,
+    solve,
+    validate_solution,
+)
+from m4m_core.mapf.scene_adapter import SceneCollisionModel
+from m4m_core.scene.library import load_reference_scene, reference_scene_ids
+from m4m_core.scene.model import Scene
+
+STRIP = Rect(0.4, 1.2, -0.52, -0.48)
+"""A horizontal NGR strip 4 cm wide around y = -0.50."""
+
+NO_PROXIMITY = CbsOptions(proximity_cost=False)
+
+
+def column_world() -> DiscWorld:
+    """A closed-bottom column at x = 0.70 one disc wide; the NGR covers y in [-0.53, -0.51].
+
+    Agent 1 at y = -0.52 (inside) must climb 3 cells to y = -0.49; agent 2, 3 cells above it
+    (outside), must climb 3 cells too to keep 3 cells (2.4 cm needed) between them.
+    """
+    walls = [
+        Rect(0.4, 0.687, -0.9, -0.1),
+        Rect(0.713, 1.2, -0.9, -0.1),
+        Rect(0.4, 1.2, -1.0, -0.545),
+    ]
+    return DiscWorld({1: 0.012, 2: 0.012}, walls, [Rect(0.4, 1.2, -0.53, -0.51)])
+
+
+def test_single_agent_leaves_the_strip_in_four_steps() -> None:
+    world = DiscWorld({7: 0.012}, ngr=[STRIP])
+    problem = problem_of({7: (0.70, -0.50)})
+    result = solve(problem, world, world, NO_PROXIMITY)
+    assert result.status is MapfStatus.SUCCESS
+    (path,) = result.paths
+    # 2 cm half strip + 1.2 cm radius: 4 cells of 1 cm, each costing 1000.
+    assert path.duration == 4
+    assert result.sum_of_costs == pytest.approx(4000.0)
+    assert path.cells[0] == (70, -50)
+    assert abs(path.cells[-1][1] + 50) == 4
+    assert result.moved_agents == (7,)
+    validate_solution(problem, result.paths, world, world)
+
+
+def test_proximity_cost_steers_away_from_a_wall() -> None:
+    world = DiscWorld({7: 0.012}, [Rect(0.4, 1.2, -0.44, -0.30)], [STRIP])
+    problem = problem_of({7: (0.70, -0.50)})
+    result = solve(problem, world, world)
+    (path,) = result.paths
+    assert path.cells == ((70, -50), (70, -51), (70, -52), (70, -53), (70, -54))
+    # Clearance at y: (-0.44 - y) - 0.012; step cost (1 + 2^(1 - d / 0.15)) x 1000.
+    expected = sum(
+        1000.0 * (1.0 + 2.0 ** (1.0 - ((-0.44 - y) - 0.012) / 0.15))
+        for y in (-0.51, -0.52, -0.53, -0.54)
+    )
+    assert result.sum_of_costs == pytest.approx(expected, rel=1e-12)
+    assert path.cost == pytest.approx(expected, rel=1e-12)
+
+
+def test_an_agent_outside_the_ngr_does_not_move() -> None:
+    world = DiscWorld({1: 0.012, 2: 0.012}, ngr=[STRIP])
+    problem = problem_of({1: (0.70, -0.50), 2: (0.803, -0.404)})
+    result = solve(problem, world, world, NO_PROXIMITY)
+    assert result.path(2).cells == ((80, -40),)
+    assert result.path(2).cost == 0.0
+    assert result.path(2).final_pose == problem.agent(2).start
+    assert result.moved_agents == (1,)
+
+
+@pytest.mark.parametrize(
+    'options',
+    [NO_PROXIMITY, CbsOptions.optimal(proximity_cost=False)],
+    ids=['reference', 'optimal'],
+)
+def test_a_blocking_agent_makes_way(options: CbsOptions) -> None:
+    world = column_world()
+    problem = problem_of({1: (0.70, -0.52), 2: (0.70, -0.49)})
+    result = solve(problem, world, world, options)
+    assert result.status is MapfStatus.SUCCESS
+    validate_solution(problem, result.paths, world, world)
+    assert result.sum_of_costs == pytest.approx(6000.0)
+    assert result.path(1).cells[-1] == (70, -49)
+    assert result.path(2).cells[-1] == (70, -46)
+    assert result.moved_agents == (1, 2)
+
+
+def test_contact_present_at_the_start_is_ignored() -> None:
+    world = DiscWorld({1: 0.012, 2: 0.012}, ngr=[STRIP])
+    # Overlapping discs, both outside the NGR: neither has to move.
+    problem = problem_of({1: (0.70, -0.60), 2: (0.71, -0.60)})
+    result = solve(problem, world, world)
+    assert result.status is MapfStatus.SUCCESS
+    assert result.moved_agents == ()
+    assert result.sum_of_costs == 0.0
+    validate_solution(problem, result.paths, world, world)
+
+
+def test_a_trapped_agent_is_named_in_no_solution() -> None:
+    box = [
+        Rect(0.4, 0.685, -0.9, -0.1),
+        Rect(0.715, 1.2, -0.9, -0.1),
+        Rect(0.4, 1.2, -1.0, -0.535),
+        Rect(0.4, 1.2, -0.465, 0.0),
+    ]
+    world = DiscWorld({1: 0.012, 4: 0.012}, box, [STRIP])
+    problem = problem_of({1: (0.90, -0.70), 4: (0.70, -0.50)})
+    result = solve(problem, world, world)
+    assert result.status is MapfStatus.NO_SOLUTION
+    assert result.failed_agent == 4
+    assert 'agent 4' in result.message
+    assert not result
+    assert result.paths == ()
+
+
+def test_a_start_off_the_floor_is_invalid_input() -> None:
+    world = DiscWorld({3: 0.012}, ngr=[STRIP])
+    result = solve(problem_of({3: (0.40, -0.50)}), world, world)
+    assert result.status is MapfStatus.INVALID_INPUT
+    assert result.failed_agent == 3
+    assert 'agent 3' in result.message
+
+
+def test_options_are_validated() -> None:
+    with pytest.raises(InvalidProblemError, match='focal_weight'):
+        CbsOptions(focal_weight=0.5)
+    with pytest.raises(InvalidProblemError, match='proximity_scale'):
+        CbsOptions(proximity_scale=0.0)
+    with pytest.raises(InvalidProblemError, match='duplicate agent id 2'):
+        MapfProblem.of([(2, Pose()), (2, Pose())])
+
+
+def toy_shelf(seed: int, n_agents: int = 15) -> tuple[MapfProblem, DiscWorld]:
+    """A level-3-like toy shelf: 15 disc objects (r 3-5 cm) on the 60 x 80 cm floor, 5 static
+    discs (boxes) off a corridor NGR 16 cm wide from the front to the OoI at x = 0.95."""
+    rng = np.random.default_rng(seed)
+    statics: list[tuple[float, float, float]] = [(0.95, -0.5, 0.04)]
+    placed: list[tuple[float, float, float]] = []
+
+    def free(x: float, y: float, r: float) -> bool:
+        if not (0.48 + r < x < 1.08 - r and -0.9 + r < y < -0.1 - r):
+            return False
+        return all(math.hypot(x - a, y - b) > r + q + 0.005 for a, b, q in statics + placed)
+
+    while len(statics) < 5:
+        r, x, y = rng.uniform(0.03, 0.06), rng.uniform(0.5, 1.06), rng.uniform(-0.88, -0.12)
+        if not (abs(y + 0.5) < 0.12 + r and x < 0.9) and free(x, y, r):
+            statics.append((x, y, r))
+    while len(placed) < n_agents:
+        r, x, y = rng.uniform(0.03, 0.05), rng.uniform(0.5, 1.06), rng.uniform(-0.88, -0.12)
+        if free(x, y, r):
+            placed.append((x, y, r))
+    walls = [Rect(0.3, 1.3, -1.0, -0.9), Rect(0.3, 1.3, -0.1, 0.0), Rect(1.08, 1.3, -1.0, 0.0)]
+    obstacles = walls + [Rect(x - r, x + r, y - r, y + r) for x, y, r in statics]
+    world = DiscWorld(
+        {10 + k: r for k, (_, _, r) in enumerate(placed)},
+        obstacles,
+        [Rect(0.3, 0.92, -0.58, -0.42)],
+    )
+    return problem_of({10 + k: (x, y) for k, (x, y, _) in enumerate(placed)}), world
+
+
+def test_fifteen_toy_objects_solve_quickly() -> None:
+    elapsed = []
+    for seed in range(10):
+        problem, world = toy_shelf(seed)
+        result = solve(problem, world, world, CbsOptions(), Deadline(30.0))
+        assert result.status is MapfStatus.SUCCESS, (seed, result.message)
+        validate_solution(problem, result.paths, world, world)
+        assert result.moved_agents
+        elapsed.append(result.elapsed)
+    assert statistics.median(elapsed) < 1.0
+
+
+def test_the_same_input_gives_the_same_result() -> None:
+    problem, world = toy_shelf(5)
+    first = solve(problem, world, world)
+    second = solve(problem, world, world)
+    assert first.status is MapfStatus.SUCCESS
+    assert first.paths == second.paths
+    assert first.sum_of_costs == second.sum_of_costs
+    assert first.high_level_expansions == second.high_level_expansions
+    assert first.low_level_expansions == second.low_level_expansions
+    assert first.high_level_expansions > 0
+
+
+@pytest.mark.parametrize('budget', [0.05, 0.3])
+def test_the_deadline_is_honoured(budget: float) -> None:
+    # Optimal CBS needs far longer than this on a 15-object shelf (seed 0: > 30 s).
+    problem, world = toy_shelf(0)
+    result = solve(problem, world, world, CbsOptions.optimal(), Deadline(budget))
+    assert result.status is MapfStatus.TIMEOUT
+    assert result.elapsed <= budget + 0.1
+    limited = solve(problem, world, world, CbsOptions.optimal(time_limit=budget))
+    assert limited.status is MapfStatus.TIMEOUT
+    assert limited.elapsed <= budget + 0.1
+
+
+def test_a_focal_weight_bounds_the_cost() -> None:
+    for seed in (1, 2):
+        problem, world = toy_shelf(seed, n_agents=6)
+        exact = solve(problem, world, world, CbsOptions.optimal())
+        bounded = solve(problem, world, world, CbsOptions.optimal(focal_weight=1.5))
+        assert exact.status is bounded.status is MapfStatus.SUCCESS
+        validate_solution(problem, bounded.paths, world, world)
+        assert exact.sum_of_costs <= bounded.sum_of_costs * (1 + 1e-12)
+        assert bounded.sum_of_costs <= 1.5 * exact.sum_of_costs
+
+
+def test_vertex_and_disjunctive_constraints_agree_on_the_optimum() -> None:
+    world = column_world()
+    problem = problem_of({1: (0.70, -0.52), 2: (0.70, -0.49)})
+    costs = {
+        kind: solve(problem, world, world, CbsOptions.optimal(constraint_kind=kind)).sum_of_costs
+        for kind in (ConstraintKind.VERTEX, ConstraintKind.DISJUNCTIVE)
+    }
+    assert costs[ConstraintKind.VERTEX] == pytest.approx(costs[ConstraintKind.DISJUNCTIVE])
+    assert math.isfinite(costs[ConstraintKind.VERTEX])
+
+
+class CorridorNgr:
+    """A toy NGR: the box the arm would sweep straight from the shelf front to the OoI."""
+
+    def __init__(self, scene: Scene, half_width: float) -> None:
+        self.scene = scene
+        self.x_max = scene.ooi.pose.position[0]
+        y = scene.ooi.pose.position[1]
+        self.y_min, self.y_max = y - half_width, y + half_width
+
+    def is_outside(self, agent_id: int, pose: Pose) -> bool:
+        lower, upper = self.scene[agent_id].moved_to(pose).world_aabb()
+        return bool(lower[0] > self.x_max or upper[1] < self.y_min or lower[1] > self.y_max)
+
+
+def test_level_3_reference_scenes_solve_quickly_with_fcl() -> None:
+    elapsed = []
+    moved = 0
+    for scene_id in reference_scene_ids(15)[:12]:
+        scene = load_reference_scene(scene_id)
+        model = SceneCollisionModel(scene)
+        ngr = CorridorNgr(scene, 0.10)
+        problem = MapfProblem.from_scene(scene)
+        result = solve(problem, model, ngr, CbsOptions(), Deadline(30.0))
+        assert result.status is MapfStatus.SUCCESS, (scene_id, result.message)
+        validate_solution(problem, result.paths, model, ngr)
+        for agent in problem.agents:
+            if not ngr.is_outside(agent.id, agent.start):
+                assert agent.id in result.moved_agents
+        moved += len(result.moved_agents)
+        elapsed.append(result.elapsed)
+    assert moved > 0
+    assert statistics.median(elapsed) < 1.0

@@ -1,0 +1,191 @@
+"""Grasp sampling on reference level-0 scenes, checked against the kinematics independently."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from m4m_core.deadline import Deadline
+from m4m_core.planning.adapters import ArmCollisionWorld, NumericIK
+from m4m_core.planning.grasps import (
+    GraspOptions,
+    GripperOpening,
+    approach_geometry,
+    available_lift,
+    sample_grasps,
+)
+from m4m_core.planning.joint_planner import JointSpace
+from m4m_core.robot.kinematics import default_arm
+from m4m_core.robot.pr2 import GRASP_FRAME
+from m4m_core.scene.library import load_reference_scene
+from m4m_core.scene.shelf import FLOOR_TOP_Z, INTERIOR_MAX
+
+WORLD = ArmCollisionWorld()
+
+
+def first_grasps(scene_id: str, count: int = 2, seed: int = 0):  # type: ignore[no-untyped-def]
+    scene = load_reference_scene(scene_id)
+    checker = WORLD.checker(scene, frozenset(o.id for o in scene.obstacles), None)
+    grasps = sample_grasps(
+        scene, default_arm(), NumericIK(), checker, Deadline(20.0), np.random.default_rng(seed)
+    )
+    out = []
+    for grasp in grasps:
+        out.append(grasp)
+        if len(out) == count:
+            break
+    return scene, checker, out
+
+
+@pytest.mark.parametrize('scene_id', ['000000', '000003'])
+def test_grasp_geometry_matches_the_reference_rules(scene_id: str) -> None:
+    scene, checker, grasps = first_grasps(scene_id)
+    assert grasps
+    kin, space = default_arm(), JointSpace.pr2_right_arm()
+    ooi = np.asarray(scene.ooi.pose.position)
+    assert scene.pregrasp is not None
+    gx, gy, _ = scene.pregrasp.position
+    yaw = math.atan2(ooi[1] - gy, ooi[0] - gx)
+    options = GraspOptions()
+    for grasp in grasps:
+        assert grasp.yaw == pytest.approx(yaw)
+        at_grasp = kin.fk(grasp.q_grasp, GRASP_FRAME)
+        expected = ooi[:2] + options.beyond_centre * np.array([math.cos(yaw), math.sin(yaw)])
+        np.testing.assert_allclose(at_grasp[:2, 3], expected, atol=2e-3)
+        low, high = (FLOOR_TOP_Z + h for h in options.height_range)
+        assert low - 2e-3 <= at_grasp[2, 3] <= high + 2e-3
+        # Horizontal side grasp: gripper x axis level and along the yaw.
+        np.testing.assert_allclose(at_grasp[:3, 0], [math.cos(yaw), math.sin(yaw), 0], atol=0.02)
+        at_pre = kin.fk(grasp.q_pregrasp, GRASP_FRAME)
+        np.testing.assert_allclose(at_pre[:2, 3], [gx, gy], atol=2e-3)
+        # The straight move in stays on the segment pre-grasp -> grasp.
+        line = kin.fk(np.asarray(grasp.approach), GRASP_FRAME)[:, :3, 3]
+        direction = at_grasp[:3, 3] - at_pre[:3, 3]
+        offsets = line - at_pre[:3, 3]
+        off_line = np.linalg.norm(np.cross(offsets, direction / np.linalg.norm(direction)), axis=1)
+        assert off_line.max() < 3e-3
+        lifted = kin.fk(grasp.q_lift, GRASP_FRAME)[:3, 3]
+        assert lifted[2] - at_grasp[2, 3] == pytest.approx(
+            available_lift(scene, options), abs=2e-3
+        )
+        every = np.vstack([grasp.approach, grasp.lift])
+        assert space.within_limits(every)
+        assert not checker.in_collision(every).any()
+
+
+def test_same_seed_gives_same_grasps() -> None:
+    _, _, first = first_grasps('000001', count=1, seed=3)
+    _, _, again = first_grasps('000001', count=1, seed=3)
+    assert first == again
+
+
+def test_lift_is_capped_under_the_shelf_top_and_no_room_means_no_grasp() -> None:
+    scene = load_reference_scene('000000')
+    ooi = scene.ooi
+    top = INTERIOR_MAX[2] - 0.005
+    half = (top - FLOOR_TOP_Z) / 2
+    x, y, _ = ooi.pose.position
+    tall = replace(
+        ooi,
+        half_extents=(ooi.half_extents[0], ooi.half_extents[1], half),
+        pose=ooi.pose.with_position(x, y, FLOOR_TOP_Z + half),
+    )
+    tall_scene = scene.with_objects([o if o.id != ooi.id else tall for o in scene.objects])
+    options = GraspOptions()
+    assert available_lift(tall_scene, options) < options.min_lift_height
+    checker = WORLD.checker(tall_scene, frozenset(), None)
+    grasps = sample_grasps(
+        tall_scene, default_arm(), NumericIK(), checker, Deadline(5.0), np.random.default_rng(0)
+    )
+    assert list(grasps) == []
+
+
+def test_options_are_validated() -> None:
+    with pytest.raises(ValueError, match='height_range'):
+        GraspOptions(height_range=(0.1, 0.05))
+    with pytest.raises(ValueError, match='min_lift_height'):
+        GraspOptions(min_lift_height=0.1, lift_height=0.05)
+
+
+class _Band:
+    """Toy checker: a state collides where its first joint lies in one of the bands (rad)."""
+
+    def __init__(self, *bands: tuple[float, float]) -> None:
+        self.bands = bands
+
+    def in_collision(self, q_batch: np.ndarray) -> np.ndarray:
+        q0 = np.atleast_2d(q_batch)[:, 0]
+        out = np.zeros(len(q0), dtype=bool)
+        for low, high in self.bands:
+            out |= (q0 >= low) & (q0 <= high)
+        return out
+
+    def colliding_objects(self, q: np.ndarray) -> frozenset[int]:
+        return frozenset({1}) if self.in_collision(q)[0] else frozenset()
+
+
+def move_in(count: int = 11) -> np.ndarray:
+    """States whose first joint goes 0 → 1 rad (pre-grasp first, grasp last)."""
+    states = np.zeros((count, 7))
+    states[:, 0] = np.linspace(0.0, 1.0, count)
+    states[:, 1] = 0.5  # inside the soft limits
+    states[:, 3] = -1.0
+    states[:, 5] = -1.0
+    return states
+
+
+def test_gripper_opens_at_the_last_state_clear_of_the_ooi_with_a_free_segment() -> None:
+    space = JointSpace.pr2_right_arm()
+    states = move_in()
+    # The closed gripper meets the OoI from q0 = 0.65 on; opened, from 0.55 on.
+    opening = GripperOpening(_Band((0.65, 9.0)), _Band((0.55, 9.0)), _Band())
+    assert opening.opening_index(states, space) == 5  # q0 = 0.5
+    # Without the open-gripper contact, the last state before the closed contact is chosen.
+    closer = GripperOpening(_Band((0.65, 9.0)), _Band(), _Band())
+    assert closer.opening_index(states, space) == 6
+    # A neighbour the open gripper would hit on its way in leaves no opening state.
+    crossing = GripperOpening(_Band((0.65, 9.0)), _Band((0.55, 9.0)), _Band((0.52, 0.54)))
+    assert crossing.opening_index(states, space) is None
+    # A closed-gripper contact early on the move in leaves only the states before it.
+    early = GripperOpening(_Band((0.15, 0.25), (0.65, 9.0)), _Band((0.55, 9.0)), _Band())
+    assert early.opening_index(states, space) == 1
+    touching = GripperOpening(_Band((0.0, 9.0)), _Band(), _Band())
+    assert touching.opening_index(states, space) is None
+
+
+def test_yaw_offsets_turn_the_pregrasp_about_the_ooi() -> None:
+    scene = load_reference_scene('000000')
+    options = GraspOptions()
+    rng = np.random.default_rng(0)
+    yaw, (gx, gy) = approach_geometry(scene, options, rng)
+    assert scene.pregrasp is not None
+    assert (gx, gy) == scene.pregrasp.position[:2]
+    cx, cy, _ = scene.ooi.pose.position
+    turned, (tx, ty) = approach_geometry(scene, options, rng, math.radians(20.0))
+    assert turned == pytest.approx(yaw + math.radians(20.0))
+    assert math.hypot(tx - cx, ty - cy) == pytest.approx(math.hypot(gx - cx, gy - cy))
+    assert math.atan2(cy - ty, cx - tx) == pytest.approx(turned)
+    with pytest.raises(ValueError, match='yaw_offsets'):
+        GraspOptions(yaw_offsets=(0.1, 0.0))
+
+
+def test_tight_room_centres_the_lifted_object_between_floor_and_top() -> None:
+    scene = load_reference_scene('000000')
+    ooi = scene.ooi
+    room = 0.012
+    half = (INTERIOR_MAX[2] - room - FLOOR_TOP_Z) / 2
+    x, y, _ = ooi.pose.position
+    tall = replace(
+        ooi,
+        half_extents=(ooi.half_extents[0], ooi.half_extents[1], half),
+        pose=ooi.pose.with_position(x, y, FLOOR_TOP_Z + half),
+    )
+    tall_scene = scene.with_objects([o if o.id != ooi.id else tall for o in scene.objects])
+    options = GraspOptions()
+    assert room < 2 * options.top_clearance
+    assert available_lift(tall_scene, options) == pytest.approx(room / 2)
+    # With room to spare, the lift is the wanted one.
+    assert available_lift(scene, options) == pytest.approx(options.lift_height)

@@ -1,0 +1,527 @@
+"""The M4M loop (Algorithm 1) and M4M-hat against toy ports.
+
+The toy world: the NGR is a rectangle of the shelf floor; the final retrieval succeeds once no
+movable's centre is inside it; CBS moves every movable inside it straight along +y until it is
+out; a push moves the object to the end of its path (or fails, as configured)."""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import itertools
+import json
+import math
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from m4m_core.cli import plan_cmd
+from m4m_core.deadline import Deadline
+from m4m_core.geometry import Pose
+from m4m_core.mapf.cbs import MapfResult, MapfStatus
+from m4m_core.mapf.problem import AgentPath, cell_of
+from m4m_core.plan.io import plan_from_json, plan_to_json, read_plan
+from m4m_core.plan.model import JointTrajectory, PlanStep, StepKind
+from m4m_core.planning.figures import write_ngr_figure, write_sequence
+from m4m_core.planning.m4m import (
+    M4MOptions,
+    M4MPorts,
+    RetrievalAttempt,
+    default_ports,
+    plan_m4m,
+    plan_scene,
+)
+from m4m_core.planning.push import PushCandidate, PushFailure, PushPlanResult
+from m4m_core.planning.push_validation import PushValidation, ValidationResult
+from m4m_core.planning.status import PlanningStatus
+from m4m_core.robot.pr2 import HOME_ARM_POSITIONS
+from m4m_core.scene.library import load_reference_scene
+from m4m_core.scene.model import ObjectKind, Scene, SceneObject, Shape
+from m4m_core.scene.shelf import FLOOR_TOP_Z, shelf_part_poses
+from m4m_core.sim.constraints import Violation, ViolationKind
+from m4m_core.sim.validator import PushOutcome, PushStatus, SimulationReport, Validator
+
+NGR_X = (0.6, 0.9)
+NGR_Y = (-0.6, -0.4)
+OOI = 6
+
+
+def _box(oid: int, kind: ObjectKind, x: float, y: float) -> SceneObject:
+    return SceneObject(
+        oid, Shape.BOX, kind, Pose((x, y, FLOOR_TOP_Z + 0.08)), (0.03, 0.03, 0.08), 0.3, 1.0
+    )
+
+
+def toy_scene(*movables: tuple[int, float, float]) -> Scene:
+    shelf = [
+        SceneObject(i, Shape.BOX, ObjectKind.SHELF, pose, half, 0.0, 0.8)
+        for i, _, pose, half in shelf_part_poses()
+    ]
+    objects = [*shelf, _box(OOI, ObjectKind.IMMOVABLE, 1.0, -0.5)]
+    objects += [_box(oid, ObjectKind.MOVABLE, x, y) for oid, x, y in movables]
+    return Scene(tuple(objects), ooi_id=OOI, name='toy')
+
+
+def inside(pose: Pose) -> bool:
+    x, y, _ = pose.position
+    return NGR_X[0] < x < NGR_X[1] and NGR_Y[0] < y < NGR_Y[1]
+
+
+def trajectory(*rows: Sequence[float]) -> JointTrajectory:
+    return JointTrajectory.from_arrays([0.5 * i for i in range(len(rows))], rows)
+
+
+@dataclass(frozen=True)
+class Attempt:
+    status: PlanningStatus
+    message: str
+    trajectory: JointTrajectory | None = None
+    grasp_index: int | None = None
+
+
+class ToyRetrieval:
+    def __init__(
+        self, simple: PlanningStatus = PlanningStatus.SUCCESS, delay: float = 0.0
+    ) -> None:
+        self.simple = simple
+        self.delay = delay
+        self.calls: list[frozenset[int]] = []
+
+    def plan_retrieval(
+        self,
+        scene: Scene,
+        obstacle_ids: frozenset[int],
+        start_q: np.ndarray,
+        deadline: Deadline,
+        rng: np.random.Generator,
+    ) -> Attempt:
+        self.calls.append(obstacle_ids)
+        time.sleep(self.delay)
+        movables = [o for o in scene.movables if o.id in obstacle_ids]
+        if not movables and self.simple is not PlanningStatus.SUCCESS:
+            return Attempt(self.simple, 'toy: no grasp of the OoI')
+        blocking = [o.id for o in movables if inside(o.pose)]
+        if blocking:
+            return Attempt(PlanningStatus.NO_RETRIEVAL_PATH, f'toy: blocked by {blocking}')
+        start = [float(v) for v in start_q]
+        return Attempt(PlanningStatus.SUCCESS, 'ok', trajectory(start, [0.1] * 7, [0.2] * 7), 1)
+
+
+class ToyNgr:
+    def goal_region(self, scene: Scene, retrieval: RetrievalAttempt) -> ToyNgr:
+        assert retrieval.status is PlanningStatus.SUCCESS
+        return self
+
+    def is_outside(self, agent_id: int, pose: Pose) -> bool:
+        return not inside(pose)
+
+
+class ToyMapf:
+    def __init__(self, fail: bool = False) -> None:
+        self.fail = fail
+        self.calls = 0
+
+    def solve(self, scene: Scene, goal_region: ToyNgr, deadline: Deadline) -> MapfResult:
+        self.calls += 1
+        if self.fail:
+            return MapfResult(MapfStatus.NO_SOLUTION, 'toy: agent boxed in', failed_agent=11)
+        paths = []
+        for obj in scene.movables:
+            x, y, _ = obj.pose.position
+            cells = [cell_of(x, y)]
+            # Out of the NGR with a 2 cm margin (pushes land within millimetres of the goal).
+            while inside(obj.pose) and cells[-1][1] * 0.01 < NGR_Y[1] + 0.02:
+                cells.append((cells[-1][0], cells[-1][1] + 1))
+            paths.append(AgentPath(obj.id, obj.pose, tuple(cells), float(len(cells))))
+        return MapfResult(MapfStatus.SUCCESS, paths=tuple(paths))
+
+
+class ToyPushPlanner:
+    """One candidate per call: the end point carries Gaussian noise (1 mm) from the generator."""
+
+    def __init__(self, fail_for: frozenset[int] = frozenset()) -> None:
+        self.fail_for = fail_for
+        self.calls: list[int] = []
+
+    def plan_push(
+        self,
+        scene: Scene,
+        object_id: int,
+        path: Sequence[tuple[float, float]],
+        q_start: np.ndarray,
+        rng: np.random.Generator,
+        deadline: Deadline,
+    ) -> PushPlanResult:
+        self.calls.append(object_id)
+        if object_id in self.fail_for:
+            return PushPlanResult(object_id, None, (PushFailure.PUSH_IK,))
+        end = np.array(path[-1]) + rng.normal(0.0, 0.001, 2)
+        q_end = [float(end[0]), float(end[1]), 0.0, 0.0, 0.0, 0.0, 0.0]
+        waypoints = np.array([q_start, q_end])
+        return PushPlanResult(
+            object_id,
+            PushCandidate(
+                object_id,
+                trajectory(*waypoints.tolist()),
+                waypoints,
+                0,
+                1,
+                ((0.0, 0.0, 0.8),),
+                (float(path[-1][0]), float(path[-1][1])),
+            ),
+        )
+
+
+class ToyValidation:
+    """Moves the object to the tool's end point (q[0:2]); or every push fails.
+
+    The final plan replays fine unless ``reject_final`` retrievals are to be rejected first.
+    """
+
+    def __init__(self, always_fail: bool = False, reject_final: int = 0) -> None:
+        self.always_fail = always_fail
+        self.reject_final = reject_final
+        self.replayed: list[int] = []
+
+    def validate(
+        self,
+        candidates: Sequence[PushCandidate],
+        committed: Sequence[PlanStep],
+        poses: Mapping[int, Pose],
+        deadline: Deadline,
+    ) -> ValidationResult:
+        time.sleep(0.01)
+        cand = candidates[0]
+        if committed:
+            end = committed[-1].trajectory.arm_positions(-1)
+            assert np.allclose(cand.waypoints[0], end)
+        new = dict(poses)
+        x, y = cand.waypoints[-1][:2]
+        new[cand.object_id] = poses[cand.object_id].with_position(x, y, 0.85)
+        status = PushStatus.VIOLATION if self.always_fail else PushStatus.VALID
+        outcome = PushOutcome(status, (), new, 0.1, 3.0, 0.01)
+        return ValidationResult(None if self.always_fail else 0, {0: outcome}, 1, 0.01)
+
+    def simulate(self, steps: Sequence[PlanStep], deadline: Deadline) -> SimulationReport | None:
+        self.replayed.append(len(steps))
+        assert steps[-1].kind is StepKind.RETRIEVE
+        violations: tuple[Violation, ...] = ()
+        if self.reject_final > 0:
+            self.reject_final -= 1
+            violations = (Violation(ViolationKind.IMMOVABLE_CONTACT, OOI, 1.0, 0, 'toy'),)
+        ok = not violations
+        return SimulationReport(violations, {}, True, ok, 10.0, 0.0, 2400, False)
+
+
+def toy_ports(**kw: object) -> tuple[M4MPorts, dict[str, object]]:
+    parts: dict[str, object] = {
+        'retrieval': ToyRetrieval(),
+        'ngr': ToyNgr(),
+        'mapf': ToyMapf(),
+        'push_planner': ToyPushPlanner(),
+        'push_validation': ToyValidation(),
+    }
+    parts.update(kw)
+    return M4MPorts(**parts), parts  # type: ignore[arg-type]
+
+
+TWO_BLOCKERS = ((11, 0.75, -0.5), (12, 0.68, -0.45), (13, 0.7, -0.2))
+
+
+def test_the_loop_commits_valid_pushes_replans_and_retrieves() -> None:
+    scene = toy_scene(*TWO_BLOCKERS)
+    ports, parts = toy_ports()
+    result = plan_m4m(scene, ports, M4MOptions(budget=10, seed=1))
+    assert result.status is PlanningStatus.SUCCESS, result.message
+    kinds = [s.kind for s in result.plan.steps]
+    assert kinds == [StepKind.PUSH, StepKind.PUSH, StepKind.RETRIEVE]
+    # Paper order: object 11 first; after its push CBS is called again on the new poses.
+    assert [s.object_id for s in result.plan.steps[:2]] == [11, 12]
+    assert result.stats.cbs_calls == 2 == parts['mapf'].calls  # type: ignore[attr-defined]
+    assert result.stats.pushes_committed == 2
+    # π̂ with the immovables only, then the final retrieval with every object, three times.
+    calls = parts['retrieval'].calls  # type: ignore[attr-defined]
+    assert calls[0] == frozenset({OOI})
+    assert calls[1:] == [frozenset({OOI, 11, 12, 13})] * 3
+    # Every step starts where the previous one ended; objects end outside the NGR.
+    steps = result.plan.steps
+    for before, after in itertools.pairwise(steps):
+        assert after.trajectory.arm_positions(0) == before.trajectory.arm_positions(-1)
+    assert not any(inside(result.poses[i]) for i in (11, 12, 13))
+    assert result.poses[13] == scene[13].pose  # never in the way, never pushed
+    assert result.seed == 1 and result.plan.seed == 1 and result.plan.algorithm == 'm4m'
+
+
+def test_no_rearrangement_needed_gives_just_the_retrieval() -> None:
+    ports, _ = toy_ports()
+    result = plan_m4m(toy_scene((13, 0.7, -0.2)), ports, M4MOptions(budget=5))
+    assert result.succeeded
+    assert [s.kind for s in result.plan.steps] == [StepKind.RETRIEVE]
+    assert result.stats.cbs_calls == 0
+
+
+def test_a_push_simulator_that_always_fails_times_out_within_the_budget() -> None:
+    ports, _ = toy_ports(push_validation=ToyValidation(always_fail=True))
+    started = time.monotonic()
+    result = plan_m4m(toy_scene(*TWO_BLOCKERS), ports, M4MOptions(budget=0.5))
+    elapsed = time.monotonic() - started
+    assert result.status is PlanningStatus.TIMEOUT
+    assert elapsed < 0.5 + 1.0
+    assert 'SimulatePush' in result.message and 'object 1' in result.message
+    assert result.stats.pushes_committed == 0 and result.stats.pushes_simulated > 2
+    assert result.stats.cbs_calls == 1  # nothing committed: CBS is not called again
+    assert result.plan.steps == ()
+
+
+def test_a_failing_push_planner_for_one_object_moves_on_to_the_next() -> None:
+    planner = ToyPushPlanner(fail_for=frozenset({11}))
+    ports, _ = toy_ports(push_planner=planner)
+    result = plan_m4m(toy_scene(*TWO_BLOCKERS), ports, M4MOptions(budget=0.5))
+    # Object 11 can never be pushed, so the retrieval never frees up: time runs out.
+    assert result.status is PlanningStatus.TIMEOUT
+    assert [s.object_id for s in result.plan.steps] == [12]
+    assert 'PlanPush, object 11' in result.message
+    assert planner.calls[:3] == [11, 12, 11]
+
+
+def test_cbs_failure_is_mapf_failed_naming_the_object() -> None:
+    ports, _ = toy_ports(mapf=ToyMapf(fail=True))
+    result = plan_m4m(toy_scene(*TWO_BLOCKERS), ports, M4MOptions(budget=5))
+    assert result.status is PlanningStatus.MAPF_FAILED
+    assert 'CBS' in result.message and 'object 11' in result.message
+
+
+@pytest.mark.parametrize(
+    'status',
+    [PlanningStatus.NO_GRASP, PlanningStatus.NO_RETRIEVAL_PATH, PlanningStatus.INVALID_INPUT],
+)
+def test_a_failed_simple_retrieval_keeps_its_status_and_names_the_ooi(
+    status: PlanningStatus,
+) -> None:
+    ports, parts = toy_ports(retrieval=ToyRetrieval(simple=status))
+    result = plan_m4m(toy_scene(*TWO_BLOCKERS), ports, M4MOptions(budget=5))
+    assert result.status is status
+    assert 'π̂' in result.message and f'object {OOI}' in result.message
+    assert parts['retrieval'].calls == [frozenset({OOI})]  # type: ignore[attr-defined]
+
+
+def test_a_budget_spent_in_the_first_retrieval_is_a_timeout() -> None:
+    ports, _ = toy_ports(retrieval=ToyRetrieval(delay=0.3))
+    result = plan_m4m(toy_scene(*TWO_BLOCKERS), ports, M4MOptions(budget=0.2))
+    assert result.status is PlanningStatus.TIMEOUT
+
+
+@pytest.mark.parametrize('order', ['paper', 'random'])
+def test_same_seed_same_plan_and_another_seed_another_plan(order: str) -> None:
+    def run(seed: int) -> str:
+        ports, _ = toy_ports()
+        options = M4MOptions(budget=10, seed=seed, object_order=order)  # type: ignore[arg-type]
+        result = plan_m4m(toy_scene(*TWO_BLOCKERS), ports, options)
+        assert result.succeeded
+        return plan_to_json(result.plan)
+
+    assert run(3) == run(3)
+    assert run(3) != run(4)
+
+
+def test_m4m_hat_calls_cbs_once_and_retrieves_after_each_push() -> None:
+    ports, parts = toy_ports()
+    options = M4MOptions(budget=10, algorithm='m4m_hat')
+    result = plan_m4m(toy_scene(*TWO_BLOCKERS), ports, options)
+    assert result.succeeded, result.message
+    assert result.stats.cbs_calls == 1
+    assert [s.object_id for s in result.plan.steps[:-1]] == [11, 12]
+    calls = parts['retrieval'].calls  # type: ignore[attr-defined]
+    assert len(calls) == 1 + 1 + 2  # π̂, before CBS, after each committed push
+    assert result.plan.algorithm == 'm4m_hat'
+
+
+def test_m4m_hat_times_out_when_pushes_keep_failing() -> None:
+    ports, _ = toy_ports(push_validation=ToyValidation(always_fail=True))
+    options = M4MOptions(budget=0.3, algorithm='m4m_hat')
+    result = plan_m4m(toy_scene(*TWO_BLOCKERS), ports, options)
+    assert result.status is PlanningStatus.TIMEOUT and result.stats.cbs_calls == 1
+
+
+@pytest.mark.parametrize(
+    ('field', 'value'),
+    [
+        ('budget', 0.0),
+        ('budget', math.inf),
+        ('seed', -1),
+        ('algorithm', 'dogar'),
+        ('object_order', 'alphabetical'),
+        ('candidates_per_push', 0),
+        ('workers', 0),
+        ('retrieval_attempts', 0),
+        ('selection', 'best'),
+        ('start_q', (0.0,) * 6),
+    ],
+)
+def test_bad_options_name_the_field(field: str, value: object) -> None:
+    with pytest.raises(ValueError, match=f'M4MOptions.{field}'):
+        M4MOptions(**{field: value})  # type: ignore[arg-type]
+
+
+def test_a_retrieval_that_does_not_replay_is_replanned() -> None:
+    validation = ToyValidation(reject_final=1)
+    ports, parts = toy_ports(push_validation=validation)
+    result = plan_m4m(toy_scene((13, 0.7, -0.2)), ports, M4MOptions(budget=5))
+    assert result.succeeded
+    assert validation.replayed == [1, 1]  # the plan is just the retrieval, simulated twice
+    assert len(parts['retrieval'].calls) == 3  # type: ignore[attr-defined]
+
+
+def test_retrievals_that_never_replay_end_without_success_naming_the_ooi() -> None:
+    ports, _ = toy_ports(push_validation=ToyValidation(reject_final=100))
+    result = plan_m4m(toy_scene((13, 0.7, -0.2)), ports, M4MOptions(budget=5))
+    assert result.status is PlanningStatus.NO_RETRIEVAL_PATH
+    assert 'final simulation' in result.message and f'object {OOI}' in result.message
+
+
+def test_without_final_simulation_the_first_retrieval_is_accepted() -> None:
+    validation = ToyValidation(reject_final=100)
+    ports, _ = toy_ports(push_validation=validation)
+    options = M4MOptions(budget=5, simulate_final=False)
+    assert plan_m4m(toy_scene((13, 0.7, -0.2)), ports, options).succeeded
+    assert validation.replayed == []
+
+
+# With the project's planners, on reference problems -------------------------------------------
+
+
+def _replay(scene: Scene, plan_json: str) -> SimulationReport:
+    """Replay a plan, read back from its JSON, in a fresh validator (the `m4m simulate` path)."""
+    with Validator(scene) as validator:
+        return validator.simulate_plan(plan_from_json(plan_json))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('scene_id', ['100000', '100002', '200002'])
+def test_a_reference_plan_replays_from_scratch_and_retrieves_the_ooi(scene_id: str) -> None:
+    scene = load_reference_scene(scene_id)
+    budget = 120.0
+    started = time.monotonic()
+    result = plan_scene(scene, M4MOptions(budget=budget, seed=0))
+    assert time.monotonic() - started < budget + 1.0
+    assert result.status is PlanningStatus.SUCCESS, result.message
+    assert result.plan.steps[-1].kind is StepKind.RETRIEVE
+    report = _replay(scene, plan_to_json(result.plan))
+    assert report.violations == ()
+    assert report.retrieved
+
+
+def test_the_budget_holds_on_a_reference_problem() -> None:
+    scene = load_reference_scene('200000')
+    started = time.monotonic()
+    result = plan_scene(scene, M4MOptions(budget=2.0, seed=0))
+    assert time.monotonic() - started < 2.0 + 1.0
+    assert result.stats.planning_time < 3.0
+    if result.status is not PlanningStatus.SUCCESS:
+        assert result.status is PlanningStatus.TIMEOUT
+        assert 'time budget of 2 s ran out' in result.message
+
+
+@pytest.mark.slow
+def test_same_seed_and_scene_give_the_same_plan_json() -> None:
+    scene = load_reference_scene('100001')
+    plans = [plan_to_json(plan_scene(scene, M4MOptions(budget=60, seed=5)).plan) for _ in range(2)]
+    assert plans[0] == plans[1]
+    assert '"retrieve"' in plans[0]
+
+
+@pytest.mark.slow
+def test_one_or_two_simulator_processes_choose_the_same_real_push() -> None:
+    scene = load_reference_scene('100000')
+    ports, _ = default_ports(scene, M4MOptions())
+    home = np.asarray(HOME_ARM_POSITIONS)
+    candidates = []
+    for object_id in (13, 11):  # both can be pushed deeper into the shelf (+x)
+        x, y, _ = scene[object_id].pose.position
+        path = [(x + 0.01 * k, y) for k in range(11)]
+        rng = np.random.default_rng(object_id)
+        for _ in range(4):
+            planned = ports.push_planner.plan_push(scene, object_id, path, home, rng, Deadline(30))
+            if planned.candidate is not None:
+                candidates.append(planned.candidate)
+    assert len(candidates) >= 2
+    poses = {o.id: o.pose for o in scene.objects if o.kind is not ObjectKind.SHELF}
+    chosen = []
+    for workers in (1, 2):
+        factory = functools.partial(Validator, scene)
+        with PushValidation(factory, workers, 'closest') as validation:
+            result = validation.validate(candidates, (), poses, Deadline(120))
+        assert result.chosen is not None and result.outcome is not None
+        chosen.append((result.chosen, result.outcome.poses))
+    (first, poses_1), (second, poses_2) = chosen
+    assert first == second
+    for object_id, pose in poses_1.items():
+        assert pose.position == pytest.approx(poses_2[object_id].position, abs=1e-9)
+
+
+# The command ----------------------------------------------------------------------------------
+
+
+def _cli(*argv: str) -> int:
+    parser = argparse.ArgumentParser(prog='m4m')
+    plan_cmd.register(parser.add_subparsers(dest='command', required=True))
+    args = parser.parse_args(['plan', *argv])
+    code: int = args.func(args)
+    return code
+
+
+def test_plan_command_writes_a_replayable_plan_and_a_summary(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / 'plan.json'
+    code = _cli('100001', '--budget', '60', '--seed', '3', '--out', str(out))
+    summary = json.loads(capsys.readouterr().out)
+    assert code == 0
+    assert summary['status'] == 'success' and summary['seed'] == 3
+    assert summary['cbs_calls'] == 0 and summary['pushes_committed'] == 0
+    assert summary['planning_time'] < 61
+    plan = read_plan(out)
+    assert plan.seed == 3 and plan.algorithm == 'm4m' and plan.retrieval is not None
+    report = _replay(load_reference_scene('100001'), out.read_text(encoding='utf-8'))
+    assert report.ok and report.retrieved
+
+
+def test_plan_command_reports_a_timeout_with_exit_status_1(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / 'plan.json'
+    code = _cli('300000', '--budget', '0.5', '--out', str(out), '--algorithm', 'm4m_hat')
+    summary = json.loads(capsys.readouterr().out)
+    assert code == 1 and summary['status'] == 'timeout'
+    assert read_plan(out).retrieval is None
+
+
+@pytest.mark.parametrize(
+    ('argv', 'expected'),
+    [
+        (('no_such_scene.txt', '--out', 'x.json'), 'no_such_scene'),
+        (('100000', '--budget', '-1', '--out', 'x.json'), 'budget'),
+        (('100000', '--workers', '0', '--out', 'x.json'), 'workers'),
+    ],
+)
+def test_plan_command_rejects_bad_input_with_exit_status_2(
+    argv: tuple[str, ...], expected: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert _cli(*argv) == 2
+    assert expected in capsys.readouterr().err
+
+
+def test_the_sequence_figures_show_every_stage(tmp_path: Path) -> None:
+    ports, _ = toy_ports()
+    result = plan_m4m(toy_scene(*TWO_BLOCKERS), ports, M4MOptions(budget=10))
+    files = write_sequence(result, tmp_path)
+    names = [f.name for f in files]
+    assert names == ['00_initial.png', '01_push_11.png', '02_push_12.png', '03_retrieval.png']
+    for f in files:
+        assert f.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    # Toy NGRs are no voxel grids: there is nothing to draw for Figure 4.
+    assert write_ngr_figure(result, tmp_path / 'ngr.png') is None

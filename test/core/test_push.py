@@ -1,0 +1,405 @@
+"""PlanPush (paper §IV-B) against toy ports: a point 'arm' whose first three joints are the tool
+position, box-shaped objects, a straight-line approach planner."""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+from numpy.typing import NDArray
+
+from m4m_core.deadline import Deadline
+from m4m_core.geometry import Pose
+from m4m_core.planning.joint_planner import JointPath, JointSpace
+from m4m_core.planning.ports import ArmCollisionChecker
+from m4m_core.planning.push import (
+    PushCandidate,
+    PushFailure,
+    PushOptions,
+    PushPorts,
+    aabb_exit_point,
+    plan_push,
+    sample_push_points,
+    shortcut_path,
+)
+from m4m_core.planning.status import PlanningStatus
+from m4m_core.robot.pr2 import TOOL_FRAME
+from m4m_core.scene.model import ObjectKind, Scene, SceneObject, Shape
+from m4m_core.scene.shelf import FLOOR_TOP_Z, shelf_part_poses
+
+TOOL_RADIUS = 0.02
+
+
+def box(oid: int, kind: ObjectKind, x: float, y: float, half: float = 0.04) -> SceneObject:
+    return SceneObject(
+        oid,
+        Shape.BOX,
+        kind,
+        Pose((x, y, FLOOR_TOP_Z + 0.08)),
+        (half, half, 0.08),
+        0.3,
+        1.0,
+    )
+
+
+def toy_scene(*extra: SceneObject) -> Scene:
+    shelf = [
+        SceneObject(i, Shape.BOX, ObjectKind.SHELF, pose, half, 0.0, 0.8)
+        for i, _, pose, half in shelf_part_poses()
+    ]
+    ooi = box(6, ObjectKind.IMMOVABLE, 1.0, -0.8)
+    movable = box(10, ObjectKind.MOVABLE, 0.75, -0.5)
+    return Scene((*shelf, ooi, movable, *extra), ooi_id=6, name='toy')
+
+
+def _inside(obj: SceneObject, point: NDArray[np.float64], margin: float) -> bool:
+    lower, upper = obj.world_aabb()
+    return bool(np.all(point >= lower - margin) and np.all(point <= upper + margin))
+
+
+class PointIK:
+    """Full-pose IK that never finds a solution: starts come from position-only solving."""
+
+    def solutions(
+        self,
+        target: Pose,
+        frame: str,
+        rng: np.random.Generator,
+        seed_q: NDArray[np.float64] | None,
+        max_solutions: int,
+    ) -> list[NDArray[np.float64]]:
+        assert frame == TOOL_FRAME
+        return []
+
+
+class PointKinematics:
+    """Tool position = q[0:3], orientation fixed (identity)."""
+
+    def fk(self, q: NDArray[np.float64], frame: str) -> NDArray[np.float64]:
+        batch = np.atleast_2d(q)
+        out = np.tile(np.eye(4), (len(batch), 1, 1))
+        out[:, :3, 3] = batch[:, :3]
+        return out if np.ndim(q) == 2 else out[0]
+
+    def jacobian(self, q: NDArray[np.float64], frame: str) -> NDArray[np.float64]:
+        batch = np.atleast_2d(q)
+        out = np.zeros((len(batch), 6, 7))
+        out[:, :3, :3] = np.eye(3)
+        return out if np.ndim(q) == 2 else out[0]
+
+
+# The toy arm reaches 0.3 <= x <= 1.0 (joint 0 is the tool's x).
+TOY_SPACE = JointSpace(
+    (0.3, -1.0, 0.7, -1.0, -1.0, -1.0, -1.0), (1.0, 0.0, 1.1, 1.0, 1.0, 1.0, 1.0), (False,) * 7
+)
+
+
+class PointChecker:
+    """The arm is a sphere of radius TOOL_RADIUS at the tool; objects are their AABBs."""
+
+    def __init__(self, scene: Scene, obstacle_ids: frozenset[int]) -> None:
+        self.objects = [scene[i] for i in sorted(obstacle_ids)]
+        self.objects += [o for o in scene.shelf_parts if o.id not in obstacle_ids]
+
+    def in_collision(self, q_batch: NDArray[np.float64]) -> NDArray[np.bool_]:
+        return np.array(
+            [any(_inside(o, q[:3], TOOL_RADIUS) for o in self.objects) for q in q_batch],
+            dtype=bool,
+        )
+
+    def colliding_objects(self, q: NDArray[np.float64]) -> frozenset[int]:
+        return frozenset(o.id for o in self.objects if _inside(o, q[:3], TOOL_RADIUS))
+
+
+class PointWorld:
+    def checker(
+        self, scene: Scene, obstacle_ids: frozenset[int], attached: object
+    ) -> PointChecker:
+        return PointChecker(scene, obstacle_ids)
+
+
+class FootprintCollision:
+    """A moved object collides if its xy footprint overlaps an immovable's."""
+
+    def object_collides(self, scene: Scene, object_id: int, pose: Pose) -> bool:
+        moved = scene[object_id].moved_to(pose)
+        lo, hi = moved.world_aabb()
+        for other in scene.immovables:
+            olo, ohi = other.world_aabb()
+            if np.all(lo[:2] < ohi[:2]) and np.all(hi[:2] > olo[:2]):
+                return True
+        return False
+
+
+class OverTheTopPlanner:
+    """Up to z = 1.05, across, and down, in 1 cm steps; NO_PATH if any step collides."""
+
+    def plan(
+        self,
+        start: NDArray[np.float64],
+        goal: NDArray[np.float64],
+        checker: ArmCollisionChecker,
+        deadline: Deadline,
+        rng: np.random.Generator,
+    ) -> JointPath:
+        up, across = start.copy(), goal.copy()
+        up[2] = across[2] = 1.05
+        legs = [np.linspace(a, b, 30) for a, b in ((start, up), (up, across), (across, goal))]
+        path = np.vstack([legs[0], legs[1][1:], legs[2][1:]])
+        if np.any(checker.in_collision(path)):
+            return JointPath(PlanningStatus.NO_PATH)
+        return JointPath(PlanningStatus.SUCCESS, tuple(tuple(float(v) for v in q) for q in path))
+
+
+HOME = np.array([0.4, -0.5, 0.95, 0.0, 0.0, 0.0, 0.0])
+
+
+# The toy tool never rotates, so allow any deviation from the preferred orientation.
+TOY_OPTIONS = PushOptions(max_tool_deviation=math.pi)
+
+
+def ports() -> PushPorts:
+    return PushPorts(
+        PointKinematics(),
+        PointIK(),
+        PointWorld(),
+        FootprintCollision(),
+        OverTheTopPlanner(),
+        TOY_SPACE,
+    )
+
+
+def straight_path(a: tuple[float, float], b: tuple[float, float]) -> list[tuple[float, float]]:
+    n = round(math.dist(a, b) / 0.01)
+    return [(a[0] + (b[0] - a[0]) * k / n, a[1] + (b[1] - a[1]) * k / n) for k in range(n + 1)]
+
+
+@given(st.floats(-0.9, 0.9), st.floats(-0.9, 0.9), st.floats(0.0, 2 * math.pi, exclude_max=True))
+def test_aabb_exit_point_lies_on_the_box_boundary_along_the_ray(
+    ox: float, oy: float, angle: float
+) -> None:
+    lower, upper = np.array([-1.0, -1.0]), np.array([1.0, 1.0])
+    d = (math.cos(angle), math.sin(angle))
+    x, y = aabb_exit_point(lower, upper, (ox, oy), d)
+    assert max(abs(x), abs(y)) == pytest.approx(1.0, abs=1e-9)
+    t = math.hypot(x - ox, y - oy)
+    assert x == pytest.approx(ox + t * d[0], abs=1e-9)
+    assert y == pytest.approx(oy + t * d[1], abs=1e-9)
+
+
+def test_shortcut_of_a_free_path_is_a_single_segment() -> None:
+    scene = toy_scene()
+    path = [
+        *straight_path((0.75, -0.5), (0.75, -0.4)),
+        *straight_path((0.75, -0.4), (0.65, -0.4))[1:],
+    ]
+    corners = shortcut_path(scene, 10, path, FootprintCollision(), 0.01)
+    assert corners == ((0.75, -0.5), (0.65, -0.4))
+
+
+def test_shortcut_bends_around_an_immovable_and_every_segment_is_free() -> None:
+    blocker = box(7, ObjectKind.IMMOVABLE, 0.75, -0.3, half=0.03)
+    scene = toy_scene(blocker)
+    # An L-shaped detour: left around the blocker (x 0.72-0.78) and back to the line.
+    path = (
+        straight_path((0.75, -0.5), (0.62, -0.5))
+        + straight_path((0.62, -0.5), (0.62, -0.15))[1:]
+        + straight_path((0.62, -0.15), (0.75, -0.15))[1:]
+    )
+    corners = shortcut_path(scene, 10, path, FootprintCollision(), 0.01)
+    assert corners[0] == (0.75, -0.5)
+    assert corners[-1] == pytest.approx((0.75, -0.15))
+    assert 3 <= len(corners) < len(path)
+    # Checked every 1 cm, a segment may clip an obstacle by at most half that along the motion:
+    # the footprint shrunk by 5 mm stays clear everywhere on every segment.
+    lo_b, hi_b = blocker.world_aabb()
+    half = 0.04 - 0.005
+    for a, b in itertools.pairwise(corners):
+        for s in np.linspace(0, 1, 200):
+            x, y = a[0] + s * (b[0] - a[0]), a[1] + s * (b[1] - a[1])
+            overlap_x = x - half < hi_b[0] and x + half > lo_b[0]
+            overlap_y = y - half < hi_b[1] and y + half > lo_b[1]
+            assert not (overlap_x and overlap_y)
+
+
+def test_push_points_without_noise_start_behind_the_face_and_follow_the_corners() -> None:
+    scene = toy_scene()
+    options = PushOptions(sigma=0.0, standoff=0.05)
+    corners = ((0.75, -0.5), (0.75, -0.35), (0.65, -0.35))
+    points = sample_push_points(scene, 10, corners, options, np.random.default_rng(1))
+    # Push direction +y; the object's back face (-y side) is at y = -0.54; 5 cm further back.
+    assert points[0] == pytest.approx((0.75, -0.59, FLOOR_TOP_Z + 0.03))
+    assert [p[:2] for p in points[1:]] == [pytest.approx(c) for c in corners[1:]]
+    assert all(p[2] == pytest.approx(0.80) for p in points)
+
+
+def test_push_point_noise_has_the_paper_sigma() -> None:
+    scene = toy_scene()
+    options = PushOptions(standoff=0.0)
+    rng = np.random.default_rng(3)
+    corners = ((0.75, -0.5), (0.75, -0.3))
+    samples = np.array([sample_push_points(scene, 10, corners, options, rng) for _ in range(4000)])
+    end = samples[:, 1, :2] - np.array(corners[1])
+    assert np.std(end, axis=0) == pytest.approx([0.025, 0.025], rel=0.08)
+    assert np.mean(end, axis=0) == pytest.approx([0.0, 0.0], abs=0.003)
+
+
+def _tool_positions(candidate: PushCandidate) -> NDArray[np.float64]:
+    return candidate.waypoints[:, :3]
+
+
+def test_plan_push_approaches_pushes_through_the_object_and_retreats() -> None:
+    scene = toy_scene()
+    path = straight_path((0.75, -0.5), (0.75, -0.3))
+    result = plan_push(
+        scene,
+        10,
+        path,
+        HOME,
+        ports(),
+        TOY_OPTIONS,
+        np.random.default_rng(0),
+        Deadline(10),
+    )
+    assert result.found, result.describe()
+    cand = result.candidate
+    assert cand is not None
+    tool = _tool_positions(cand)
+    assert np.allclose(cand.waypoints[0], HOME)
+    push = tool[cand.approach_end : cand.push_end + 1]
+    # Push at the fixed height, moving +y overall, in steps of about 1 cm.
+    assert np.allclose(push[:, 2], FLOOR_TOP_Z + 0.03)
+    assert push[-1, 1] - push[0, 1] > 0.15
+    assert np.max(np.linalg.norm(np.diff(push, axis=0), axis=1)) <= 0.0105
+    # The approach avoids every object; the push touches the movable but no immovable.
+    approach = cand.waypoints[: cand.approach_end + 1]
+    every = frozenset(o.id for o in scene.objects)
+    assert not np.any(PointChecker(scene, every).in_collision(approach))
+    immovables = frozenset(o.id for o in scene.immovables)
+    assert not np.any(PointChecker(scene, immovables).in_collision(cand.waypoints))
+    assert np.any(PointChecker(scene, frozenset({10})).in_collision(cand.waypoints))
+    # The retreat is the push reversed: it ends back at the push start.
+    assert np.allclose(cand.waypoints[-1], cand.waypoints[cand.approach_end])
+    assert cand.goal_xy == pytest.approx((0.75, -0.3))
+    times = [p.time_from_start for p in cand.trajectory.points]
+    assert times[0] == 0.0 and len(times) >= len(cand.waypoints)
+
+
+def test_plan_push_is_a_function_of_the_generator_state() -> None:
+    scene = toy_scene()
+    path = straight_path((0.75, -0.5), (0.6, -0.5))
+    runs = [
+        plan_push(
+            scene, 10, path, HOME, ports(), TOY_OPTIONS, np.random.default_rng(5), Deadline(10)
+        )
+        for _ in range(2)
+    ]
+    a, b = (r.candidate for r in runs)
+    assert a is not None and b is not None
+    assert np.array_equal(a.waypoints, b.waypoints)
+    other = plan_push(
+        scene, 10, path, HOME, ports(), TOY_OPTIONS, np.random.default_rng(6), Deadline(10)
+    ).candidate
+    assert other is not None and not np.array_equal(a.waypoints, other.waypoints)
+
+
+def test_a_push_through_an_immovable_is_rejected() -> None:
+    # An obstacle right behind the target location: the tool would have to pass through it.
+    scene = toy_scene(box(7, ObjectKind.IMMOVABLE, 0.75, -0.33, half=0.03))
+    path = straight_path((0.75, -0.5), (0.75, -0.3))
+    result = plan_push(
+        scene,
+        10,
+        path,
+        HOME,
+        ports(),
+        replace(TOY_OPTIONS, sigma=0.0, shortcut=False),
+        np.random.default_rng(0),
+        Deadline(10),
+    )
+    assert not result.found
+    assert set(result.failures) == {PushFailure.PUSH_IK}
+    assert 'IK failed along the push' in result.describe()
+
+
+def test_an_unreachable_push_end_is_reported() -> None:
+    scene = toy_scene()
+    path = straight_path((0.75, -0.5), (1.05, -0.5))  # the toy arm reaches x <= 1.0
+    path_back = straight_path((0.75, -0.5), (0.5, -0.5))
+    assert plan_push(
+        scene, 10, path_back, HOME, ports(), TOY_OPTIONS, np.random.default_rng(0), Deadline(10)
+    ).found
+    result = plan_push(
+        scene,
+        10,
+        path,
+        HOME,
+        ports(),
+        replace(TOY_OPTIONS, sigma=0.0),
+        np.random.default_rng(0),
+        Deadline(10),
+    )
+    assert not result.found and PushFailure.PUSH_IK in result.failures
+
+
+def test_a_path_that_does_not_move_is_degenerate() -> None:
+    result = plan_push(
+        toy_scene(),
+        10,
+        [(0.75, -0.5)] * 3,
+        HOME,
+        ports(),
+        TOY_OPTIONS,
+        np.random.default_rng(0),
+        Deadline(10),
+    )
+    assert result.failures == (PushFailure.DEGENERATE_PATH,)
+
+
+def test_an_expired_deadline_stops_sampling() -> None:
+    result = plan_push(
+        toy_scene(),
+        10,
+        straight_path((0.75, -0.5), (0.75, -0.3)),
+        HOME,
+        ports(),
+        TOY_OPTIONS,
+        np.random.default_rng(0),
+        Deadline(0.0),
+    )
+    assert result.failures == (PushFailure.TIMEOUT,)
+
+
+@pytest.mark.parametrize(
+    ('field', 'value'),
+    [
+        ('sigma', -0.01),
+        ('push_height', 0.0),
+        ('samples', 0),
+        ('tool_pitches', ()),
+        ('standoff', math.nan),
+    ],
+)
+def test_bad_options_name_the_field(field: str, value: object) -> None:
+    with pytest.raises(ValueError, match=field):
+        PushOptions(**{field: value})  # type: ignore[arg-type]
+
+
+def test_push_starts_too_far_from_the_preferred_orientation_are_refused() -> None:
+    # The toy tool is level; the preferred pitch is 30° down: a 10° bound excludes every start.
+    scene = toy_scene()
+    path = straight_path((0.75, -0.5), (0.9, -0.5))  # along +x: preferred yaw 0
+    options = replace(TOY_OPTIONS, max_tool_deviation=math.radians(10))
+    result = plan_push(
+        scene, 10, path, HOME, ports(), options, np.random.default_rng(0), Deadline(10)
+    )
+    assert result.failures == (PushFailure.START_IK,)
+    level = replace(options, tool_pitches=(0.0,))
+    assert plan_push(
+        scene, 10, path, HOME, ports(), level, np.random.default_rng(0), Deadline(10)
+    ).found

@@ -1,0 +1,170 @@
+"""PlanRetrieval on reference level-0 scenes, validated with the exact (FCL) arm checker."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from m4m_core.collision.arm import ArmCollisionOptions, AttachedObject, ExactArmChecker
+from m4m_core.deadline import Deadline
+from m4m_core.geometry import Pose
+from m4m_core.planning.adapters import ArmCollisionWorld, NumericIK
+from m4m_core.planning.joint_planner import JointSpace
+from m4m_core.planning.retrieval import RetrievalPlannerImpl, RetrievalResult
+from m4m_core.planning.status import PlanningStatus
+from m4m_core.planning.trajectory import TimingOptions
+from m4m_core.robot.kinematics import default_arm
+from m4m_core.robot.pr2 import ARM_JOINTS, ARM_LIMITS, GRASP_FRAME, HOME_ARM_POSITIONS
+from m4m_core.scene.library import load_reference_scene
+from m4m_core.scene.model import Scene
+
+HOME = np.array(HOME_ARM_POSITIONS)
+SCENES = ('000002', '000010', '000021')
+
+
+def planner() -> RetrievalPlannerImpl:
+    return RetrievalPlannerImpl(default_arm(), NumericIK(), ArmCollisionWorld())
+
+
+def retrieve(scene: Scene, seed: int = 0) -> RetrievalResult:
+    obstacles = frozenset(o.id for o in scene.immovables)
+    return planner().plan_retrieval(
+        scene, obstacles, HOME, Deadline(30.0), np.random.default_rng(seed)
+    )
+
+
+@pytest.fixture(scope='module')
+def results() -> dict[str, tuple[Scene, RetrievalResult]]:
+    return {
+        sid: (scene, retrieve(scene)) for sid in SCENES for scene in [load_reference_scene(sid)]
+    }
+
+
+def positions(result: RetrievalResult) -> np.ndarray:
+    assert result.trajectory is not None
+    return np.array(
+        [result.trajectory.arm_positions(i) for i in range(len(result.trajectory.points))]
+    )
+
+
+@pytest.mark.parametrize('scene_id', SCENES)
+def test_retrieval_succeeds_from_home_and_respects_limits(results, scene_id: str) -> None:  # type: ignore[no-untyped-def]
+    _scene, result = results[scene_id]
+    assert result.status is PlanningStatus.SUCCESS, result.message
+    assert result.trajectory is not None
+    assert result.trajectory.joint_names == ARM_JOINTS
+    q = positions(result)
+    np.testing.assert_allclose(q[0], HOME)
+    assert JointSpace.pr2_right_arm().within_limits(q)
+    # Returned home at the end (continuous joints modulo 2π).
+    end = JointSpace.pr2_right_arm().difference(q[-1], HOME)
+    assert np.abs(end).max() < 1e-6
+    # Timing: no joint exceeds 10 % of its velocity limit (plus rounding).
+    times = np.array([p.time_from_start for p in result.trajectory.points])
+    speeds = np.abs(np.diff(q, axis=0)) / np.diff(times)[:, None]
+    limits = np.array([lim.velocity for lim in ARM_LIMITS]) * TimingOptions().speed_fraction
+    assert (speeds <= limits * (1 + 1e-6)).all()
+
+
+OPEN = 0.5
+"""Finger angle the validator opens the gripper to (0.5 rad/s for 1 s), rad."""
+
+
+@pytest.mark.parametrize('scene_id', SCENES)
+def test_gripper_opens_clear_of_the_ooi_and_closes_at_the_grasp(results, scene_id: str) -> None:  # type: ignore[no-untyped-def]
+    scene, result = results[scene_id]
+    q = positions(result)
+    g = result.grasp_index
+    assert 0 < g < len(q) - 2
+    assert result.attach_index == g + 1
+    kin = default_arm()
+    at_grasp = kin.fk(q[g + 1], GRASP_FRAME)
+    centre = np.asarray(scene.ooi.pose.position)
+    # Grasp frame 2.5 cm past the OoI centre, inside the object's footprint.
+    assert np.linalg.norm(at_grasp[:2, 3] - centre[:2]) == pytest.approx(0.025, abs=3e-3)
+    assert scene.ooi.world_aabb()[0][2] < at_grasp[2, 3] < scene.ooi.world_aabb()[1][2]
+    # The opening state lies on the move in, before the grasp, same height and orientation.
+    at_open = kin.fk(q[g], GRASP_FRAME)
+    yaw_axis = at_grasp[:3, 0]
+    back = at_grasp[:3, 3] - at_open[:3, 3]
+    assert np.dot(back, yaw_axis) > 0.01
+    assert np.linalg.norm(np.cross(back, yaw_axis)) < 3e-3
+    np.testing.assert_allclose(at_open[:3, :3], at_grasp[:3, :3], atol=0.02)
+    # Closed there, and opened there, the gripper touches nothing, the OoI included.
+    everything = frozenset(o.id for o in scene.objects)
+    closed = ExactArmChecker(scene, ArmCollisionOptions(object_ids=everything))
+    opened = ExactArmChecker(scene, ArmCollisionOptions(object_ids=everything, finger_angle=OPEN))
+    assert not closed.in_collision(q[g][None])[0]
+    assert not opened.in_collision(q[g][None])[0]
+    # Closed at the grasp state, the fingers would be inside the OoI: it must open first.
+    assert scene.ooi.id in closed.colliding_objects(q[g + 1])
+
+
+@pytest.mark.parametrize('scene_id', SCENES)
+def test_trajectory_is_free_under_the_exact_checker(results, scene_id: str) -> None:  # type: ignore[no-untyped-def]
+    scene, result = results[scene_id]
+    q = positions(result)
+    space = JointSpace.pr2_right_arm()
+    dense = [q[:1]] + [space.interpolate(a, b, np.radians(0.5)) for a, b in itertools.pairwise(q)]
+    # Index of each dense state's source segment, to split the phases.
+    segment = np.concatenate([[0]] + [np.full(len(d), i) for i, d in enumerate(dense[1:])])
+    states = np.vstack(dense)
+    shelf = frozenset(o.id for o in scene.shelf_parts)
+    others = shelf | frozenset(o.id for o in scene.obstacles)
+    g = result.grasp_index
+    # Up to the opening state the closed gripper touches nothing, not even the OoI.
+    before = ExactArmChecker(scene, ArmCollisionOptions(object_ids=others | {scene.ooi_id}))
+    assert not before.in_collision(states[segment < g]).any()
+    # The open gripper moves in to the grasp without touching the other objects.
+    moving_in = ExactArmChecker(scene, ArmCollisionOptions(object_ids=others, finger_angle=OPEN))
+    assert not moving_in.in_collision(states[segment == g]).any()
+    held_at = Pose.from_matrix(
+        np.linalg.inv(default_arm().fk(q[g + 1], GRASP_FRAME)) @ scene.ooi.pose.matrix()
+    )
+    carrying = ExactArmChecker(
+        scene,
+        ArmCollisionOptions(object_ids=others, attached=AttachedObject(scene.ooi, held_at)),
+    )
+    # From the end of the lift on, the held OoI (and arm) are free too.
+    lift_end = (
+        g
+        + 2
+        + np.argmax(default_arm().fk(q[g + 2 :], GRASP_FRAME)[:, 2, 3] >= at_z(q, g + 1) + 1e-3)
+    )
+    assert not carrying.in_collision(states[segment >= lift_end]).any()
+
+
+def at_z(q: np.ndarray, index: int) -> float:
+    return float(default_arm().fk(q[index], GRASP_FRAME)[2, 3])
+
+
+def test_same_seed_same_plan() -> None:
+    scene = load_reference_scene('000005')
+    first, again = retrieve(scene, 4), retrieve(scene, 4)
+    assert first.succeeded and again.succeeded
+    assert first.grasp == again.grasp
+
+
+def test_bad_requests_are_rejected() -> None:
+    scene = load_reference_scene('000002')
+    p = planner()
+    rng = np.random.default_rng(0)
+    unknown = p.plan_retrieval(scene, frozenset({77}), HOME, Deadline(5.0), rng)
+    assert unknown.status is PlanningStatus.INVALID_INPUT
+    assert '77' in unknown.message
+    outside = HOME.copy()
+    outside[1] = 3.0
+    limits = p.plan_retrieval(scene, frozenset(), outside, Deadline(5.0), rng)
+    assert limits.status is PlanningStatus.INVALID_INPUT
+    assert 'soft limits' in limits.message
+
+
+def test_expired_budget_gives_timeout() -> None:
+    scene = load_reference_scene('000002')
+    result = planner().plan_retrieval(
+        scene, frozenset(), HOME, Deadline(0.0), np.random.default_rng(0)
+    )
+    assert result.status is PlanningStatus.TIMEOUT
+    assert result.trajectory is None
