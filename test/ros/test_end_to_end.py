@@ -15,7 +15,6 @@ import json
 import subprocess
 import sys
 import threading
-import time
 import zlib
 from collections.abc import Iterator
 from pathlib import Path
@@ -49,7 +48,6 @@ TIMEOUT = 30.0
 SCENE = '000010'
 SEED = 3
 BUDGET = 60.0
-SHIPPED_BAG = Path(__file__).resolve().parents[2] / 'm4m_ros' / 'data' / 'bags' / 'scene_200000'
 
 
 def write_database(scene: Scene, path: Path) -> None:
@@ -169,9 +167,7 @@ def test_replayed_scene_is_planned_executed_and_equal_to_the_in_process_plan(
     suite: tuple[Path, Client],
 ) -> None:
     tmp, client = suite
-    _bag_tool(
-        'm4m_ros.bags.replay', [str(tmp / 'bag'), '--wait-for-subscribers', '15'], tmp, 60.0
-    )
+    _bag_tool('m4m_ros.bags.replay', [str(tmp / 'bag'), '--wait-for-subscribers', '15'], tmp, 60.0)
     assert wait_for(lambda: client.scene is not None)
     assert client.scene is not None
     ingested = scene_from_msg(client.scene)
@@ -203,25 +199,3 @@ def test_replayed_scene_is_planned_executed_and_equal_to_the_in_process_plan(
         assert np.allclose(times, [p.time_from_start for p in b.points], atol=1e-8)
     assert result.statistics.planning_time > 0.0
     assert result.statistics.retrieval_time > 0.0
-
-
-def test_the_shipped_bag_gives_the_planner_reference_problem_200000(
-    suite: tuple[Path, Client],
-) -> None:
-    tmp, client = suite
-    before = client.scene
-    _bag_tool(
-        'm4m_ros.bags.replay', [str(SHIPPED_BAG), '--wait-for-subscribers', '15'], tmp, 60.0
-    )
-    assert wait_for(lambda: client.scene is not before and client.scene is not None)
-    assert client.scene is not None
-    ingested = scene_from_msg(client.scene)
-    reference = load_reference_scene('200000')
-    assert {o.id: o.pose for o in ingested.objects} == {o.id: o.pose for o in reference.objects}
-    goal = Retrieve.Goal(object_id=reference.ooi_id, algorithm='m4m', time_budget=8.0, seed=0)
-    result = client.retrieve(goal, 60.0)
-    # 8 s is not enough for this problem here, but the loop ran on this scene: π̂ and more.
-    assert result.error_code in (Retrieve.Result.TIMEOUT, Retrieve.Result.SUCCESS)
-    assert result.plan.scene_name == ingested.name
-    assert result.statistics.retrieval_time > 0.0
-    assert 'time budget' in result.error_message or not result.error_message

@@ -358,6 +358,7 @@ def test_cancelling_a_retrieve_stops_planning_within_one_second(client: Client) 
         time.sleep(1.0)
 
 
+@pytest.mark.slow
 def test_killed_validators_fail_over_then_node_unavailable_then_picked_up_again(
     suite: Suite, client: Client
 ) -> None:

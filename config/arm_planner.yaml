@@ -1,0 +1,13 @@
+# arm_planner: ~/plan_retrieval (with the NGR) and ~/plan_push (m4m_ros/nodes/arm_planner.py).
+# ros2 run m4m_ros arm_planner --ros-args --params-file config/arm_planner.yaml
+# push.* = m4m_core.planning.push.PushOptions, ngr.* = m4m_core.planning.ngr.NGROptions (1:1).
+arm_planner:
+  ros__parameters:
+    ik_restarts: 32                 # IK restarts of the push planner (as `m4m plan`)
+    push.sigma: 0.025               # m, push-point sampling spread
+    push.push_height: 0.03          # m above the shelf floor
+    push.standoff: 0.05             # m before the object
+    push.samples: 1
+    ngr.resolution: 0.01            # m (reference: 1 cm voxels)
+    ngr.bounds_min: [0.25, -1.0, 0.70]
+    ngr.bounds_max: [1.15, 0.0, 1.15]

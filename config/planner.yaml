@@ -1,0 +1,20 @@
+# planner: the Retrieve action (/retrieve) and ~/retrieve_object (m4m_ros/nodes/planner.py).
+# The M4MOptions fields it uses, 1:1 (push options live in arm_planner.yaml).
+planner:
+  ros__parameters:
+    time_budget: 120.0              # s, for goals with time_budget 0 (paper: 120)
+    object_order: paper             # 'paper' (Algorithm 1) or 'random' (reference code)
+    candidates_per_push: 1
+    simulate_final: true
+    retrieval_attempts: 2
+    arm_planner: /arm_planner
+    mapf_planner: /mapf_planner
+    validators: ['']                # ['']: every .../validate service found
+    scene_topic: /scene_ingestion/scene
+    get_scene_service: /scene_ingestion/get_scene
+    execute_action: /execute_plan
+    discovery_timeout: 5.0          # s
+    call_margin: 10.0               # s added to the remaining budget per call
+    validation_timeout: 60.0        # s per SimulatePush call
+    execution_timeout: 600.0        # s
+    min_push_displacement: 0.01     # m

@@ -1,0 +1,292 @@
+"""The ``make demo`` job: the whole suite on loopback, a replayed bag, a retrieval executed.
+
+    python -m m4m_ros.demo [--bag DIR] [--out out/demo] [--budget S] [--seed N]
+                           [--domain-id ID] [--real-time-factor F]
+
+1. Starts scene_ingestion, arm_planner, mapf_planner, sim_validator ×2, planner, executor and
+   sim_pr2 (which takes its scene from the ingested scene topic) with the project's bring-up
+   runner (``m4m_bringup``), on its own ``ROS_DOMAIN_ID`` with discovery limited to localhost.
+2. Records detections, the ingested scene, the planner's markers, the arm commands,
+   ``/joint_states`` and sim_pr2's status into ``<out>/run_mcap`` (``m4m_bag_record``, MCAP).
+3. Replays the shipped perception bag of reference problem 200000 (``m4m_bag_play``).
+4. Sends a Retrieve goal with ``execute: true`` through `M4MCommander`, prints its feedback,
+   and lets sim_pr2 execute the plan.
+5. Prints the outcome (success, pushes, planning and simulation time, violations), writes
+   ``<out>/summary.json``, ``<out>/plan.json`` and a top-down PNG of the solution
+   (``<out>/solution.png``: the scene and the grasp frame's path of every plan step).
+
+Exit code 0 only if sim_pr2 reports the object retrieved and no constraint was violated.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+DEFAULT_BAG = Path(__file__).resolve().parent / 'data' / 'bags' / 'scene_200000'
+SUITE = (
+    'scene_ingestion',
+    'arm_planner',
+    'mapf_planner',
+    'sim_validator*2',
+    'planner',
+    'executor',
+    'sim_pr2',
+)
+RECORDED = (
+    '/detections',
+    '/scene_ingestion/scene',
+    '/planner/markers',
+    '/r_arm_controller/joint_trajectory',
+    '/joint_states',
+    '/sim_pr2/status',
+)
+DEFAULT_DOMAIN_ID = 42
+STARTUP = 8.0
+"""Seconds for the nodes to start and discover each other."""
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog='m4m_demo', description=__doc__.split('\n')[0])
+    parser.add_argument('--bag', type=Path, default=DEFAULT_BAG, help='perception bag to replay')
+    parser.add_argument('--out', type=Path, default=Path('out/demo'), help='output folder')
+    parser.add_argument('--budget', type=float, default=120.0, help='planning budget, s (> 0)')
+    parser.add_argument('--seed', type=int, default=0, help='planning seed (>= 0)')
+    parser.add_argument('--domain-id', type=int, default=DEFAULT_DOMAIN_ID, help='ROS_DOMAIN_ID')
+    parser.add_argument(
+        '--real-time-factor', type=float, default=2.0, help="sim_pr2's speed-up (> 0)"
+    )
+    return parser
+
+
+def _environment(args: argparse.Namespace, logs: Path) -> dict[str, str]:
+    env = dict(os.environ)
+    env.update(
+        ROS_DOMAIN_ID=str(args.domain_id),
+        ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+        ROS_LOG_DIR=str(logs),
+        PYTHONUNBUFFERED='1',
+    )
+    return env
+
+
+def _suite_entries(real_time_factor: float) -> list[dict[str, Any]]:
+    """The bring-up suite: `SUITE`, sim_pr2 at ``real_time_factor``."""
+    entries: list[dict[str, Any]] = []
+    for item in SUITE:
+        name, _, count = item.partition('*')
+        entry: dict[str, Any] = {'name': name, 'count': int(count or 1)}
+        if name == 'sim_pr2':
+            entry['args'] = ['--ros-args', '-p', f'real_time_factor:={real_time_factor}']
+        entries.append(entry)
+    return entries
+
+
+def _stop(process: subprocess.Popen[bytes], timeout: float = 20.0) -> int:
+    if process.poll() is None:
+        process.send_signal(signal.SIGINT)
+        try:
+            process.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait()
+    return process.returncode
+
+
+def _say(text: str) -> None:
+    print(f'[demo] {text}', flush=True)
+
+
+def _write_png(scene: Any, plan: Any, path: Path) -> None:
+    from matplotlib.axes import Axes
+
+    from m4m_core.plan.model import StepKind
+    from m4m_core.planning.figures import grasp_frame_path
+    from m4m_core.render.topdown import render_topdown
+    from m4m_core.robot.kinematics import default_arm
+
+    arm = default_arm()
+
+    def paths(ax: Axes) -> None:
+        for index, step in enumerate(plan.steps):
+            xyz = grasp_frame_path(step.trajectory, arm)
+            push = step.kind is StepKind.PUSH
+            label = f'push {index + 1} (object {step.object_id})' if push else 'retrieval'
+            ax.plot(xyz[:, 0], xyz[:, 1], '--' if push else '-', linewidth=1.5, label=label)
+        if plan.steps:
+            ax.legend(loc='lower left', fontsize=7)
+
+    pushes = sum(1 for s in plan.steps if s.kind is StepKind.PUSH)
+    retrieved = any(s.kind is StepKind.RETRIEVE for s in plan.steps)
+    tail = ', then the retrieval' if retrieved else ' (no retrieval found)'
+    title = f'{scene.name or "scene"}: {pushes} push(es){tail}'
+    render_topdown(scene, path, title=title, overlays=[paths])
+
+
+def _retrieve(args: argparse.Namespace, out: Path) -> dict[str, Any]:
+    """Wait for the scene, run the Retrieve goal with the commander; the summary."""
+    import rclpy
+    from m4m_msgs.msg import Scene as SceneMsg
+    from rclpy.context import Context
+    from rclpy.utilities import try_shutdown
+    from std_msgs.msg import String
+
+    from m4m_core.plan.io import write_plan
+    from m4m_ros.commander import M4MCommander
+    from m4m_ros.conversions import plan_from_msg, scene_from_msg
+    from m4m_ros.qos import LATCHED
+
+    context = Context()
+    rclpy.init(context=context, domain_id=args.domain_id)
+    commander = M4MCommander(context=context)
+    state: dict[str, Any] = {}
+    lock = threading.Lock()
+
+    def on_scene(msg: SceneMsg) -> None:
+        with lock:
+            state.setdefault('scene', msg)
+
+    def on_status(msg: String) -> None:
+        with lock:
+            state['status'] = json.loads(msg.data)
+
+    node = commander.node
+    node.create_subscription(SceneMsg, '/scene_ingestion/scene', on_scene, LATCHED)
+    node.create_subscription(String, '/sim_pr2/status', on_status, LATCHED)
+    try:
+        end = time.monotonic() + 60.0
+        while 'scene' not in state and time.monotonic() < end:
+            time.sleep(0.1)
+        if 'scene' not in state:
+            return {'ok': False, 'error': 'no scene was ingested from the bag'}
+        scene = scene_from_msg(state['scene'])
+        _say(f'scene {scene.name}: {len(scene.movables)} movables, OoI {scene.ooi_id}')
+        if not commander.wait_until_ready(30.0):
+            return {'ok': False, 'error': 'the planner did not come up'}
+        commander.retrieve(scene.ooi_id, budget=args.budget, seed=args.seed, execute=True)
+        last = None
+        while not commander.wait(0.5):
+            feedback = commander.feedback()
+            if feedback is not None and feedback.phase != last:
+                last = feedback.phase
+                _say(
+                    f'{feedback.phase}: iteration {feedback.iteration}, '
+                    f'{feedback.elapsed:.1f} s, {feedback.pushes_committed} push(es)'
+                )
+        result = commander.result()
+        code, message = commander.last_error()
+        time.sleep(1.0)  # the last status of sim_pr2
+        with lock:
+            status = dict(state.get('status', {}))
+        summary: dict[str, Any] = {
+            'scene': scene.name,
+            'error_code': code,
+            'error_message': message,
+            'seed': args.seed,
+            'budget': args.budget,
+        }
+        if result is not None:
+            stats = result.statistics
+            steps = list(result.plan.steps)
+            summary.update(
+                pushes=sum(1 for s in steps if s.kind == 0),
+                planning_time=stats.planning_time,
+                simulation_time=stats.simulation_time,
+                retrieval_time=stats.retrieval_time,
+                mapf_time=stats.mapf_time,
+                push_planning_time=stats.push_planning_time,
+                iterations=stats.iterations,
+                pushes_simulated=stats.pushes_simulated,
+            )
+            if steps:
+                plan = plan_from_msg(result.plan)
+                write_plan(plan, out / 'plan.json')
+                _write_png(scene, plan, out / 'solution.png')
+                summary['png'] = str(out / 'solution.png')
+        violations = status.get('violations', [])
+        summary['retrieved'] = bool(status.get('retrieved', False))
+        summary['violations'] = violations
+        summary['ok'] = code == 0 and summary['retrieved'] and not violations
+        return summary
+    finally:
+        commander.close()
+        try_shutdown(context=context)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the demo; 0 if the object was retrieved with no violation."""
+    args = _parser().parse_args(argv)
+    out: Path = args.out
+    record_dir = out / 'run_mcap'
+    logs = out / 'logs'
+    logs.mkdir(parents=True, exist_ok=True)
+    if record_dir.exists():
+        import shutil
+
+        shutil.rmtree(record_dir)
+    env = _environment(args, logs)
+    python = sys.executable
+    suite_file = out / 'suite.yaml'
+    suite_file.write_text(json.dumps({'nodes': _suite_entries(args.real_time_factor)}, indent=1))
+    _say(f'starting the suite on ROS_DOMAIN_ID={args.domain_id} (localhost only)')
+    with (logs / 'suite.log').open('wb') as suite_log:
+        suite = subprocess.Popen(
+            [python, '-m', 'm4m_ros.bringup', '--suite', str(suite_file)],
+            env=env,
+            stdout=suite_log,
+            stderr=subprocess.STDOUT,
+        )
+    processes = [suite]
+    started = time.monotonic()
+    try:
+        time.sleep(STARTUP)
+        if suite.poll() is not None:
+            _say(f'the suite failed to start; see {logs / "suite.log"}')
+            return 1
+        with (logs / 'record.log').open('wb') as record_log:
+            recorder = subprocess.Popen(
+                [python, '-m', 'm4m_ros.bags.record', str(record_dir), '--topics', *RECORDED],
+                env=env,
+                stdout=record_log,
+                stderr=subprocess.STDOUT,
+            )
+        processes.append(recorder)
+        _say(f'replaying {args.bag}')
+        replay = subprocess.run(
+            [python, '-m', 'm4m_ros.bags.replay', str(args.bag), '--wait-for-subscribers', '15'],
+            env=env,
+            capture_output=True,
+            check=False,
+        )
+        if replay.returncode != 0:
+            _say(f'bag replay failed: {replay.stderr.decode()[-500:]}')
+            return 1
+        summary = _retrieve(args, out)
+    finally:
+        for process in reversed(processes):
+            _stop(process)
+    summary['wall_time'] = time.monotonic() - started
+    summary['recording'] = str(record_dir)
+    (out / 'summary.json').write_text(json.dumps(summary, indent=1))
+    verdict = 'SUCCESS' if summary.get('ok') else 'FAILED'
+    _say(
+        f'{verdict}: code {summary.get("error_code")} {summary.get("error_message", "")}; '
+        f'pushes {summary.get("pushes")}, planning {summary.get("planning_time", 0.0):.1f} s, '
+        f'simulation {summary.get("simulation_time", 0.0):.1f} s, retrieved '
+        f'{summary.get("retrieved")}, violations {len(summary.get("violations", []))}'
+    )
+    _say(f'outputs in {out}')
+    return 0 if summary.get('ok') else 1
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,1 @@
+"""Runnable examples of the m4m ROS interfaces for task executives."""

@@ -1,0 +1,103 @@
+"""mapf_planner: the MAPF abstraction and CBS (paper §IV-A) as the ``~/plan_mapf`` service.
+
+Design "mapf_planner". ``m4m_msgs/PlanMapf``: the scene's movables at their poses must all end
+outside the negative goal region given as a sparse voxel grid; the answer is one
+``m4m_msgs/MapfPath`` per movable object, in object id order. It wraps
+`m4m_core.planning.m4m.CbsRearrangement` (`m4m_core.mapf.cbs.solve` on
+`MapfProblem.from_scene`), the port `m4m plan` uses. Parameters: ``cbs.*`` = `CbsOptions`.
+Malformed requests get INVALID_INPUT naming the field; the node keeps serving.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from m4m_msgs.srv import PlanMapf
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.node import Node
+
+from m4m_core.deadline import Deadline
+from m4m_core.mapf.cbs import MapfStatus
+from m4m_core.mapf.options import CbsOptions
+from m4m_core.mapf.problem import AgentPath
+from m4m_core.planning.m4m import CbsRearrangement, SceneGoalRegion
+from m4m_core.planning.ngr import NGR, VoxelGrid
+from m4m_ros.conversions import MessageError, mapf_path_to_msg, voxel_grid_from_msg
+from m4m_ros.nodes import run_node
+from m4m_ros.nodes.arm_planner import request_scene, time_budget
+from m4m_ros.params import declare_options
+
+_CODES = {
+    MapfStatus.SUCCESS: PlanMapf.Response.SUCCESS,
+    MapfStatus.TIMEOUT: PlanMapf.Response.TIMEOUT,
+    MapfStatus.NO_SOLUTION: PlanMapf.Response.MAPF_FAILED,
+    MapfStatus.INVALID_INPUT: PlanMapf.Response.INVALID_INPUT,
+}
+
+
+def ngr_from_grid(grid: VoxelGrid) -> NGR:
+    """The core `NGR` holding the occupied cells of a `VoxelGrid` (inverse of `to_voxel_grid`)."""
+    occupancy = np.zeros(grid.shape, dtype=bool)
+    occupancy.ravel()[np.asarray(grid.occupied, dtype=np.int64)] = True
+    return NGR(occupancy, np.asarray(grid.origin, dtype=np.float64), grid.resolution)
+
+
+class MapfPlannerNode(Node):
+    """The ``~/plan_mapf`` service (see the module docstring)."""
+
+    def __init__(self) -> None:
+        super().__init__('mapf_planner')
+        self._log = self.get_logger()  # type: ignore[no-untyped-call]
+        self._cbs = CbsRearrangement(declare_options(self, CbsOptions, 'cbs.'))
+        self.create_service(
+            PlanMapf, '~/plan_mapf', self._on_mapf, callback_group=ReentrantCallbackGroup()
+        )
+        self._log.info('serving ~/plan_mapf')
+
+    def _on_mapf(
+        self, request: PlanMapf.Request, response: PlanMapf.Response
+    ) -> PlanMapf.Response:
+        started = time.perf_counter()
+        response.seed = request.seed
+        try:
+            scene = request_scene(request.scene)
+            grid = voxel_grid_from_msg(request.ngr)
+            if not grid.occupied:
+                raise MessageError(field='ngr.occupied_indices', reason='the NGR has no cell')
+            deadline = Deadline(time_budget(request.time_budget))
+            result = self._cbs.solve(scene, SceneGoalRegion(scene, ngr_from_grid(grid)), deadline)
+            response.error_code = _CODES[result.status]
+            response.expansions = result.low_level_expansions
+            if result:
+                response.paths = [mapf_path_to_msg(p) for p in sorted(result.paths, key=_id)]
+            else:
+                which = (
+                    f', object {result.failed_agent}' if result.failed_agent is not None else ''
+                )
+                response.error_message = (
+                    f'plan_mapf{which}: {result.status.value}: {result.message}'
+                )
+        except MessageError as err:
+            response.error_code = PlanMapf.Response.INVALID_INPUT
+            response.error_message = f'plan_mapf: {err}'
+        except Exception as err:  # answered, logged, the node keeps serving
+            response.error_code = PlanMapf.Response.INTERNAL_ERROR
+            response.error_message = f'plan_mapf: internal error: {err!r}'
+        if response.error_code != PlanMapf.Response.SUCCESS:
+            self._log.warning(response.error_message)
+        response.planning_time = time.perf_counter() - started
+        return response
+
+
+def _id(path: AgentPath) -> int:
+    return path.agent_id
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the mapf_planner node until SIGINT."""
+    return run_node(MapfPlannerNode, 'mapf_planner', args, threads=2)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

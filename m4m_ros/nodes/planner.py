@@ -1,0 +1,1022 @@
+"""planner: the M4M loop (paper Algorithm 1) over the planning nodes, as the Retrieve action.
+
+Design "planner". `m4m_core.planning.m4m.plan_m4m` runs here unchanged; its ports are remote:
+
+- retrieval (π̂ with the NGR, and the final retrievals): ``/arm_planner/plan_retrieval``;
+- CBS: ``/mapf_planner/plan_mapf``;
+- PlanPush: ``/arm_planner/plan_push``;
+- SimulatePush: ``~/validate`` of every ``sim_validator`` instance found (the ``validators``
+  parameter, or every ``ValidateTrajectories`` service named ``.../validate``); the candidates
+  of a batch go out in parallel, one per instance, and a candidate whose instance does not answer
+  (it died, or its call timed out) goes to another. A push candidate is first simulated in
+  isolation there (reference notes §2.5); if pushes are already committed, a valid one is
+  confirmed by replaying the plan so far, and plans of several steps are simulated, in this
+  process (`m4m_core.planning.push_validation`, the same check as `m4m plan`).
+
+Randomness: each retrieval and push planning call gets its own seed, drawn from the loop's one
+generator (`stage_seed`), and the node plans with ``default_rng(seed)``. `reseeded_ports` gives
+the in-process ports the same per-call seeding, so `plan_m4m` over `reseeded_ports(default_ports
+(...))` gives the plan this node gives for the same scene, options and seed.
+
+Interfaces: the ``retrieve`` action (``m4m_msgs/action/Retrieve``) and the ``~/retrieve_object``
+service (``m4m_msgs/srv/RetrieveObject``, the same as one blocking call). One retrieval at a time
+(BUSY otherwise); unknown object → UNKNOWN_OBJECT; bad algorithm or budget → INVALID_INPUT; no
+scene on ``scene_topic`` nor from ``get_scene_service`` → NO_SCENE; a planning node that does not
+answer → NODE_UNAVAILABLE. Cancelling stops the search within `POLL` plus the current local
+simulation step (well under 1 s). With ``execute``, the plan goes to the executor's
+``ExecutePlan`` action and the result reports its outcome (EXECUTION_FAILED if it failed).
+The scene, NGR, MAPF paths, pushes and retrieval are published as latched RViz markers on
+``~/markers``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import threading
+import time
+from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from m4m_msgs.action import ExecutePlan, Retrieve
+from m4m_msgs.msg import MapfPath, PlanningStatistics
+from m4m_msgs.msg import Scene as SceneMsg
+from m4m_msgs.srv import (
+    GetScene,
+    PlanMapf,
+    PlanPush,
+    PlanRetrieval,
+    RetrieveObject,
+    ValidateTrajectories,
+)
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.action import ActionClient, ActionServer, CancelResponse  # type: ignore[attr-defined]
+from rclpy.action.server import ServerGoalHandle
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.client import Client
+from rclpy.node import Node
+from visualization_msgs.msg import MarkerArray
+
+from m4m_core.deadline import Deadline
+from m4m_core.geometry import Pose
+from m4m_core.mapf.cbs import MapfResult, MapfStatus
+from m4m_core.mapf.ports import GoalRegion
+from m4m_core.mapf.problem import cell_of
+from m4m_core.plan.model import JointTrajectory, PlanStep, StepKind
+from m4m_core.planning.m4m import (
+    M4MOptions,
+    M4MPorts,
+    M4MResult,
+    PushPlannerPort,
+    RetrievalAttempt,
+    RetrievalPort,
+    SceneGoalRegion,
+    plan_m4m,
+)
+from m4m_core.planning.push import PushCandidate, PushFailure, PushPlanResult
+from m4m_core.planning.push_validation import (
+    INITIAL_SLOWNESS,
+    SETTLE_ALLOWANCE,
+    ValidationResult,
+    choose,
+    push_outcome,
+)
+from m4m_core.planning.status import PlanningStatus
+from m4m_core.scene.model import ObjectKind, Scene
+from m4m_core.sim.validator import PushOutcome, PushStatus, SimulationReport, Validator
+from m4m_ros.conversions import (
+    MessageError,
+    mapf_path_from_msg,
+    plan_to_msg,
+    pose_from_msg,
+    scene_from_msg,
+    scene_to_msg,
+    statistics_to_msg,
+    trajectory_from_msg,
+    trajectory_to_msg,
+    violation_from_msg,
+    voxel_grid_from_msg,
+    voxel_grid_to_msg,
+)
+from m4m_ros.markers import plan_markers
+from m4m_ros.nodes import run_node
+from m4m_ros.nodes.mapf_planner import ngr_from_grid
+from m4m_ros.qos import LATCHED
+
+POLL = 0.02
+"""Wall seconds between checks of the cancel flag and the servers while waiting, seconds."""
+
+JointArray = np.ndarray
+XY = tuple[float, float]
+R = Retrieve.Result
+
+_STATUS_CODES = {
+    PlanningStatus.SUCCESS: R.SUCCESS,
+    PlanningStatus.TIMEOUT: R.TIMEOUT,
+    PlanningStatus.NO_GRASP: R.NO_GRASP,
+    PlanningStatus.NO_RETRIEVAL_PATH: R.NO_RETRIEVAL_PATH,
+    PlanningStatus.MAPF_FAILED: R.MAPF_FAILED,
+    PlanningStatus.INVALID_INPUT: R.INVALID_INPUT,
+}
+
+
+def stage_seed(rng: np.random.Generator) -> int:
+    """The seed (32 bits) of one planning call, drawn from the loop's generator."""
+    return int(rng.integers(2**32))
+
+
+@dataclass(frozen=True, slots=True)
+class ReseededRetrieval:
+    """A `RetrievalPort` calling ``inner`` with ``default_rng(stage_seed(rng))``."""
+
+    inner: RetrievalPort
+
+    def plan_retrieval(
+        self,
+        scene: Scene,
+        obstacle_ids: frozenset[int],
+        start_q: JointArray,
+        deadline: Deadline,
+        rng: np.random.Generator,
+    ) -> RetrievalAttempt:
+        """See `RetrievalPort`."""
+        stage = np.random.default_rng(stage_seed(rng))
+        return self.inner.plan_retrieval(scene, obstacle_ids, start_q, deadline, stage)
+
+
+@dataclass(frozen=True, slots=True)
+class ReseededPushPlanner:
+    """A `PushPlannerPort` calling ``inner`` with ``default_rng(stage_seed(rng))``."""
+
+    inner: PushPlannerPort
+
+    def plan_push(
+        self,
+        scene: Scene,
+        object_id: int,
+        path: Sequence[XY],
+        q_start: JointArray,
+        rng: np.random.Generator,
+        deadline: Deadline,
+    ) -> PushPlanResult:
+        """See `PushPlannerPort`."""
+        stage = np.random.default_rng(stage_seed(rng))
+        return self.inner.plan_push(scene, object_id, path, q_start, stage, deadline)
+
+
+def reseeded_ports(ports: M4MPorts) -> M4MPorts:
+    """In-process ports with this node's per-call seeding (for comparisons with the node)."""
+    return dataclasses.replace(
+        ports,
+        retrieval=ReseededRetrieval(ports.retrieval),
+        push_planner=ReseededPushPlanner(ports.push_planner),
+    )
+
+
+class GoalCancelledError(Exception):
+    """The goal was cancelled while a stage ran."""
+
+
+class NodeUnavailableError(Exception):
+    """A planning node did not answer (the text names it and the call)."""
+
+
+@dataclass
+class Progress:
+    """Feedback state and the cancel flag of the running goal."""
+
+    started: float = field(default_factory=time.perf_counter)
+    phase: str = Retrieve.Feedback.PHASE_RETRIEVAL
+    iteration: int = 0
+    pushes: int = 0
+    cancel: threading.Event = field(default_factory=threading.Event)
+    publish: Callable[[Progress], None] | None = None
+
+    def enter(self, phase: str) -> None:
+        """Note the phase, send feedback; raise `GoalCancelledError` if the goal was cancelled."""
+        self.check()
+        self.phase = phase
+        if self.publish is not None:
+            self.publish(self)
+
+    def check(self) -> None:
+        """Raise `GoalCancelledError` if the goal was cancelled."""
+        if self.cancel.is_set():
+            raise GoalCancelledError
+
+    @property
+    def elapsed(self) -> float:
+        """Seconds since the goal started."""
+        return time.perf_counter() - self.started
+
+
+class Remote:
+    """Blocking service calls made from a worker thread while the executor spins elsewhere."""
+
+    def __init__(self, node: Node, progress: Progress, margin: float, discovery: float) -> None:
+        self.node = node
+        self.progress = progress
+        self.margin = margin
+        self.discovery = discovery
+
+    def ready(self, client: Client, wait: float) -> bool:
+        """Wait up to ``wait`` seconds for the server (cancellable)."""
+        end = time.monotonic() + wait
+        while not client.service_is_ready():
+            self.progress.check()
+            if time.monotonic() >= end:
+                return False
+            time.sleep(POLL)
+        return True
+
+    def call(self, client: Client, request: Any, timeout: float, what: str) -> Any:
+        """The response, or `NodeUnavailableError` if the server is gone or does not answer."""
+        if not self.ready(client, self.discovery):
+            msg = f'{what}: service {client.srv_name} is not available'
+            raise NodeUnavailableError(msg)
+        future = client.call_async(request)
+        done = threading.Event()
+        future.add_done_callback(lambda _f: done.set())  # type: ignore[no-untyped-call]
+        end = time.monotonic() + timeout
+        try:
+            while not done.wait(POLL):
+                self.progress.check()
+                if time.monotonic() >= end:
+                    msg = f'{what}: {client.srv_name} did not answer within {timeout:.1f} s'
+                    raise NodeUnavailableError(msg)
+                if not client.service_is_ready():
+                    msg = f'{what}: {client.srv_name} went away during the call'
+                    raise NodeUnavailableError(msg)
+        except BaseException:
+            client.remove_pending_request(future)
+            raise
+        response = future.result()  # type: ignore[no-untyped-call]
+        if response is None:
+            msg = f'{what}: {client.srv_name} returned no response'
+            raise NodeUnavailableError(msg)
+        return response
+
+    def timeout(self, deadline: Deadline) -> float:
+        """Call timeout for a stage bounded by ``deadline``, seconds."""
+        return max(deadline.remaining, 0.0) + self.margin
+
+
+@dataclass(frozen=True, slots=True)
+class RemoteRetrievalAttempt:
+    """A `RetrievalAttempt` from ``PlanRetrieval`` (with the NGR, if asked for)."""
+
+    status: PlanningStatus
+    message: str
+    trajectory: JointTrajectory | None
+    grasp_index: int | None
+    grasp_candidate: int
+    ngr: Any
+
+
+_RETRIEVAL_STATUS = {
+    PlanRetrieval.Response.SUCCESS: PlanningStatus.SUCCESS,
+    PlanRetrieval.Response.TIMEOUT: PlanningStatus.TIMEOUT,
+    PlanRetrieval.Response.NO_GRASP: PlanningStatus.NO_GRASP,
+    PlanRetrieval.Response.NO_RETRIEVAL_PATH: PlanningStatus.NO_RETRIEVAL_PATH,
+    PlanRetrieval.Response.INVALID_INPUT: PlanningStatus.INVALID_INPUT,
+}
+
+
+class RemoteRetrieval:
+    """`RetrievalPort` and `NgrPort` over ``PlanRetrieval``."""
+
+    def __init__(self, remote: Remote, client: Client) -> None:
+        self.remote = remote
+        self.client = client
+        self.last_success: RemoteRetrievalAttempt | None = None
+
+    def plan_retrieval(
+        self,
+        scene: Scene,
+        obstacle_ids: frozenset[int],
+        start_q: JointArray,
+        deadline: Deadline,
+        rng: np.random.Generator,
+    ) -> RetrievalAttempt:
+        """See `RetrievalPort`; π̂ (immovables only) also brings the NGR."""
+        immovables = frozenset(o.id for o in scene.immovables)
+        with_movables = bool(obstacle_ids - immovables - {scene.ooi_id})
+        with_movables = with_movables or not any(o.is_movable for o in scene.objects)
+        self.remote.progress.enter(Retrieve.Feedback.PHASE_RETRIEVAL)
+        if with_movables:
+            self.remote.progress.iteration += 1
+        request = PlanRetrieval.Request(
+            scene=scene_to_msg(scene),
+            movables_are_obstacles=with_movables and bool(scene.movables),
+            compute_ngr=not (with_movables and scene.movables),
+            start_positions=[float(v) for v in start_q],
+            time_budget=max(deadline.remaining, 1e-3),
+            seed=stage_seed(rng),
+        )
+        response = self.remote.call(
+            self.client, request, self.remote.timeout(deadline), 'PlanRetrieval'
+        )
+        status = _RETRIEVAL_STATUS.get(response.error_code, PlanningStatus.NO_RETRIEVAL_PATH)
+        if status is not PlanningStatus.SUCCESS:
+            return RemoteRetrievalAttempt(status, response.error_message, None, None, -1, None)
+        attempt = RemoteRetrievalAttempt(
+            status,
+            'retrieval found',
+            trajectory_from_msg(response.trajectory),
+            int(response.grasp_point_index) - 1,
+            int(response.grasp_index),
+            response.ngr if response.ngr.occupied_indices else None,
+        )
+        self.last_success = attempt
+        return attempt
+
+    def goal_region(self, scene: Scene, retrieval: RetrievalAttempt) -> GoalRegion:
+        """The NGR computed by the arm_planner along π̂."""
+        grid = getattr(retrieval, 'ngr', None)
+        if grid is None:
+            msg = 'the NGR needs π̂ planned with compute_ngr'
+            raise ValueError(msg)
+        return SceneGoalRegion(scene, ngr_from_grid(voxel_grid_from_msg(grid)))
+
+
+_MAPF_STATUS = {
+    PlanMapf.Response.SUCCESS: MapfStatus.SUCCESS,
+    PlanMapf.Response.TIMEOUT: MapfStatus.TIMEOUT,
+    PlanMapf.Response.MAPF_FAILED: MapfStatus.NO_SOLUTION,
+    PlanMapf.Response.INVALID_INPUT: MapfStatus.INVALID_INPUT,
+}
+
+
+class RemoteMapf:
+    """`RearrangementPort` over ``PlanMapf``."""
+
+    def __init__(self, remote: Remote, client: Client) -> None:
+        self.remote = remote
+        self.client = client
+        self.last_paths: list[MapfPath] = []
+
+    def solve(self, scene: Scene, goal_region: GoalRegion, deadline: Deadline) -> MapfResult:
+        """See `RearrangementPort`."""
+        self.remote.progress.enter(Retrieve.Feedback.PHASE_MAPF)
+        assert isinstance(goal_region, SceneGoalRegion)
+        request = PlanMapf.Request(
+            scene=scene_to_msg(scene),
+            ngr=voxel_grid_to_msg(goal_region.ngr.to_voxel_grid()),
+            time_budget=max(deadline.remaining, 1e-3),
+        )
+        response = self.remote.call(self.client, request, self.remote.timeout(deadline), 'CBS')
+        status = _MAPF_STATUS.get(response.error_code, MapfStatus.NO_SOLUTION)
+        if status is not MapfStatus.SUCCESS:
+            return MapfResult(status, response.error_message, elapsed=response.planning_time)
+        self.last_paths = list(response.paths)
+        paths = tuple(
+            mapf_path_from_msg(p, scene[p.object_id].pose, field=f'paths[{i}]')
+            for i, p in enumerate(response.paths)
+        )
+        return MapfResult(
+            status,
+            '',
+            paths,
+            sum_of_costs=0.0,
+            low_level_expansions=int(response.expansions),
+            elapsed=response.planning_time,
+        )
+
+
+def path_to_msg(object_id: int, path: Sequence[XY]) -> MapfPath:
+    """The MAPF path of a push request: the grid cells of the (x, y) points (first: the start)."""
+    cells = [cell_of(x, y) for x, y in path]
+    return MapfPath(
+        object_id=object_id,
+        cell_size=0.01,
+        cells_x=[c[0] for c in cells],
+        cells_y=[c[1] for c in cells],
+        moved=cells[0] != cells[-1],
+    )
+
+
+class RemotePushPlanner:
+    """`PushPlannerPort` over ``PlanPush`` (one candidate per call, as in-process)."""
+
+    def __init__(self, remote: Remote, client: Client) -> None:
+        self.remote = remote
+        self.client = client
+
+    def plan_push(
+        self,
+        scene: Scene,
+        object_id: int,
+        path: Sequence[XY],
+        q_start: JointArray,
+        rng: np.random.Generator,
+        deadline: Deadline,
+    ) -> PushPlanResult:
+        """See `PushPlannerPort`."""
+        self.remote.progress.enter(Retrieve.Feedback.PHASE_PUSH_PLANNING)
+        request = PlanPush.Request(
+            scene=scene_to_msg(scene),
+            object_id=object_id,
+            path=path_to_msg(object_id, path),
+            start_positions=[float(v) for v in q_start],
+            max_candidates=1,
+            time_budget=max(deadline.remaining, 1e-3),
+            seed=stage_seed(rng),
+        )
+        response = self.remote.call(
+            self.client, request, self.remote.timeout(deadline), f'PlanPush object {object_id}'
+        )
+        if response.error_code != PlanPush.Response.SUCCESS or not response.candidates:
+            failure = (
+                PushFailure.TIMEOUT
+                if response.error_code == PlanPush.Response.TIMEOUT
+                else PushFailure.START_IK
+            )
+            self.remote.node.get_logger().info(response.error_message)  # type: ignore[no-untyped-call]
+            return PushPlanResult(object_id, None, (failure,))
+        trajectory = trajectory_from_msg(response.candidates[0], 'candidates[0]')
+        waypoints = np.array([trajectory.arm_positions(i) for i in range(len(trajectory.points))])
+        candidate = PushCandidate(
+            object_id=object_id,
+            trajectory=trajectory,
+            waypoints=waypoints,
+            approach_end=0,
+            push_end=len(trajectory.points) - 1,
+            push_points=(),
+            goal_xy=path[-1],
+        )
+        return PushPlanResult(object_id, candidate)
+
+
+class RemoteValidation:
+    """`PushValidationPort`: isolated simulations spread over the sim_validator instances.
+
+    Args:
+        remote: the call helper.
+        scene: the problem's initial scene (replays start from it).
+        clients: the sim_validator clients, in preference order.
+        timeout: per-call timeout, seconds.
+        min_displacement: least displacement of a valid push, metres.
+    """
+
+    def __init__(
+        self,
+        remote: Remote,
+        scene: Scene,
+        clients: Sequence[Client],
+        timeout: float,
+        min_displacement: float,
+        local: Callable[[], Validator],
+        pool: ThreadPoolExecutor,
+    ) -> None:
+        self.remote = remote
+        self.scene = scene
+        self.clients = list(clients)
+        self.timeout = timeout
+        self.min_displacement = min_displacement
+        self.selection: Any = 'first'
+        self._local = local
+        self._pool = pool
+        self.lost: list[str] = []
+        self.simulated = 0
+
+    def _request(
+        self, scene: Scene, step: PlanStep, deadline: Deadline
+    ) -> ValidateTrajectories.Request:
+        trajectory = step.trajectory
+        request = ValidateTrajectories.Request(
+            scene=scene_to_msg(scene),
+            candidates=[trajectory_to_msg(trajectory)],
+            pushed_object_id=step.object_id if step.kind is StepKind.PUSH else -1,
+            grasp_object_id=scene.ooi_id if step.kind is StepKind.RETRIEVE else -1,
+            start_positions=[float(v) for v in trajectory.arm_positions(0)],
+            stop_at_first_violation=True,
+            time_budget=max(deadline.remaining, 1e-3),
+        )
+        if step.kind is StepKind.RETRIEVE:
+            assert step.grasp_index is not None
+            request.grasp_point_index = step.grasp_index + 1
+        return request
+
+    def _alive(self) -> list[Client]:
+        return [c for c in self.clients if c.srv_name not in self.lost]
+
+    def _simulate_remote(self, requests: Sequence[Any], deadline: Deadline) -> list[Any]:
+        """Each request's first outcome, spread over the instances; failover on loss."""
+        results: list[Any] = [None] * len(requests)
+        pending = list(range(len(requests)))
+        while pending:
+            alive = [c for c in self._alive() if c.service_is_ready()]
+            if not alive:
+                alive = [c for c in self._alive() if self.remote.ready(c, self.remote.discovery)]
+            if not alive:
+                names = ', '.join(c.srv_name for c in self.clients) or 'none found'
+                msg = f'SimulatePush: no sim_validator answers (tried {names})'
+                raise NodeUnavailableError(msg)
+            futures: dict[int, Future[Any]] = {}
+            for slot, index in enumerate(pending):
+                client = alive[slot % len(alive)]
+                futures[index] = self._pool.submit(
+                    self.remote.call, client, requests[index], self.timeout, 'SimulatePush'
+                )
+            failed: list[int] = []
+            for index, future in futures.items():
+                try:
+                    response = future.result()
+                except NodeUnavailableError as err:
+                    self.remote.node.get_logger().warning(f'{err}; failing over')  # type: ignore[no-untyped-call]
+                    failed.append(index)
+                    self._mark_lost(err)
+                    continue
+                if response.error_code not in (
+                    ValidateTrajectories.Response.SUCCESS,
+                    ValidateTrajectories.Response.TIMEOUT,
+                ):
+                    msg = f'SimulatePush: {response.error_message}'
+                    raise NodeUnavailableError(msg)
+                results[index] = response.outcomes[0] if response.outcomes else None
+            pending = failed
+            self.remote.progress.check()
+            if deadline.expired:
+                break
+        return results
+
+    def _mark_lost(self, err: NodeUnavailableError) -> None:
+        text = str(err)
+        for client in self.clients:
+            if client.srv_name in text:
+                self.lost.append(client.srv_name)
+
+    def _outcome(self, msg: Any, object_id: int, before: Pose) -> PushOutcome:
+        poses = {p.id: pose_from_msg(p.pose) for p in msg.final_poses}
+        violations = tuple(violation_from_msg(v) for v in msg.violations)
+        displacement = math.dist(before.position, poses[object_id].position)
+        if violations:
+            status = PushStatus.VIOLATION
+        elif msg.valid:
+            status = PushStatus.VALID
+        else:
+            status = PushStatus.NOT_MOVED
+        return PushOutcome(status, violations, poses, displacement, 0.0, msg.simulation_time)
+
+    def _run_local(self, steps: Sequence[PlanStep], stop_at_first: bool) -> SimulationReport:
+        future = self._pool.submit(lambda: self._local().run(steps, stop_at_first=stop_at_first))
+        while True:
+            try:
+                return future.result(timeout=POLL)
+            except TimeoutError:
+                self.remote.progress.check()
+
+    def validate(
+        self,
+        candidates: Sequence[PushCandidate],
+        committed: Sequence[PlanStep],
+        poses: Mapping[int, Pose],
+        deadline: Deadline,
+    ) -> ValidationResult:
+        """See `PushValidationPort`."""
+        self.remote.progress.enter(Retrieve.Feedback.PHASE_SIMULATION)
+        started = time.perf_counter()
+        current = self.scene.with_poses(dict(poses))
+        steps = [PlanStep(StepKind.PUSH, c.trajectory, object_id=c.object_id) for c in candidates]
+        requests = [self._request(current, s, deadline) for s in steps]
+        screened = self._simulate_remote(requests, deadline)
+        outcomes: dict[int, PushOutcome] = {}
+        for index, (candidate, msg) in enumerate(zip(candidates, screened, strict=True)):
+            if msg is None or not msg.simulated:
+                continue
+            self.simulated += 1
+            outcome = self._outcome(msg, candidate.object_id, poses[candidate.object_id])
+            if outcome.valid and committed:
+                report = self._run_local([*committed, steps[index]], stop_at_first=True)
+                outcome = push_outcome(
+                    report, candidate.object_id, poses[candidate.object_id], self.min_displacement
+                )
+            outcomes[index] = outcome
+            if outcome.valid:
+                break
+        chosen = choose(candidates, outcomes, 'first')
+        if chosen is not None:
+            self.remote.progress.pushes += 1
+        timed_out = deadline.expired and chosen is None
+        return ValidationResult(
+            chosen, outcomes, len(outcomes), time.perf_counter() - started, timed_out
+        )
+
+    def simulate(self, steps: Sequence[PlanStep], deadline: Deadline) -> SimulationReport | None:
+        """See `PushValidationPort`; a lone retrieval is simulated by a sim_validator."""
+        self.remote.progress.enter(Retrieve.Feedback.PHASE_SIMULATION)
+        expected = sum(s.trajectory.duration + SETTLE_ALLOWANCE for s in steps) * INITIAL_SLOWNESS
+        if expected > deadline.remaining:
+            return None
+        if len(steps) == 1 and steps[0].kind is StepKind.RETRIEVE:
+            (msg,) = self._simulate_remote(
+                [self._request(self.scene, steps[0], deadline)], deadline
+            )
+            if msg is None:
+                return None
+            violations = tuple(violation_from_msg(v) for v in msg.violations)
+            return SimulationReport(
+                violations=violations,
+                final_poses={p.id: pose_from_msg(p.pose) for p in msg.final_poses},
+                retrieval_attempted=True,
+                retrieved=bool(msg.valid),
+                simulated_time=0.0,
+                wall_time=msg.simulation_time,
+                steps_executed=0,
+                stopped_early=bool(violations),
+            )
+        return self._run_local(steps, stop_at_first=False)
+
+
+@dataclass(frozen=True, slots=True)
+class RetrieveRequest:
+    """The fields shared by the Retrieve goal and the RetrieveObject request."""
+
+    object_id: int
+    algorithm: str
+    time_budget: float
+    seed: int
+    execute: bool
+
+
+class PlannerNode(Node):
+    """The Retrieve action and RetrieveObject service (see the module docstring)."""
+
+    def __init__(self) -> None:
+        super().__init__('planner')
+        self._log = self.get_logger()  # type: ignore[no-untyped-call]
+        self._declare_parameters()
+        value = self.get_parameter
+        self._group = ReentrantCallbackGroup()
+        self._busy = threading.Lock()
+        self._scene_lock = threading.Lock()
+        self._scene_msg: SceneMsg | None = None
+        self._pool = ThreadPoolExecutor(max_workers=8, thread_name_prefix='planner')
+        self._local_validators: dict[Scene, Validator] = {}
+        self._local_lock = threading.Lock()
+        self._progress: Progress | None = None
+        self._arm_retrieval = self.create_client(
+            PlanRetrieval,
+            f'{value("arm_planner").value}/plan_retrieval',
+            callback_group=self._group,
+        )
+        self._arm_push = self.create_client(
+            PlanPush, f'{value("arm_planner").value}/plan_push', callback_group=self._group
+        )
+        self._mapf = self.create_client(
+            PlanMapf, f'{value("mapf_planner").value}/plan_mapf', callback_group=self._group
+        )
+        self._get_scene = self.create_client(
+            GetScene, str(value('get_scene_service').value), callback_group=self._group
+        )
+        self._validator_clients: dict[str, Client] = {}
+        self.create_subscription(
+            SceneMsg,
+            str(value('scene_topic').value),
+            self._on_scene,
+            LATCHED,
+            callback_group=self._group,
+        )
+        self._markers = self.create_publisher(MarkerArray, '~/markers', LATCHED)
+        self._execute = ActionClient(  # type: ignore[no-untyped-call]
+            self, ExecutePlan, str(value('execute_action').value), callback_group=self._group
+        )
+        self._server = ActionServer(  # type: ignore[no-untyped-call]
+            self,
+            Retrieve,
+            'retrieve',
+            execute_callback=self._on_goal,
+            cancel_callback=lambda _goal: CancelResponse.ACCEPT,
+            callback_group=self._group,
+        )
+        self.create_service(
+            RetrieveObject, '~/retrieve_object', self._on_service, callback_group=self._group
+        )
+        self._log.info('serving the retrieve action and ~/retrieve_object')
+
+    def _declare_parameters(self) -> None:
+        def declare(name: str, default: Any, description: str) -> None:
+            self.declare_parameter(name, default, ParameterDescriptor(description=description))
+
+        defaults = M4MOptions()
+        declare('time_budget', defaults.budget, 'budget of a goal with time_budget 0, s (> 0)')
+        declare(
+            'object_order', defaults.object_order, "M4MOptions.object_order: 'paper' or 'random'"
+        )
+        declare(
+            'candidates_per_push',
+            defaults.candidates_per_push,
+            'M4MOptions.candidates_per_push: push candidates per object and batch (>= 1)',
+        )
+        declare('simulate_final', defaults.simulate_final, 'M4MOptions.simulate_final')
+        declare(
+            'retrieval_attempts',
+            defaults.retrieval_attempts,
+            'M4MOptions.retrieval_attempts: final retrievals tried per attempt (>= 1)',
+        )
+        declare('arm_planner', '/arm_planner', 'arm_planner node name (its services)')
+        declare('mapf_planner', '/mapf_planner', 'mapf_planner node name')
+        declare(
+            'validators',
+            [''],
+            'ValidateTrajectories services to use; [""]: every .../validate service found',
+        )
+        declare('scene_topic', '/scene_ingestion/scene', 'latched m4m_msgs/Scene topic')
+        declare('get_scene_service', '/scene_ingestion/get_scene', 'GetScene service')
+        declare('execute_action', '/execute_plan', 'ExecutePlan action of the executor')
+        declare('discovery_timeout', 5.0, 'wait for a service to appear, s (> 0)')
+        declare('call_margin', 10.0, 'added to the remaining budget as a call timeout, s')
+        declare('validation_timeout', 60.0, 'timeout of one SimulatePush call, s (> 0)')
+        declare('execution_timeout', 600.0, 'timeout of the ExecutePlan goal, s (> 0)')
+        declare('min_push_displacement', 0.01, 'least displacement of a valid push, m (>= 0)')
+
+    # Scene ------------------------------------------------------------------------------
+
+    def _on_scene(self, msg: SceneMsg) -> None:
+        with self._scene_lock:
+            self._scene_msg = msg
+
+    def _current_scene(self, remote: Remote) -> Scene | None:
+        with self._scene_lock:
+            msg = self._scene_msg
+        if msg is None:
+            try:
+                response = remote.call(self._get_scene, GetScene.Request(), 10.0, 'get_scene')
+            except NodeUnavailableError:
+                return None
+            if response.error_code != GetScene.Response.SUCCESS:
+                return None
+            msg = response.scene
+        return scene_from_msg(msg)
+
+    # Validators ---------------------------------------------------------------------------
+
+    def _validators(self) -> list[Client]:
+        names = [n for n in self.get_parameter('validators').value if n]
+        if not names:
+            names = sorted(
+                name
+                for name, types in self.get_service_names_and_types()
+                if name.endswith('/validate') and 'm4m_msgs/srv/ValidateTrajectories' in types
+            )
+        for name in names:
+            if name not in self._validator_clients:
+                self._validator_clients[name] = self.create_client(
+                    ValidateTrajectories, name, callback_group=self._group
+                )
+        return [self._validator_clients[n] for n in names]
+
+    def _local_validator(self, scene: Scene) -> Callable[[], Validator]:
+        def get() -> Validator:
+            with self._local_lock:
+                if scene not in self._local_validators:
+                    for old in self._local_validators.values():
+                        old.close()
+                    self._local_validators = {scene: Validator(scene)}
+                return self._local_validators[scene]
+
+        return get
+
+    # Goals --------------------------------------------------------------------------------
+
+    def _on_goal(self, handle: ServerGoalHandle) -> Retrieve.Result:
+        goal = handle.request
+        request = RetrieveRequest(
+            int(goal.object_id),
+            str(goal.algorithm),
+            float(goal.time_budget),
+            int(goal.seed),
+            bool(goal.execute),
+        )
+
+        def feedback(progress: Progress) -> None:
+            msg = Retrieve.Feedback(
+                phase=progress.phase,
+                iteration=progress.iteration,
+                elapsed=progress.elapsed,
+                pushes_committed=progress.pushes,
+            )
+            handle.publish_feedback(msg)  # type: ignore[no-untyped-call]
+
+        progress = Progress(publish=feedback)
+        watcher = threading.Thread(target=self._watch_cancel, args=(handle, progress), daemon=True)
+        watcher.start()
+        result = self._serve(request, progress)
+        if result.error_code == R.CANCELED:
+            handle.canceled()  # type: ignore[no-untyped-call]
+        elif result.error_code == R.SUCCESS:
+            handle.succeed()  # type: ignore[no-untyped-call]
+        else:
+            handle.abort()  # type: ignore[no-untyped-call]
+        return result
+
+    @staticmethod
+    def _watch_cancel(handle: ServerGoalHandle, progress: Progress) -> None:
+        while handle.is_active:
+            if handle.is_cancel_requested:
+                progress.cancel.set()
+                return
+            time.sleep(POLL)
+
+    def _on_service(
+        self, request: RetrieveObject.Request, response: RetrieveObject.Response
+    ) -> RetrieveObject.Response:
+        goal = RetrieveRequest(
+            int(request.object_id),
+            str(request.algorithm),
+            float(request.time_budget),
+            int(request.seed),
+            bool(request.execute),
+        )
+        result = self._serve(goal, Progress())
+        for name in ('error_code', 'error_message', 'plan', 'statistics', 'seed'):
+            setattr(response, name, getattr(result, name))
+        return response
+
+    def _serve(self, request: RetrieveRequest, progress: Progress) -> Retrieve.Result:
+        result = Retrieve.Result(seed=request.seed)
+        if not self._busy.acquire(blocking=False):
+            result.error_code = R.BUSY
+            result.error_message = 'retrieve: another retrieval is running; try again later'
+            return result
+        try:
+            self._progress = progress
+            self._plan(request, progress, result)
+        except GoalCancelledError:
+            result.error_code = R.CANCELED
+            result.error_message = f'retrieve: cancelled after {progress.elapsed:.2f} s'
+        except NodeUnavailableError as err:
+            result.error_code = R.NODE_UNAVAILABLE
+            result.error_message = f'retrieve, stage {progress.phase}: {err}'
+        except MessageError as err:
+            result.error_code = R.INTERNAL_ERROR
+            result.error_message = f'retrieve: a node answered with a malformed message: {err}'
+        except Exception as err:  # answered, logged, the node keeps serving
+            result.error_code = R.INTERNAL_ERROR
+            result.error_message = f'retrieve: internal error: {err!r}'
+        finally:
+            self._progress = None
+            self._busy.release()
+        text = f'retrieve object {request.object_id}: code {result.error_code}'
+        if result.error_code == R.SUCCESS:
+            self._log.info(f'{text}, {len(result.plan.steps)} plan steps')
+        else:
+            self._log.warning(f'{text}: {result.error_message}')
+        result.seed = request.seed
+        return result
+
+    def _options(self, request: RetrieveRequest) -> M4MOptions | str:
+        value = self.get_parameter
+        budget = request.time_budget
+        if budget == 0.0:
+            budget = float(value('time_budget').value)
+        if not (math.isfinite(budget) and budget > 0):
+            return (
+                'time_budget: must be a finite number of seconds > 0 (0: the default), '
+                f'got {request.time_budget}'
+            )
+        if request.algorithm not in (Retrieve.Goal.ALGORITHM_M4M, Retrieve.Goal.ALGORITHM_M4M_HAT):
+            return f"algorithm: must be 'm4m' or 'm4m_hat', got {request.algorithm!r}"
+        try:
+            return M4MOptions(
+                budget=budget,
+                seed=request.seed,
+                algorithm=request.algorithm,  # type: ignore[arg-type]
+                object_order=str(value('object_order').value),  # type: ignore[arg-type]
+                candidates_per_push=int(value('candidates_per_push').value),
+                simulate_final=bool(value('simulate_final').value),
+                retrieval_attempts=int(value('retrieval_attempts').value),
+            )
+        except ValueError as err:
+            return str(err)
+
+    def _plan(self, request: RetrieveRequest, progress: Progress, result: Retrieve.Result) -> None:
+        value = self.get_parameter
+        options = self._options(request)
+        if isinstance(options, str):
+            result.error_code, result.error_message = R.INVALID_INPUT, f'retrieve: {options}'
+            return
+        remote = Remote(
+            self,
+            progress,
+            float(value('call_margin').value),
+            float(value('discovery_timeout').value),
+        )
+        scene = self._current_scene(remote)
+        if scene is None:
+            result.error_code = R.NO_SCENE
+            result.error_message = 'retrieve: no scene received on the scene topic or get_scene'
+            return
+        target = scene[request.object_id] if request.object_id in scene else None  # noqa: SIM401
+        if target is None or target.kind is not ObjectKind.IMMOVABLE:
+            what = 'not in the scene' if target is None else f'a {target.kind.name.lower()} object'
+            result.error_code = R.UNKNOWN_OBJECT
+            result.error_message = (
+                f'retrieve: object {request.object_id} is {what}; the object of interest must '
+                f'be an immovable object of scene {scene.name!r} '
+                f'({sorted(o.id for o in scene.immovables)})'
+            )
+            return
+        if request.object_id != scene.ooi_id:
+            scene = dataclasses.replace(scene, ooi_id=request.object_id, pregrasp=None)
+        retrieval = RemoteRetrieval(remote, self._arm_retrieval)
+        mapf = RemoteMapf(remote, self._mapf)
+        validation = RemoteValidation(
+            remote,
+            scene,
+            self._validators(),
+            float(value('validation_timeout').value),
+            float(value('min_push_displacement').value),
+            self._local_validator(scene),
+            self._pool,
+        )
+        ports = M4MPorts(
+            retrieval, retrieval, mapf, RemotePushPlanner(remote, self._arm_push), validation
+        )
+        outcome = plan_m4m(scene, ports, options)
+        self._fill(result, outcome, scene, retrieval)
+        self._markers.publish(plan_markers(scene, outcome, mapf.last_paths))
+        if outcome.status is PlanningStatus.SUCCESS and request.execute:
+            progress.enter(Retrieve.Feedback.PHASE_EXECUTION)
+            self._run_plan(result, progress, remote)
+
+    def _fill(
+        self, result: Retrieve.Result, outcome: M4MResult, scene: Scene, retrieval: RemoteRetrieval
+    ) -> None:
+        result.error_code = _STATUS_CODES.get(outcome.status, R.INTERNAL_ERROR)
+        result.error_message = '' if outcome.succeeded else f'retrieve: {outcome.message}'
+        grasp = retrieval.last_success.grasp_candidate if retrieval.last_success else -1
+        result.plan = plan_to_msg(outcome.plan, ooi_id=scene.ooi_id, grasp_candidate=grasp)
+        result.statistics = statistics_to_msg(outcome.stats)
+
+    def _run_plan(self, result: Retrieve.Result, progress: Progress, remote: Remote) -> None:
+        statistics: PlanningStatistics = result.statistics
+        if not self._execute.wait_for_server(timeout_sec=remote.discovery):  # type: ignore[no-untyped-call]
+            result.error_code = R.NODE_UNAVAILABLE
+            result.error_message = (
+                'retrieve, stage execution: the ExecutePlan action is not available'
+            )
+            return
+        goal_future = self._execute.send_goal_async(ExecutePlan.Goal(plan=result.plan))  # type: ignore[no-untyped-call]
+        handle = self._wait(goal_future, progress, remote.discovery * 2, 'ExecutePlan goal')
+        if handle is None or not handle.accepted:
+            result.error_code = R.EXECUTION_FAILED
+            result.error_message = 'retrieve, stage execution: the executor rejected the plan'
+            return
+        result_future = handle.get_result_async()
+        try:
+            wrapped = self._wait(
+                result_future,
+                progress,
+                float(self.get_parameter('execution_timeout').value),
+                'ExecutePlan result',
+            )
+        except GoalCancelledError:
+            handle.cancel_goal_async()
+            raise
+        executed = wrapped.result if wrapped is not None else None
+        if executed is None:
+            result.error_code = R.NODE_UNAVAILABLE
+            result.error_message = 'retrieve, stage execution: no ExecutePlan result'
+            return
+        if executed.error_code != ExecutePlan.Result.SUCCESS or not executed.retrieved:
+            result.error_code = R.EXECUTION_FAILED
+            kinds = ', '.join(f'{v.kind}@{v.object_id}' for v in executed.violations)
+            result.error_message = (
+                f'retrieve, stage execution: code {executed.error_code}: '
+                f'{executed.error_message or "the object was not retrieved"}'
+                + (f' (violations {kinds})' if kinds else '')
+            )
+        result.statistics = statistics
+
+    @staticmethod
+    def _wait(future: Any, progress: Progress, timeout: float, what: str) -> Any:
+        end = time.monotonic() + timeout
+        while not future.done():
+            progress.check()
+            if time.monotonic() > end:
+                msg = f'{what}: no answer within {timeout:.0f} s'
+                raise NodeUnavailableError(msg)
+            time.sleep(POLL)
+        return future.result()
+
+    def destroy_node(self) -> None:
+        """Stop the worker pool and the local simulators, then the node."""
+        self._pool.shutdown(wait=False, cancel_futures=True)
+        with self._local_lock:
+            for validator in self._local_validators.values():
+                validator.close()
+            self._local_validators.clear()
+        super().destroy_node()  # type: ignore[no-untyped-call]
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the planner node until SIGINT."""
+    return run_node(PlannerNode, 'planner', args, threads=8)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
