@@ -3,7 +3,9 @@
 For each level-3 scene the arm approaches the shelf from home, sweeps its tool straight into the
 shelf at push height through the clutter, retreats and returns home, then the world settles
 (all constraint checks on, nothing stopped at the first violation). The ratio simulated time /
-wall time is reported per run and as the median; the target is at least 10x real time.
+wall time is reported per run and as the median per solver setting; the target is at least 10x
+real time. The reference physics uses PyBullet's 50 solver iterations (``--solver-iterations``
+times other settings as well, alternating with it run by run).
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import shlex
 import statistics
 import sys
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -27,7 +30,8 @@ from m4m_core.robot.ik import IKSolver
 from m4m_core.robot.pr2 import ARM_LIMITS, HOME_ARM_POSITIONS, TOOL_FRAME
 from m4m_core.scene.library import load_reference_scene, reference_scene_ids
 from m4m_core.scene.model import Scene
-from m4m_core.sim.validator import Validator
+from m4m_core.sim.validator import ExecutionOptions, Validator
+from m4m_core.sim.world import DEFAULT_SOLVER_ITERATIONS, MAX_SOLVER_ITERATIONS
 
 PUSH_HEIGHT = 0.85
 """Height of the tool frame during the benchmark sweep, metres."""
@@ -141,63 +145,123 @@ def _machine() -> tuple[str, str]:
     return ' '.join(platform.uname()), cpu
 
 
+@dataclass(frozen=True, slots=True)
+class SpeedRun:
+    """One timed simulation of the benchmark workload.
+
+    Attributes:
+        scene_id: the reference scene.
+        solver_iterations: PyBullet solver iterations per step used.
+        simulated_time: simulated seconds.
+        wall_time: wall-clock seconds.
+        steps: physics steps simulated.
+        violations: number of constraint violations reported.
+    """
+
+    scene_id: str
+    solver_iterations: int
+    simulated_time: float
+    wall_time: float
+    steps: int
+    violations: int
+
+    @property
+    def real_time_factor(self) -> float:
+        """Simulated seconds per wall-clock second."""
+        return self.simulated_time / self.wall_time
+
+    @property
+    def steps_per_second(self) -> float:
+        """Physics steps (with all checks) per wall-clock second."""
+        return self.steps / self.wall_time
+
+
 def run_benchmark(
-    scene_ids: Sequence[str], *, seed: int, runs: int, speed: float, lane_y: float
-) -> list[tuple[str, float, float, int, int]]:
-    """(scene id, simulated s, wall s, physics steps, violations) per run."""
+    scene_ids: Sequence[str],
+    *,
+    seed: int,
+    runs: int,
+    speed: float,
+    lane_y: float,
+    solver_iterations: Sequence[int] = (DEFAULT_SOLVER_ITERATIONS,),
+) -> list[SpeedRun]:
+    """Time the sweep on each scene, ``runs`` times per solver setting.
+
+    The settings alternate run by run, so that a change of machine load affects them alike.
+    """
     rng = np.random.default_rng(seed)
     trajectory = sweep_push(lane_y, speed=speed, rng=rng)
-    rows = []
+    results = []
     for scene_id in scene_ids:
         scene = load_reference_scene(scene_id)
         step = PlanStep(StepKind.PUSH, trajectory, object_id=_pushed_object(scene, lane_y))
-        with Validator(scene) as validator:
+        validators = [
+            Validator(scene, execution=ExecutionOptions(solver_iterations=iterations))
+            for iterations in solver_iterations
+        ]
+        try:
             for _ in range(runs):
-                report = validator.run([step])
-                rows.append(
-                    (
-                        scene_id,
-                        report.simulated_time,
-                        report.wall_time,
-                        report.steps_executed,
-                        len(report.violations),
+                for iterations, validator in zip(solver_iterations, validators, strict=True):
+                    report = validator.run([step])
+                    results.append(
+                        SpeedRun(
+                            scene_id,
+                            iterations,
+                            report.simulated_time,
+                            report.wall_time,
+                            report.steps_executed,
+                            len(report.violations),
+                        )
                     )
-                )
-    return rows
+        finally:
+            for validator in validators:
+                validator.close()
+    return results
+
+
+def _load() -> str:
+    return ', '.join(f'{v:.2f}' for v in os.getloadavg())
 
 
 def format_report(
-    rows: Sequence[tuple[str, float, float, int, int]], *, command: str, speed: float
+    results: Sequence[SpeedRun], *, command: str, speed: float, load_at_start: str
 ) -> str:
-    """The Markdown report of `run_benchmark` rows."""
+    """The Markdown report of `run_benchmark` results (a median per solver setting)."""
     uname, cpu = _machine()
-    ratios = [sim / wall for _, sim, wall, _, _ in rows]
-    rates = [steps / wall for _, _, wall, steps, _ in rows]
     lines = [
         '# Simulation speed (PyBullet validator, level-3 scenes, arm pushing)',
         '',
         f'- date: {datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")}',
         f'- machine: `{uname}`',
-        f'- CPU: {cpu} ({os.cpu_count()} logical cores; load average at the end '
-        f'{", ".join(f"{v:.2f}" for v in os.getloadavg())}, other processes included)',
+        f'- CPU: {cpu} ({os.cpu_count()} logical cores; load average at the start '
+        f'{load_at_start}, at the end {_load()}, other processes included)',
         f'- command: `{command}`',
         f'- workload: home -> tool line x {LANE_START_X}-{LANE_END_X} m at z {PUSH_HEIGHT} m, '
         f'{speed} m/s, and back -> home, then a 2 s settle; all constraint checks on, '
         'no stop at the first violation',
+        f'- solver iterations: {DEFAULT_SOLVER_ITERATIONS} is the reference physics (PyBullet '
+        'default); fewer change the physics',
         '',
-        '| scene | simulated s | wall s | real-time factor | steps/s | violations |',
-        '|---|---|---|---|---|---|',
+        '| scene | solver iterations | simulated s | wall s | real-time factor | steps/s '
+        '| violations |',
+        '|---|---|---|---|---|---|---|',
     ]
-    for (scene_id, sim, wall, _, violations), ratio, rate in zip(rows, ratios, rates, strict=True):
+    for run in results:
         lines.append(
-            f'| {scene_id} | {sim:.2f} | {wall:.3f} | {ratio:.1f}x | {rate:.0f} | {violations} |'
+            f'| {run.scene_id} | {run.solver_iterations} | {run.simulated_time:.2f} '
+            f'| {run.wall_time:.3f} | {run.real_time_factor:.1f}x '
+            f'| {run.steps_per_second:.0f} | {run.violations} |'
         )
-    lines += [
-        '',
-        f'**Median real-time factor: {statistics.median(ratios):.1f}x** over {len(rows)} runs '
-        f'(median {statistics.median(rates):.0f} physics steps/s; target >= 10x).',
-        '',
-    ]
+    lines.append('')
+    for iterations in dict.fromkeys(run.solver_iterations for run in results):
+        group = [run for run in results if run.solver_iterations == iterations]
+        factor = statistics.median(run.real_time_factor for run in group)
+        rate = statistics.median(run.steps_per_second for run in group)
+        lines.append(
+            f'**Median real-time factor with {iterations} solver iterations: {factor:.1f}x** '
+            f'over {len(group)} runs (median {rate:.0f} physics steps/s; target >= 10x).'
+        )
+        lines.append('')
     return '\n'.join(lines)
 
 
@@ -218,6 +282,15 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     parser.add_argument('--runs', type=int, default=3, help='runs per scene (default 3)')
     parser.add_argument('--speed', type=float, default=0.1, help='tool speed in m/s')
     parser.add_argument('--lane-y', type=float, default=-0.5, help='y of the sweep in metres')
+    parser.add_argument(
+        '--solver-iterations',
+        type=int,
+        nargs='+',
+        default=[DEFAULT_SOLVER_ITERATIONS],
+        help=f'PyBullet solver iterations per step to time, one or more settings in '
+        f'[1, {MAX_SOLVER_ITERATIONS}] (default {DEFAULT_SOLVER_ITERATIONS}, the reference '
+        'physics; fewer change the physics)',
+    )
     parser.add_argument('--out', type=Path, default=None, help='write the Markdown here')
     parser.set_defaults(func=_main)
 
@@ -227,11 +300,25 @@ def _main(args: argparse.Namespace) -> int:
     if args.runs < 1 or args.speed <= 0:
         print('m4m bench-sim: --runs must be >= 1 and --speed > 0', file=sys.stderr)
         return 2
-    rows = run_benchmark(
-        scene_ids, seed=args.seed, runs=args.runs, speed=args.speed, lane_y=args.lane_y
+    bad = [n for n in args.solver_iterations if not 1 <= n <= MAX_SOLVER_ITERATIONS]
+    if bad:
+        print(
+            f'm4m bench-sim: --solver-iterations must be in [1, {MAX_SOLVER_ITERATIONS}], '
+            f'got {bad}',
+            file=sys.stderr,
+        )
+        return 2
+    load_at_start = _load()
+    results = run_benchmark(
+        scene_ids,
+        seed=args.seed,
+        runs=args.runs,
+        speed=args.speed,
+        lane_y=args.lane_y,
+        solver_iterations=args.solver_iterations,
     )
     command = shlex.join(['m4m', *sys.argv[1:]]) if sys.argv[1:] else 'm4m bench-sim'
-    text = format_report(rows, command=command, speed=args.speed)
+    text = format_report(results, command=command, speed=args.speed, load_at_start=load_at_start)
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(text, encoding='utf-8')

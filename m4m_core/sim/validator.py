@@ -38,7 +38,13 @@ from m4m_core.sim.constraints import (
     Violation,
     ViolationKind,
 )
-from m4m_core.sim.world import STEPS_PER_SECOND, TIME_STEP, SimWorld
+from m4m_core.sim.world import (
+    DEFAULT_SOLVER_ITERATIONS,
+    MAX_SOLVER_ITERATIONS,
+    STEPS_PER_SECOND,
+    TIME_STEP,
+    SimWorld,
+)
 
 
 @dataclass(frozen=True, slots=True)
@@ -63,6 +69,10 @@ class ExecutionOptions:
             in front of the shelf opening (x < 0.48 m - clearance), metres, >= 0; default 0.05.
         min_push_displacement: a candidate push is valid only if the pushed object's centre
             moved more than this, metres, >= 0; default 0.01 (reference notes §2.5).
+        solver_iterations: PyBullet constraint-solver iterations per physics step, in
+            [1, 1000]; default 50 (PyBullet's default, which the reference used). Fewer are
+            faster (20: about 1.5x) but change the physics, so rollouts and their violations
+            differ from the reference's (`SimWorld`).
     """
 
     settle_duration: float = 2.0
@@ -75,6 +85,7 @@ class ExecutionOptions:
     continuity_tolerance: float = math.radians(2.0)
     retrieval_clearance: float = 0.05
     min_push_displacement: float = 0.01
+    solver_iterations: int = DEFAULT_SOLVER_ITERATIONS
 
     def __post_init__(self) -> None:
         bounds = {
@@ -100,6 +111,12 @@ class ExecutionOptions:
             if not (math.isfinite(value) and value > 0):
                 msg = f'{name} must be finite and > 0, got {value}'
                 raise ValueError(msg)
+        if not 1 <= self.solver_iterations <= MAX_SOLVER_ITERATIONS:
+            msg = (
+                f'solver_iterations must be in [1, {MAX_SOLVER_ITERATIONS}], '
+                f'got {self.solver_iterations}'
+            )
+            raise ValueError(msg)
 
     @property
     def settle_steps(self) -> int:
@@ -300,11 +317,11 @@ class _Run:
             self.stopped = True
 
     def advance(self, count: int) -> None:
-        world, checker = self.world, self.checker
+        step, check = self.world.step, self.checker.check
         for _ in range(count):
-            world.step()
+            step()
             self.steps += 1
-            found = checker.check(self.steps * TIME_STEP)
+            found = check(self.steps * TIME_STEP)
             if found:
                 self.add(found)
                 if self.stopped:
@@ -405,7 +422,9 @@ class Validator:
         self.scene = scene
         self.constraints = constraints or ConstraintOptions()
         self.execution = execution or ExecutionOptions()
-        self.world = SimWorld(scene, robot_urdf=robot_urdf)
+        self.world = SimWorld(
+            scene, robot_urdf=robot_urdf, solver_iterations=self.execution.solver_iterations
+        )
         self.world.reset_arm(HOME_ARM_POSITIONS, fingers=self.execution.push_finger_position)
         self._initial_state = self.world.save_state()
         spawn = {o.id: o.pose.orientation for o in scene.objects if o.kind is not ObjectKind.SHELF}

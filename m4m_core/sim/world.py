@@ -1,11 +1,12 @@
 """A PyBullet world of one scene and the PR2, as the reference simulator builds it.
 
 Reference notes §2.1-2.3 and §12.4: one ``BulletClient`` in DIRECT mode per world, gravity
--9.81 m/s², time step 1/240 s, default solver; the shelf parts static, every other object a
-dynamic box or cylinder with the scene's mass and lateral friction (spinning and rolling friction
-0); the PR2 (``urdf/pr2.urdf``, primitive collision shapes) with a fixed base at the origin,
-torso at 0.1 m and the left arm tucked. ``deterministicOverlappingPairs`` is switched on before
-any body exists, so that a rollout started from a restored state replays bit for bit.
+-9.81 m/s², time step 1/240 s, default solver (50 iterations; fewer on request, which changes
+the physics); the shelf parts static, every other object a dynamic box or cylinder with the
+scene's mass and lateral friction (spinning and rolling friction 0); the PR2
+(``urdf/pr2.urdf``, primitive collision shapes) with a fixed base at the origin, torso at 0.1 m
+and the left arm tucked. ``deterministicOverlappingPairs`` is switched on before any body
+exists, so that a rollout started from a restored state replays bit for bit.
 
 Bodies are created once; rollouts restore a saved state and reset poses (removing bodies leaks
 collision shapes in PyBullet). `SimWorld.restore_state` also drops cached contacts, without which
@@ -44,6 +45,9 @@ TIME_STEP = 1.0 / 240.0
 STEPS_PER_SECOND = 240
 GRAVITY = -9.81
 """Gravity along z in m/s²."""
+DEFAULT_SOLVER_ITERATIONS = 50
+"""Constraint-solver iterations per step: PyBullet's default, which the reference used."""
+MAX_SOLVER_ITERATIONS = 1000
 
 Rgba = tuple[float, float, float, float]
 KIND_COLOURS: Mapping[ObjectKind, Rgba] = {
@@ -111,10 +115,31 @@ class SimWorld:
     Args:
         scene: the scene whose objects to create; shelf parts become static boxes.
         robot_urdf: the PR2 description; defaults to the project's ``urdf/pr2.urdf``.
+        solver_iterations: constraint-solver iterations per step, in [1, 1000]; default
+            `DEFAULT_SOLVER_ITERATIONS` (the reference's physics). Fewer iterations make steps
+            faster (the solver takes most of a step's time) but change the physics: contacts
+            and motors are solved less exactly, and rollouts diverge from the reference's.
+
+    Raises:
+        ValueError: ``solver_iterations`` is out of range.
+        FileNotFoundError: the robot description does not exist.
     """
 
-    def __init__(self, scene: Scene, *, robot_urdf: str | Path | None = None) -> None:
+    def __init__(
+        self,
+        scene: Scene,
+        *,
+        robot_urdf: str | Path | None = None,
+        solver_iterations: int = DEFAULT_SOLVER_ITERATIONS,
+    ) -> None:
+        if not 1 <= solver_iterations <= MAX_SOLVER_ITERATIONS:
+            msg = (
+                f'solver_iterations must be in [1, {MAX_SOLVER_ITERATIONS}], '
+                f'got {solver_iterations}'
+            )
+            raise ValueError(msg)
         self.scene = scene
+        self.solver_iterations = solver_iterations
         with quiet_stdout():
             self.client = BulletClient(connection_mode=pybullet.DIRECT)
         client = self.client
@@ -122,7 +147,9 @@ class SimWorld:
         # costs about 1.5 µs, a third of a pose query.
         self.client_id: int = client._client
         # Must precede body creation, else restored rollouts are not reproducible.
-        client.setPhysicsEngineParameter(deterministicOverlappingPairs=1)
+        client.setPhysicsEngineParameter(
+            deterministicOverlappingPairs=1, numSolverIterations=solver_iterations
+        )
         client.setGravity(0.0, 0.0, GRAVITY)
         client.setTimeStep(TIME_STEP)
         self.ground = self._create_ground()

@@ -24,7 +24,7 @@ from m4m_core.robot.pr2 import (
     TORSO_POSITION,
 )
 from m4m_core.scene.model import ObjectKind, Shape
-from m4m_core.sim.world import TIME_STEP, SimWorld
+from m4m_core.sim.world import DEFAULT_SOLVER_ITERATIONS, TIME_STEP, SimWorld
 
 
 @pytest.fixture(scope='module')
@@ -63,6 +63,19 @@ def test_physics_settings(world: SimWorld) -> None:
     assert parameters['fixedTimeStep'] == pytest.approx(TIME_STEP)
     assert parameters['gravityAccelerationZ'] == pytest.approx(-9.81)
     assert TIME_STEP == 1 / 240
+
+
+def test_solver_iterations_default_to_the_reference_and_are_validated() -> None:
+    scene = lane_scene()
+    assert DEFAULT_SOLVER_ITERATIONS == 50
+    for iterations in (DEFAULT_SOLVER_ITERATIONS, 12):
+        sim = SimWorld(scene, solver_iterations=iterations)
+        parameters = sim.client.getPhysicsEngineParameters()
+        sim.close()
+        assert parameters['numSolverIterations'] == iterations
+    for bad in (0, 1001):
+        with pytest.raises(ValueError, match=f'solver_iterations must be in .* got {bad}'):
+            SimWorld(scene, solver_iterations=bad)
 
 
 def test_pr2_posture_and_tool_frame_agree_with_the_kinematics(world: SimWorld) -> None:

@@ -33,7 +33,12 @@ from m4m_core.plan.model import JointTrajectory, PlanError, PlanStep, StepKind
 from m4m_core.robot.pr2 import HOME_ARM_POSITIONS
 from m4m_core.scene.library import load_reference_scene
 from m4m_core.scene.model import ObjectKind, Scene, SceneObject
-from m4m_core.sim.constraints import ConstraintOptions, Violation, ViolationKind
+from m4m_core.sim.constraints import (
+    ConstraintChecker,
+    ConstraintOptions,
+    Violation,
+    ViolationKind,
+)
 from m4m_core.sim.validator import ExecutionOptions, PushStatus, SimulationStatus, Validator
 
 FAR = 8
@@ -255,3 +260,76 @@ def test_options_are_validated() -> None:
     with pytest.raises(ValueError, match='finger_speed'):
         ExecutionOptions(finger_speed=0.0)
     assert ExecutionOptions().settle_steps == 480
+
+
+def _box_between_the_fingers(kind: ObjectKind) -> tuple[Validator, ConstraintChecker]:
+    """A validator with the tool at the lane's end and a box (id 7) through the open gripper.
+
+    The box is wider (y) than the fingers' opening and taller than the gripper, so the fingers
+    cut into it; with the arm held, the contact persists.
+    """
+    q = lane_configurations(LANE_END)[-1]
+    with Validator(lane_scene(_far_box())) as probe:
+        probe.world.reset_arm(q, fingers=0.2)
+        grasp = probe.world.link_pose(probe.world.robot.grasp_link).position
+    held = box(7, kind, grasp[0], grasp[1], (0.02, 0.06, 0.10), mass=5.0)
+    validator = Validator(lane_scene(held, _far_box()))
+    validator.world.reset_arm(q, fingers=0.2)
+    spawn = {o.id: o.pose.orientation for o in validator.scene.objects if o.is_movable}
+    spawn |= {o.id: o.pose.orientation for o in validator.scene.immovables}
+    return validator, ConstraintChecker(validator.world, validator.constraints, spawn)
+
+
+def _touching(validator: Validator, object_id: int) -> bool:
+    """Robot-object contact seen directly in PyBullet (independent of the checker)."""
+    world = validator.world
+    points = world.client.getContactPoints(world.robot.body, world.body_of[object_id])
+    return any(point[8] < 0.0 for point in points)
+
+
+def test_robot_contact_after_the_grasp_is_a_wrong_object_grasped() -> None:
+    validator, checker = _box_between_the_fingers(ObjectKind.MOVABLE)
+    with validator:
+        validator.world.step()
+        assert _touching(validator, 7)
+        # Before the grasp, touching a movable object is allowed.
+        checker.configure(step_index=0, exempt=None, flag_other_robot_contacts=False)
+        assert [v.kind for v in checker.check(0.1)] == []
+        # After it, the OoI may touch the robot, any other object may not.
+        checker.configure(step_index=1, exempt=OOI_ID, flag_other_robot_contacts=True)
+        (violation,) = checker.check(0.2)
+        assert (violation.kind, violation.object_id) == (ViolationKind.WRONG_OBJECT_GRASPED, 7)
+        assert violation.step_index == 1 and violation.time == 0.2
+        validator.world.step()
+        assert _touching(validator, 7)
+        assert checker.check(0.25) == []  # reported once per step
+        # The grasped object itself is exempt.
+        checker.configure(step_index=2, exempt=7, flag_other_robot_contacts=True)
+        assert checker.check(0.3) == []
+
+
+def test_robot_contact_with_an_immovable_is_reported_even_after_the_grasp() -> None:
+    validator, checker = _box_between_the_fingers(ObjectKind.IMMOVABLE)
+    with validator:
+        validator.world.step()
+        assert _touching(validator, 7)
+        checker.configure(step_index=0, exempt=OOI_ID, flag_other_robot_contacts=True)
+        assert _kinds(checker.check(0.1)) == {(ViolationKind.IMMOVABLE_CONTACT, 7)}
+
+
+def test_fewer_solver_iterations_change_the_physics_but_not_the_checks(
+    push_lane: Validator,
+) -> None:
+    trajectory = lane_push(LANE_END, speed=0.1)
+    fast = ExecutionOptions(solver_iterations=10)
+    with Validator(push_lane.scene, execution=fast) as validator:
+        assert validator.world.client.getPhysicsEngineParameters()['numSolverIterations'] == 10
+        outcome = validator.simulate_push({}, trajectory.arm_positions(0), trajectory, 7)
+        again = validator.simulate_push({}, trajectory.arm_positions(0), trajectory, 7)
+    reference = push_lane.simulate_push({}, trajectory.arm_positions(0), trajectory, 7)
+    assert outcome.status is reference.status is PushStatus.VALID
+    assert outcome.poses != reference.poses  # a different solve ...
+    assert outcome.displacement == pytest.approx(reference.displacement, abs=0.01)  # ... alike
+    assert again.poses == outcome.poses  # still deterministic
+    with pytest.raises(ValueError, match='solver_iterations'):
+        ExecutionOptions(solver_iterations=0)
