@@ -286,12 +286,16 @@ _RETRIEVAL_STATUS = {
 
 
 class RemoteRetrieval:
-    """`RetrievalPort` and `NgrPort` over ``PlanRetrieval``."""
+    """`RetrievalPort` and `NgrPort` over ``PlanRetrieval`` (one per goal).
+
+    Only the first call, π̂, asks for the NGR: `plan_m4m` builds the goal region from π̂ alone.
+    """
 
     def __init__(self, remote: Remote, client: Client) -> None:
         self.remote = remote
         self.client = client
         self.last_success: RemoteRetrievalAttempt | None = None
+        self.calls = 0
 
     def plan_retrieval(
         self,
@@ -301,7 +305,9 @@ class RemoteRetrieval:
         deadline: Deadline,
         rng: np.random.Generator,
     ) -> RetrievalAttempt:
-        """See `RetrievalPort`; π̂ (immovables only) also brings the NGR."""
+        """See `RetrievalPort`; π̂ (the first call, immovables only) also brings the NGR."""
+        simple = self.calls == 0
+        self.calls += 1
         immovables = frozenset(o.id for o in scene.immovables)
         with_movables = bool(obstacle_ids - immovables - {scene.ooi_id})
         with_movables = with_movables or not any(o.is_movable for o in scene.objects)
@@ -311,7 +317,7 @@ class RemoteRetrieval:
         request = PlanRetrieval.Request(
             scene=scene_to_msg(scene),
             movables_are_obstacles=with_movables and bool(scene.movables),
-            compute_ngr=not (with_movables and scene.movables),
+            compute_ngr=simple,
             start_positions=[float(v) for v in start_q],
             time_budget=max(deadline.remaining, 1e-3),
             seed=stage_seed(rng),
@@ -938,10 +944,17 @@ class PlannerNode(Node):
         )
         outcome = plan_m4m(scene, ports, options)
         self._fill(result, outcome, scene, retrieval)
-        self._markers.publish(plan_markers(scene, outcome, mapf.last_paths))
+        self._pool.submit(self._publish_markers, scene, outcome, list(mapf.last_paths))
         if outcome.status is PlanningStatus.SUCCESS and request.execute:
             progress.enter(Retrieve.Feedback.PHASE_EXECUTION)
             self._run_plan(result, progress, remote)
+
+    def _publish_markers(self, scene: Scene, outcome: M4MResult, paths: list[MapfPath]) -> None:
+        """Publish the plan's markers (on the pool: the NGR's voxels take ~0.1 s to build)."""
+        try:
+            self._markers.publish(plan_markers(scene, outcome, paths))
+        except Exception as err:  # logged; the goal's result is already on its way
+            self._log.warning(f'retrieve: markers not published: {err!r}')
 
     def _fill(
         self, result: Retrieve.Result, outcome: M4MResult, scene: Scene, retrieval: RemoteRetrieval
