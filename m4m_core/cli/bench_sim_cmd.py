@@ -4,14 +4,18 @@ For each level-3 scene the arm approaches the shelf from home, sweeps its tool s
 shelf at push height through the clutter, retreats and returns home, then the world settles
 (all constraint checks on, nothing stopped at the first violation). The ratio simulated time /
 wall time is reported per run and as the median per solver setting; the target is at least 10x
-real time. The reference physics uses PyBullet's 50 solver iterations (``--solver-iterations``
-times other settings as well, alternating with it run by run).
+real time. The reference physics uses PyBullet's defaults: 50 solver iterations, no sleeping,
+solver residual threshold 1e-7. ``--solver-iterations``, ``--sleeping`` and
+``--residual-thresholds`` time other settings as well (every combination, alternating run by
+run); each run's violations and final poses are compared with the first setting's on the same
+scene and run.
 """
 
 from __future__ import annotations
 
 import argparse
 import datetime
+import itertools
 import math
 import os
 import platform
@@ -31,7 +35,12 @@ from m4m_core.robot.pr2 import ARM_LIMITS, HOME_ARM_POSITIONS, TOOL_FRAME
 from m4m_core.scene.library import load_reference_scene, reference_scene_ids
 from m4m_core.scene.model import Scene
 from m4m_core.sim.validator import ExecutionOptions, Validator
-from m4m_core.sim.world import DEFAULT_SOLVER_ITERATIONS, MAX_SOLVER_ITERATIONS
+from m4m_core.sim.world import (
+    DEFAULT_SOLVER_ITERATIONS,
+    DEFAULT_SOLVER_RESIDUAL_THRESHOLD,
+    MAX_SOLVER_ITERATIONS,
+    MAX_SOLVER_RESIDUAL_THRESHOLD,
+)
 
 PUSH_HEIGHT = 0.85
 """Height of the tool frame during the benchmark sweep, metres."""
@@ -156,6 +165,10 @@ class SpeedRun:
         wall_time: wall-clock seconds.
         steps: physics steps simulated.
         violations: number of constraint violations reported.
+        sleeping: whether objects could fall asleep.
+        residual_threshold: the solver's residual threshold.
+        violation_kinds: the violations as ``KIND:object`` labels, in the order found.
+        final_positions: every non-shelf object's final position by object id, metres.
     """
 
     scene_id: str
@@ -164,6 +177,23 @@ class SpeedRun:
     wall_time: float
     steps: int
     violations: int
+    sleeping: bool = False
+    residual_threshold: float = DEFAULT_SOLVER_RESIDUAL_THRESHOLD
+    violation_kinds: tuple[str, ...] = ()
+    final_positions: tuple[tuple[int, Vector3], ...] = ()
+
+    @property
+    def setting(self) -> tuple[int, bool, float]:
+        """The physics setting: solver iterations, sleeping, residual threshold."""
+        return self.solver_iterations, self.sleeping, self.residual_threshold
+
+    def largest_position_gap(self, other: SpeedRun) -> float:
+        """Largest distance between an object's final positions in two runs, metres."""
+        theirs = dict(other.final_positions)
+        return max(
+            (math.dist(position, theirs[oid]) for oid, position in self.final_positions),
+            default=0.0,
+        )
 
     @property
     def real_time_factor(self) -> float:
@@ -184,11 +214,15 @@ def run_benchmark(
     speed: float,
     lane_y: float,
     solver_iterations: Sequence[int] = (DEFAULT_SOLVER_ITERATIONS,),
+    sleeping: Sequence[bool] = (False,),
+    residual_thresholds: Sequence[float] = (DEFAULT_SOLVER_RESIDUAL_THRESHOLD,),
 ) -> list[SpeedRun]:
-    """Time the sweep on each scene, ``runs`` times per solver setting.
+    """Time the sweep on each scene, ``runs`` times per physics setting.
 
-    The settings alternate run by run, so that a change of machine load affects them alike.
+    The settings (every combination of solver iterations, sleeping and residual threshold)
+    alternate run by run, so that a change of machine load affects them alike.
     """
+    settings = list(itertools.product(solver_iterations, sleeping, residual_thresholds))
     rng = np.random.default_rng(seed)
     trajectory = sweep_push(lane_y, speed=speed, rng=rng)
     results = []
@@ -196,12 +230,21 @@ def run_benchmark(
         scene = load_reference_scene(scene_id)
         step = PlanStep(StepKind.PUSH, trajectory, object_id=_pushed_object(scene, lane_y))
         validators = [
-            Validator(scene, execution=ExecutionOptions(solver_iterations=iterations))
-            for iterations in solver_iterations
+            Validator(
+                scene,
+                execution=ExecutionOptions(
+                    solver_iterations=iterations,
+                    sleeping=sleeps,
+                    solver_residual_threshold=threshold,
+                ),
+            )
+            for iterations, sleeps, threshold in settings
         ]
         try:
             for _ in range(runs):
-                for iterations, validator in zip(solver_iterations, validators, strict=True):
+                for (iterations, sleeps, threshold), validator in zip(
+                    settings, validators, strict=True
+                ):
                     report = validator.run([step])
                     results.append(
                         SpeedRun(
@@ -211,6 +254,15 @@ def run_benchmark(
                             report.wall_time,
                             report.steps_executed,
                             len(report.violations),
+                            sleeping=sleeps,
+                            residual_threshold=threshold,
+                            violation_kinds=tuple(
+                                f'{v.kind.name}:{v.object_id}' for v in report.violations
+                            ),
+                            final_positions=tuple(
+                                (oid, pose.position)
+                                for oid, pose in sorted(report.final_poses.items())
+                            ),
                         )
                     )
         finally:
@@ -226,7 +278,11 @@ def _load() -> str:
 def format_report(
     results: Sequence[SpeedRun], *, command: str, speed: float, load_at_start: str
 ) -> str:
-    """The Markdown report of `run_benchmark` results (a median per solver setting)."""
+    """The Markdown report of `run_benchmark` results (a median per physics setting).
+
+    Each run is compared with the run of the first setting on the same scene and in the same
+    round: whether its violations are the same, and the largest gap between final positions.
+    """
     uname, cpu = _machine()
     lines = [
         '# Simulation speed (PyBullet validator, level-3 scenes, arm pushing)',
@@ -239,30 +295,64 @@ def format_report(
         f'- workload: home -> tool line x {LANE_START_X}-{LANE_END_X} m at z {PUSH_HEIGHT} m, '
         f'{speed} m/s, and back -> home, then a 2 s settle; all constraint checks on, '
         'no stop at the first violation',
-        f'- solver iterations: {DEFAULT_SOLVER_ITERATIONS} is the reference physics (PyBullet '
-        'default); fewer change the physics',
+        f'- reference physics (PyBullet defaults): {DEFAULT_SOLVER_ITERATIONS} solver '
+        f'iterations, no sleeping, residual threshold {DEFAULT_SOLVER_RESIDUAL_THRESHOLD:g}; '
+        'other settings change the physics',
+        f'- compared with: {_setting_label(results[0].setting) if results else "-"} '
+        '(same scene, same round)',
         '',
-        '| scene | solver iterations | simulated s | wall s | real-time factor | steps/s '
-        '| violations |',
-        '|---|---|---|---|---|---|---|',
+        '| scene | solver iterations | sleeping | residual threshold | simulated s | wall s '
+        '| real-time factor | steps/s | violations | same violations | largest position gap m |',
+        '|---|---|---|---|---|---|---|---|---|---|---|',
     ]
-    for run in results:
+    baseline = _baselines(results)
+    for run, base in zip(results, baseline, strict=True):
         lines.append(
-            f'| {run.scene_id} | {run.solver_iterations} | {run.simulated_time:.2f} '
+            f'| {run.scene_id} | {run.solver_iterations} | {"on" if run.sleeping else "off"} '
+            f'| {run.residual_threshold:g} | {run.simulated_time:.2f} '
             f'| {run.wall_time:.3f} | {run.real_time_factor:.1f}x '
-            f'| {run.steps_per_second:.0f} | {run.violations} |'
+            f'| {run.steps_per_second:.0f} | {run.violations} '
+            f'| {"yes" if run.violation_kinds == base.violation_kinds else "no"} '
+            f'| {run.largest_position_gap(base):.4f} |'
         )
     lines.append('')
-    for iterations in dict.fromkeys(run.solver_iterations for run in results):
-        group = [run for run in results if run.solver_iterations == iterations]
-        factor = statistics.median(run.real_time_factor for run in group)
-        rate = statistics.median(run.steps_per_second for run in group)
+    for setting in dict.fromkeys(run.setting for run in results):
+        pairs = [(r, b) for r, b in zip(results, baseline, strict=True) if r.setting == setting]
+        factor = statistics.median(r.real_time_factor for r, _ in pairs)
+        rate = statistics.median(r.steps_per_second for r, _ in pairs)
+        same = sum(r.violation_kinds == b.violation_kinds for r, b in pairs)
+        gap = max(r.largest_position_gap(b) for r, b in pairs)
         lines.append(
-            f'**Median real-time factor with {iterations} solver iterations: {factor:.1f}x** '
-            f'over {len(group)} runs (median {rate:.0f} physics steps/s; target >= 10x).'
+            f'**Median real-time factor with {_setting_label(setting)}: {factor:.1f}x** '
+            f'over {len(pairs)} runs (median {rate:.0f} physics steps/s; target >= 10x); '
+            f'same violations as the first setting in {same}/{len(pairs)} runs, largest final '
+            f'position gap {gap:.4f} m.'
         )
         lines.append('')
     return '\n'.join(lines)
+
+
+def _setting_label(setting: tuple[int, bool, float]) -> str:
+    iterations, sleeping, threshold = setting
+    return (
+        f'{iterations} solver iterations, sleeping {"on" if sleeping else "off"}, '
+        f'residual threshold {threshold:g}'
+    )
+
+
+def _baselines(results: Sequence[SpeedRun]) -> list[SpeedRun]:
+    """Per run, the run of the first setting on the same scene in the same round."""
+    first = results[0].setting if results else None
+    baseline: list[SpeedRun] = []
+    current: SpeedRun | None = None
+    for run in results:
+        if run.setting == first:
+            current = run
+        if current is None or current.scene_id != run.scene_id:
+            msg = 'results must start each scene and round with the first setting'
+            raise ValueError(msg)
+        baseline.append(current)
+    return baseline
 
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -291,6 +381,21 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         f'[1, {MAX_SOLVER_ITERATIONS}] (default {DEFAULT_SOLVER_ITERATIONS}, the reference '
         'physics; fewer change the physics)',
     )
+    parser.add_argument(
+        '--sleeping',
+        choices=('off', 'on'),
+        nargs='+',
+        default=['off'],
+        help='object sleeping settings to time (default off, the reference physics)',
+    )
+    parser.add_argument(
+        '--residual-thresholds',
+        type=float,
+        nargs='+',
+        default=[DEFAULT_SOLVER_RESIDUAL_THRESHOLD],
+        help=f'solver residual thresholds to time, in (0, {MAX_SOLVER_RESIDUAL_THRESHOLD:g}] '
+        f'(default {DEFAULT_SOLVER_RESIDUAL_THRESHOLD:g}, the reference physics)',
+    )
     parser.add_argument('--out', type=Path, default=None, help='write the Markdown here')
     parser.set_defaults(func=_main)
 
@@ -308,6 +413,18 @@ def _main(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 2
+    bad_thresholds = [
+        t
+        for t in args.residual_thresholds
+        if not (math.isfinite(t) and 0.0 < t <= MAX_SOLVER_RESIDUAL_THRESHOLD)
+    ]
+    if bad_thresholds:
+        print(
+            f'm4m bench-sim: --residual-thresholds must be in '
+            f'(0, {MAX_SOLVER_RESIDUAL_THRESHOLD:g}], got {bad_thresholds}',
+            file=sys.stderr,
+        )
+        return 2
     load_at_start = _load()
     results = run_benchmark(
         scene_ids,
@@ -316,6 +433,8 @@ def _main(args: argparse.Namespace) -> int:
         speed=args.speed,
         lane_y=args.lane_y,
         solver_iterations=args.solver_iterations,
+        sleeping=[value == 'on' for value in args.sleeping],
+        residual_thresholds=args.residual_thresholds,
     )
     command = shlex.join(['m4m', *sys.argv[1:]]) if sys.argv[1:] else 'm4m bench-sim'
     text = format_report(results, command=command, speed=args.speed, load_at_start=load_at_start)

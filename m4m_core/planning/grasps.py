@@ -225,6 +225,100 @@ def approach_geometry(
     return yaw, (cx - distance * math.cos(yaw), cy - distance * math.sin(yaw))
 
 
+@dataclass(frozen=True, slots=True)
+class _HeightSample:
+    """The kinematics of one grasp-height sample: poses and IK solutions, no collision test."""
+
+    yaw: float
+    poses: tuple[Pose, Pose, Pose]
+    solutions: tuple[FloatArray, ...]
+
+
+@dataclass(frozen=True, slots=True)
+class _Moves:
+    """The straight moves from one grasp solution: back to the pre-grasp, up to the lift."""
+
+    back: FloatArray | None
+    up: FloatArray | None
+
+
+class GraspMemo:
+    """Grasp kinematics per OoI placement, computed once and reused across calls.
+
+    The poses and IK solutions of height sample ``k`` at yaw offset ``j`` come from a generator
+    seeded with ``(seed, j, k)``, and the straight moves from a solution are deterministic, so
+    everything stored is a function of the OoI placement (object, pose, scene pre-grasp), the
+    options and `seed`: a memo changes how fast `sample_grasps` is, never what it yields. The
+    collision tests (which depend on the other objects) are not stored.
+
+    Each yaw has a pool of ``pool_factor`` times its number of height samples; a call of
+    `sample_grasps` tries a run of consecutive samples of the pool (cyclically) starting at one
+    drawn from its generator, so calls differ in the grasps they try while sharing most of the
+    kinematics.
+
+    Args:
+        seed: seed of the grasp samples (>= 0).
+        pool_factor: size of each yaw's pool of height samples, in calls' worth (>= 1).
+        max_entries: stored height samples before the memo is emptied (>= 1).
+    """
+
+    def __init__(self, seed: int, pool_factor: int = 4, max_entries: int = 4096) -> None:
+        if seed < 0 or pool_factor < 1 or max_entries < 1:
+            msg = (
+                'need seed >= 0, pool_factor >= 1 and max_entries >= 1, got '
+                f'{seed}, {pool_factor} and {max_entries}'
+            )
+            raise ValueError(msg)
+        self.seed = seed
+        self.pool_factor = pool_factor
+        self.max_entries = max_entries
+        self._heights: dict[tuple[object, ...], _HeightSample] = {}
+        self._moves: dict[tuple[object, ...], _Moves] = {}
+
+    def _room(self) -> None:
+        if len(self._heights) >= self.max_entries:
+            self._heights.clear()
+            self._moves.clear()
+
+    def height_sample(
+        self,
+        scene: Scene,
+        ik: IKSolver,
+        options: GraspOptions,
+        space: JointSpace,
+        offset_index: int,
+        height_index: int,
+        lift: float,
+    ) -> tuple[tuple[object, ...], _HeightSample]:
+        """The (key, kinematics) of one height sample, computed on first use."""
+        key = (scene.ooi, scene.pregrasp, options, offset_index, height_index, lift)
+        found = self._heights.get(key)
+        if found is None:
+            self._room()
+            rng = np.random.default_rng([self.seed, offset_index, height_index])
+            found = _sample_height(
+                scene, ik, options, space, rng, options.yaw_offsets[offset_index], lift
+            )
+            self._heights[key] = found
+        return key, found
+
+    def moves(
+        self,
+        key: tuple[object, ...],
+        index: int,
+        sample: _HeightSample,
+        kinematics: ArmKinematics,
+        space: JointSpace,
+        options: GraspOptions,
+    ) -> _Moves:
+        """The straight moves of solution `index` of the height sample stored under `key`."""
+        found = self._moves.get((key, index))
+        if found is None:
+            found = _straight_moves(kinematics, space, options, sample, index)
+            self._moves[(key, index)] = found
+        return found
+
+
 def sample_grasps(
     scene: Scene,
     kinematics: ArmKinematics,
@@ -235,6 +329,7 @@ def sample_grasps(
     options: GraspOptions | None = None,
     space: JointSpace | None = None,
     opening: GripperOpening | None = None,
+    memo: GraspMemo | None = None,
 ) -> Iterator[GraspCandidate]:
     """Yield feasible grasps of ``scene.ooi``, lazily, in sampling order.
 
@@ -244,116 +339,117 @@ def sample_grasps(
         ik: the IK solver for the grasp poses.
         checker: collision test against the obstacles, **without** the OoI.
         deadline: sampling stops when it expires.
-        rng: the only source of randomness.
+        rng: the only source of randomness: the first height sample of each yaw, and without
+            a `memo` the seed of the samples.
         options: grasp options.
         space: joint limits (default the PR2 right arm's soft limits).
         opening: if given, each grasp also needs an opening state (module docstring).
+        memo: reuse the grasp kinematics of earlier calls (the samples then come from the
+            memo's seed); must be used with one kinematics and IK.
+
+    With a memo, each yaw's height samples are a run of the memo's pool starting at one drawn
+    from `rng` (`GraspMemo`), so calls still try different grasps (a retrieval replanned after
+    its simulation failed, or after a push, starts from other grasps).
     """
     options = options if options is not None else GraspOptions()
     space = space if space is not None else JointSpace.pr2_right_arm()
+    if memo is None:
+        memo = GraspMemo(int(rng.integers(2**62)), pool_factor=1)
     lift = available_lift(scene, options)
     if lift < options.min_lift_height:
         return
-    for offset in options.yaw_offsets:
+    for offset_index, offset in enumerate(options.yaw_offsets):
         heights = options.height_samples if offset == 0.0 else options.offset_height_samples
-        yield from _grasps_at_yaw(
-            scene,
-            kinematics,
-            ik,
-            checker,
-            deadline,
-            rng,
-            options,
-            space,
-            opening,
-            offset,
-            lift,
-            heights,
-        )
+        pool = heights * memo.pool_factor
+        first = int(rng.integers(pool))
+        for height_index in ((first + k) % pool for k in range(heights)):
+            if deadline.expired:
+                return
+            key, sample = memo.height_sample(
+                scene, ik, options, space, offset_index, height_index, lift
+            )
+            if not sample.solutions:
+                continue
+            free = ~checker.in_collision(np.stack(sample.solutions))
+            for index in np.flatnonzero(free).tolist():
+                if deadline.expired:
+                    return
+                moves = memo.moves(key, index, sample, kinematics, space, options)
+                candidate = _candidate(checker, space, opening, sample, index, moves)
+                if candidate is not None:
+                    yield candidate
 
 
-def _grasps_at_yaw(
+def _sample_height(
     scene: Scene,
-    kinematics: ArmKinematics,
     ik: IKSolver,
-    checker: ArmCollisionChecker,
-    deadline: Deadline,
-    rng: np.random.Generator,
     options: GraspOptions,
     space: JointSpace,
-    opening: GripperOpening | None,
+    rng: np.random.Generator,
     yaw_offset: float,
     lift: float,
-    heights: int,
-) -> Iterator[GraspCandidate]:
+) -> _HeightSample:
     cx, cy, _ = scene.ooi.pose.position
-    for _ in range(heights):
-        if deadline.expired:
-            return
-        yaw, (gx, gy) = approach_geometry(scene, options, rng, yaw_offset)
-        z = FLOOR_TOP_Z + float(rng.uniform(*options.height_range))
-        ahead = options.beyond_centre
-        grasp = Pose.from_xyz_rpy(
-            cx + ahead * math.cos(yaw), cy + ahead * math.sin(yaw), z, 0, 0, yaw
-        )
-        pregrasp = grasp.with_position(gx, gy, z)
-        lifted = grasp.with_position(grasp.position[0], grasp.position[1], z + lift)
-        found = ik.solutions(grasp, GRASP_FRAME, rng, None, options.ik_solutions)
-        solutions = [np.asarray(q, dtype=np.float64) for q in found]
-        solutions = [q for q in solutions if space.within_limits(q)]
-        if not solutions:
-            continue
-        free = ~checker.in_collision(np.stack(solutions))
-        for q_grasp, ok in zip(solutions, free, strict=True):
-            if not ok or deadline.expired:
-                continue
-            candidate = _straight_moves(
-                kinematics,
-                checker,
-                space,
-                options,
-                opening,
-                q_grasp,
-                yaw,
-                (grasp, pregrasp, lifted),
-            )
-            if candidate is not None:
-                yield candidate
+    yaw, (gx, gy) = approach_geometry(scene, options, rng, yaw_offset)
+    z = FLOOR_TOP_Z + float(rng.uniform(*options.height_range))
+    ahead = options.beyond_centre
+    grasp = Pose.from_xyz_rpy(cx + ahead * math.cos(yaw), cy + ahead * math.sin(yaw), z, 0, 0, yaw)
+    pregrasp = grasp.with_position(gx, gy, z)
+    lifted = grasp.with_position(grasp.position[0], grasp.position[1], z + lift)
+    found = ik.solutions(grasp, GRASP_FRAME, rng, None, options.ik_solutions)
+    solutions = [np.asarray(q, dtype=np.float64) for q in found]
+    return _HeightSample(
+        yaw, (grasp, pregrasp, lifted), tuple(q for q in solutions if space.within_limits(q))
+    )
 
 
 def _straight_moves(
     kinematics: ArmKinematics,
-    checker: ArmCollisionChecker,
     space: JointSpace,
     options: GraspOptions,
-    opening: GripperOpening | None,
-    q_grasp: FloatArray,
-    yaw: float,
-    poses: tuple[Pose, Pose, Pose],
-) -> GraspCandidate | None:
-    grasp, pregrasp, lifted = poses
+    sample: _HeightSample,
+    index: int,
+) -> _Moves:
+    _, pregrasp, lifted = sample.poses
+    q_grasp = sample.solutions[index]
     back = straight_line(
         kinematics, q_grasp, pregrasp.matrix(), GRASP_FRAME, space, options.cartesian
     )
-    if not back.reached or checker.in_collision(back.states[1:]).any():
-        return None
+    if not back.reached:
+        return _Moves(None, None)
     up = straight_line(kinematics, q_grasp, lifted.matrix(), GRASP_FRAME, space, options.cartesian)
-    if not up.reached or checker.in_collision(up.states[1:]).any():
+    return _Moves(back.states, up.states if up.reached else None)
+
+
+def _candidate(
+    checker: ArmCollisionChecker,
+    space: JointSpace,
+    opening: GripperOpening | None,
+    sample: _HeightSample,
+    index: int,
+    moves: _Moves,
+) -> GraspCandidate | None:
+    """The grasp of one solution if its straight moves are free (and it has an opening)."""
+    back, up = moves.back, moves.up
+    if back is None or up is None:
         return None
-    approach = space.unwrap(back.states[::-1])
+    if checker.in_collision(back[1:]).any() or checker.in_collision(up[1:]).any():
+        return None
+    approach = space.unwrap(back[::-1])
     open_index = len(approach) - 2
     if opening is not None:
-        index = opening.opening_index(approach, space)
-        if index is None:
+        found = opening.opening_index(approach, space)
+        if found is None:
             return None
-        open_index = index
+        open_index = found
+    grasp, pregrasp, lifted = sample.poses
     return GraspCandidate(
-        yaw=yaw,
+        yaw=sample.yaw,
         grasp_pose=grasp,
         pregrasp_pose=pregrasp,
         lift_pose=lifted,
         approach=_rows(approach),
-        lift=_rows(approach[-1] + (up.states - up.states[0])),
+        lift=_rows(approach[-1] + (up - up[0])),
         open_index=open_index,
     )
 

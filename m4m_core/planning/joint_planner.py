@@ -283,6 +283,7 @@ class JointPlanner:
         checker: ArmCollisionChecker,
         deadline: Deadline,
         rng: np.random.Generator,
+        max_iterations: int | None = None,
     ) -> JointPath:
         """A collision-free path from start to goal.
 
@@ -292,6 +293,9 @@ class JointPlanner:
             checker: the collision test applied to every checked state.
             deadline: the search stops with TIMEOUT once it expires.
             rng: the only source of randomness.
+            max_iterations: RRT-Connect iterations of this query (>= 1; default
+                `JointPlannerOptions.max_iterations`). An iteration limit, unlike a time limit,
+                keeps the result a function of the inputs and the generator state.
 
         Returns:
             A `JointPath`; on SUCCESS its states start at `start` and end at `goal` (continuous
@@ -314,7 +318,12 @@ class JointPlanner:
         if self.options.try_direct_first and self.segment_free(q_start, q_goal, checker):
             states = self.space.unwrap(np.stack([q_start, q_goal]))
             return JointPath(PlanningStatus.SUCCESS, _rows(states), 'direct segment', 0, (1, 1))
-        raw, iterations, sizes, status = self._search(q_start, q_goal, checker, deadline, rng)
+        limit = self.options.max_iterations if max_iterations is None else max_iterations
+        if limit < 1:
+            return JointPath(PlanningStatus.INVALID_INPUT, message='max_iterations must be >= 1')
+        raw, iterations, sizes, status = self._search(
+            q_start, q_goal, checker, deadline, rng, limit
+        )
         if raw is None:
             word = 'time budget exhausted' if status is PlanningStatus.TIMEOUT else 'no path'
             msg = f'{word} after {iterations} iterations (trees of {sizes[0]} and {sizes[1]})'
@@ -330,10 +339,11 @@ class JointPlanner:
         checker: ArmCollisionChecker,
         deadline: Deadline,
         rng: np.random.Generator,
+        max_iterations: int,
     ) -> tuple[FloatArray | None, int, tuple[int, int], PlanningStatus]:
         start_tree, goal_tree = _Tree(q_start), _Tree(q_goal)
         grow, other = start_tree, goal_tree
-        for iteration in range(1, self.options.max_iterations + 1):
+        for iteration in range(1, max_iterations + 1):
             if deadline.expired:
                 sizes = (len(start_tree), len(goal_tree))
                 return None, iteration - 1, sizes, PlanningStatus.TIMEOUT
@@ -351,7 +361,7 @@ class JointPlanner:
                     return self.space.unwrap(path), iteration, sizes, PlanningStatus.SUCCESS
             grow, other = other, grow
         sizes = (len(start_tree), len(goal_tree))
-        return None, self.options.max_iterations, sizes, PlanningStatus.NO_PATH
+        return None, max_iterations, sizes, PlanningStatus.NO_PATH
 
     def shortcut(
         self,

@@ -21,8 +21,12 @@ and skipped once it is outside the NGR — and the final retrieval is tried afte
 push.
 
 One `Deadline` flows through every stage; all randomness comes from one generator seeded with
-`M4MOptions.seed`, so the same scene, options and seed give the same plan (as long as no stage is
-cut short by the deadline).
+`M4MOptions.seed`, and the stages are bounded by work limits (RRT iterations, grasp and push
+samples), not by wall-clock sub-budgets, so the same scene, options and seed give the same plan
+however loaded the machine is, as long as the overall deadline does not expire (the result is
+then TIMEOUT). CBS still has its own wall-time limit (`CbsOptions.time_limit`, 30 s), which the
+benchmark's problems stay far below. A final simulation that would not end before the deadline
+is not started and the run ends as TIMEOUT.
 """
 
 from __future__ import annotations
@@ -204,6 +208,11 @@ class M4MOptions:
             did not at HEAD); a plan then succeeds only if it replays without violation.
         retrieval_attempts: retrievals planned per final attempt while the simulation rejects
             them (>= 1).
+        clear_retrieval_rounds: when CBS moves no object (every movable is outside the NGR)
+            but the final retrieval failed, it is tried again this many more rounds before the
+            run ends with NO_RETRIEVAL_PATH (>= 0). Algorithm 1 does not cover this case (it
+            would loop without replanning until the time runs out); the failure then comes
+            from sampling (grasp, approach) or the simulation, so another round can succeed.
         push: PlanPush parameters.
         start_q: the arm's start configuration, radians (default the home configuration).
     """
@@ -217,6 +226,7 @@ class M4MOptions:
     selection: Selection = 'first'
     simulate_final: bool = True
     retrieval_attempts: int = 2
+    clear_retrieval_rounds: int = 2
     push: PushOptions = field(default_factory=PushOptions)
     start_q: tuple[float, ...] = HOME_ARM_POSITIONS
 
@@ -244,6 +254,12 @@ class M4MOptions:
             raise ValueError(msg)
         if self.retrieval_attempts < 1:
             msg = f'M4MOptions.retrieval_attempts must be >= 1, got {self.retrieval_attempts}'
+            raise ValueError(msg)
+        if self.clear_retrieval_rounds < 0:
+            msg = (
+                'M4MOptions.clear_retrieval_rounds must be >= 0, got '
+                f'{self.clear_retrieval_rounds}'
+            )
             raise ValueError(msg)
         if len(self.start_q) != len(HOME_ARM_POSITIONS) or not all(
             math.isfinite(v) for v in self.start_q
@@ -376,6 +392,9 @@ class _Run:
         self.mapf_results: list[MapfResult] = []
         self.scenes: list[Scene] = [scene]
         self.pushes: list[PushCandidate] = []
+        self.out_of_time = False
+        """Set when a simulation was not started because it would end after the deadline: the
+        run then ends as TIMEOUT, so that what it returns never depends on the machine's speed."""
 
     # Stages -------------------------------------------------------------------------------
 
@@ -416,6 +435,7 @@ class _Run:
                 candidates, self.steps, poses, self.deadline
             )
         self.counts['pushes_simulated'] += validation.simulated
+        self.out_of_time = self.out_of_time or validation.timed_out
         outcome = validation.outcome
         if validation.chosen is None or outcome is None:
             self.last_failure = f'stage SimulatePush, object {object_id}: {validation.describe()}'
@@ -555,6 +575,7 @@ def _final_retrieval(run: _Run, every_id: frozenset[int]) -> RetrievalAttempt | 
             report = run.ports.push_validation.simulate([*run.steps, step], run.deadline)
         if report is None:
             run.last_failure = 'stage final simulation: not enough time left to simulate the plan'
+            run.out_of_time = True
             return None
         if report.ok:
             return attempt
@@ -577,6 +598,7 @@ def _moving_objects(run: _Run, mapf: MapfResult) -> list[int]:
 
 def _m4m_loop(run: _Run, goal_region: GoalRegion, every_id: frozenset[int]) -> M4MResult:
     replan = True
+    clear_rounds = 0
     mapf: MapfResult | None = None
     while not run.deadline.expired:
         run.counts['iterations'] += 1
@@ -584,13 +606,17 @@ def _m4m_loop(run: _Run, goal_region: GoalRegion, every_id: frozenset[int]) -> M
             final = _final_retrieval(run, every_id)
             if final is not None:
                 return run.result(PlanningStatus.SUCCESS, 'retrieval found', final)
-            if run.deadline.expired:
+            if run.deadline.expired or run.out_of_time:
                 break
             mapf = run.cbs(goal_region)
             if not mapf:
                 return _mapf_failure(run, mapf)
             replan = False
             if not mapf.moved_agents:
+                if clear_rounds < run.options.clear_retrieval_rounds:
+                    clear_rounds += 1
+                    replan = True
+                    continue
                 message = (
                     f'stage PlanRetrieval(O_I ∪ O_M), object {run.scene.ooi_id} (OoI): CBS '
                     'moves no object (all are outside the NGR) but no retrieval avoids them; '
@@ -599,11 +625,13 @@ def _m4m_loop(run: _Run, goal_region: GoalRegion, every_id: frozenset[int]) -> M
                 return run.result(PlanningStatus.NO_RETRIEVAL_PATH, message)
         assert mapf is not None
         for object_id in _moving_objects(run, mapf):
-            if run.deadline.expired:
+            if run.deadline.expired or run.out_of_time:
                 break
             if run.try_push(object_id, _agent_path_xy(mapf, object_id)):
                 replan = True
                 break
+        if run.out_of_time:
+            break
     return run.timeout('M4M loop')
 
 
@@ -611,7 +639,7 @@ def _m4m_hat_loop(run: _Run, goal_region: GoalRegion, every_id: frozenset[int]) 
     final = _final_retrieval(run, every_id)
     if final is not None:
         return run.result(PlanningStatus.SUCCESS, 'retrieval found', final)
-    if run.deadline.expired:
+    if run.deadline.expired or run.out_of_time:
         return run.timeout('PlanRetrieval(O_I ∪ O_M)')
     mapf = run.cbs(goal_region)
     if not mapf:
@@ -623,10 +651,10 @@ def _m4m_hat_loop(run: _Run, goal_region: GoalRegion, every_id: frozenset[int]) 
         )
         return run.result(PlanningStatus.NO_RETRIEVAL_PATH, message)
     pushed: set[int] = set()
-    while not run.deadline.expired:
+    while not (run.deadline.expired or run.out_of_time):
         run.counts['iterations'] += 1
         for object_id in _moving_objects(run, mapf):
-            if run.deadline.expired:
+            if run.deadline.expired or run.out_of_time:
                 break
             path = _hat_path(run, mapf, object_id, pushed, goal_region)
             if path is None or not run.try_push(object_id, path):
@@ -635,6 +663,8 @@ def _m4m_hat_loop(run: _Run, goal_region: GoalRegion, every_id: frozenset[int]) 
             final = _final_retrieval(run, every_id)
             if final is not None:
                 return run.result(PlanningStatus.SUCCESS, 'retrieval found', final)
+            if run.out_of_time:
+                return run.timeout('final simulation')
     return run.timeout('M4M-hat loop')
 
 
@@ -678,13 +708,33 @@ class SceneGoalRegion:
 class NgrFromRetrieval:
     """The `NgrPort`: the volume the arm's spheres and the carried OoI sweep along π̂.
 
+    The fingers are closed along π̂ (the reference's NGR). With `open_gripper` they are open to
+    `finger_opening` on the segment from the opening state (``grasp_index``) to the grasp
+    state, as the executor moves them: an object next to the OoI that only the open fingers
+    touch is then inside the NGR. (Seen on 100002: such an object is left in place by CBS and
+    the final retrievals keep failing for want of room to open the gripper; but the larger NGR
+    also asks for pushes that may be harder, so it is an option.)
+
     Attributes:
         kinematics: the arm, for the grasp frame's pose (the OoI is attached at the grasp).
         options: NGR grid and sweep options.
+        open_gripper: also sweep the open gripper over the opening segment.
+        finger_opening: finger angle of the open gripper, rad, in [0, 0.548] (the retrieval
+            planner's `RetrievalOptions.finger_opening`).
     """
 
     kinematics: ArmKinematicsModel
     options: NGROptions = field(default_factory=NGROptions)
+    open_gripper: bool = False
+    finger_opening: float = 0.5
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.finger_opening <= 0.548:
+            msg = (
+                'NgrFromRetrieval.finger_opening must be in [0, 0.548] rad, got '
+                f'{self.finger_opening}'
+            )
+            raise ValueError(msg)
 
     def goal_region(self, scene: Scene, retrieval: RetrievalAttempt) -> GoalRegion:
         """`build_ngr` over π̂, the OoI held from the grasp state (the point after ``grasp_index``).
@@ -704,7 +754,19 @@ class NgrFromRetrieval:
         held = Attachment(scene.ooi, GRASP_FRAME, in_frame)
         spheres = ArmSphereModel(scene, ArmCollisionOptions(object_ids=frozenset()))
         ngr = build_ngr(states, spheres, self.kinematics, held, attach_index, self.options)
-        return SceneGoalRegion(scene, ngr)
+        if not self.open_gripper:
+            return SceneGoalRegion(scene, ngr)
+        open_spheres = ArmSphereModel(
+            scene, ArmCollisionOptions(object_ids=frozenset(), finger_angle=self.finger_opening)
+        )
+        opened = build_ngr(
+            states[grasp_index : attach_index + 1],
+            open_spheres,
+            self.kinematics,
+            options=self.options,
+        )
+        union = NGR(ngr.occupancy | opened.occupancy, ngr.origin, ngr.resolution)
+        return SceneGoalRegion(scene, union)
 
 
 @dataclass(frozen=True, slots=True)

@@ -89,8 +89,12 @@ class JointPathPlanner(Protocol):
         checker: ArmCollisionChecker,
         deadline: Deadline,
         rng: np.random.Generator,
+        max_iterations: int | None = None,
     ) -> JointPath:
-        """A path from ``start`` to ``goal`` whose states ``checker`` finds free."""
+        """A path from ``start`` to ``goal`` whose states ``checker`` finds free.
+
+        The search stops after ``max_iterations`` iterations (None: the planner's default).
+        """
         ...
 
 
@@ -151,7 +155,9 @@ class PushOptions:
         start_iterations: damped least-squares iterations per start (>= 1).
         start_candidates: collision-free push-start configurations tried per sample, best
             orientation first (>= 1).
-        approach_budget: time allowed to the approach planner per attempt, seconds (> 0).
+        approach_iterations: RRT-Connect iterations of the approach planner per attempt (>= 1;
+            the reference limited the approach search's time, an iteration limit keeps the
+            result a function of the inputs and the generator state).
         samples: push-point samples tried per `plan_push` call before giving up (>= 1; the
             paper's PlanPush returns one ψ, the M4M loop calls it again when time remains).
         require_contact: reject pushes whose arm motion never touches the pushed object
@@ -172,7 +178,7 @@ class PushOptions:
     start_seeds: int = 64
     start_iterations: int = 50
     start_candidates: int = 3
-    approach_budget: float = 1.0
+    approach_iterations: int = 300
     samples: int = 1
     require_contact: bool = True
 
@@ -187,7 +193,6 @@ class PushOptions:
             'shortcut_resolution': self.shortcut_resolution,
             'cartesian_step': self.cartesian_step,
             'max_joint_step': self.max_joint_step,
-            'approach_budget': self.approach_budget,
         }
         for name, value in non_negative.items():
             if not (math.isfinite(value) and value >= 0):
@@ -211,10 +216,16 @@ class PushOptions:
                 f'{self.max_tool_deviation}'
             )
             raise ValueError(msg)
-        if min(self.start_seeds, self.start_iterations, self.start_candidates) < 1:
+        counts = (
+            self.start_seeds,
+            self.start_iterations,
+            self.start_candidates,
+            self.approach_iterations,
+        )
+        if min(counts) < 1:
             msg = (
-                'PushOptions.start_seeds, start_iterations and start_candidates must be >= 1, '
-                f'got {self.start_seeds}, {self.start_iterations}, {self.start_candidates}'
+                'PushOptions.start_seeds, start_iterations, start_candidates and '
+                f'approach_iterations must be >= 1, got {counts}'
             )
             raise ValueError(msg)
         if self.samples < 1:
@@ -549,7 +560,7 @@ def _sample_push(
             return PushFailure.TIMEOUT
         start = np.asarray(q_start, dtype=np.float64)
         approach = ports.joint_planner.plan(
-            start, q_push0, all_objects, deadline.sub(options.approach_budget), rng
+            start, q_push0, all_objects, deadline, rng, options.approach_iterations
         )
         if approach.status is not PlanningStatus.SUCCESS:
             return PushFailure.TIMEOUT if deadline.expired else PushFailure.APPROACH

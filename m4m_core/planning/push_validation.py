@@ -74,6 +74,11 @@ INITIAL_SLOWNESS = 0.25
 the benchmark's scenes at 10-15x real time on an idle core here, 3-5x on a shared one."""
 
 
+TIME_MARGIN = 1.3
+"""A simulation starts only if its expected wall time times this factor fits in the time left:
+the load of a shared machine changes, and a started simulation cannot be cut short."""
+
+
 def push_outcome(
     report: SimulationReport, object_id: int, before: Pose, min_displacement: float
 ) -> PushOutcome:
@@ -210,11 +215,11 @@ class PushValidation:
         """Simulate a whole plan (e.g. the final one) in this process.
 
         Returns None, without simulating, if the simulation is not expected to finish before
-        the deadline (see `expected_wall_time`).
+        the deadline with `TIME_MARGIN` to spare (see `expected_wall_time`).
         """
         if self._local is None:
             self._local = self._factory()
-        if self.expected_wall_time(steps) > deadline.remaining:
+        if self.expected_wall_time(steps) * TIME_MARGIN > deadline.remaining:
             return None
         report = self._local.run(steps)
         self._learn(report.simulated_time, report.wall_time)
@@ -278,7 +283,7 @@ class PushValidation:
             self._local = self._factory()
         outcomes: dict[int, PushOutcome] = {}
         for index, task in enumerate(tasks):
-            if deadline.expired or self._expected(task) > deadline.remaining:
+            if deadline.expired or self._expected(task) * TIME_MARGIN > deadline.remaining:
                 return outcomes, len(outcomes), True
             outcome = _evaluate(self._local, task)
             self._learn(outcome.simulated_time, outcome.wall_time)

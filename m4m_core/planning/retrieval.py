@@ -25,6 +25,15 @@ and the arm's current state, the planner (reference notes §3.4-3.5, §11.1, §1
    arm's reach; that part holds no orientation constraint). Every carried state is checked
    with the OoI held.
 
+Every search is bounded by iterations (`approach_iterations`, `home_iterations`) and sample
+counts (`max_grasps`, the grasp options), never by a wall-clock sub-budget, so the result is a
+function of the inputs and the generator state (the deadline only ends a call as TIMEOUT). With
+`reuse_grasps` the grasp kinematics of an OoI placement are computed once per planner and
+reused: the final retrievals of the M4M loop, called after every push with the OoI where it
+was, then mostly redo the collision tests only (measured: the second retrieval of 100001 in
+1.2 s instead of 3-4 s). It is off by default: the fixed grasp pool gives less variety than
+fresh samples, and on 100002 the final retrieval then found no grasp where fresh samples did.
+
 The trajectory is then densified and time-profiled (`m4m_core.planning.trajectory`), except
 the open-gripper segment, which stays one segment. The reference searched each phase with MHA*
 on a 1° lattice; this is a sampling-based equivalent (faster, not resolution-complete). Shelf
@@ -47,6 +56,7 @@ from m4m_core.plan.model import JointTrajectory
 from m4m_core.planning.cartesian import CartesianOptions, straight_line
 from m4m_core.planning.grasps import (
     GraspCandidate,
+    GraspMemo,
     GraspOptions,
     GripperOpening,
     sample_grasps,
@@ -82,8 +92,20 @@ class RetrievalOptions:
         cartesian: step sizes and tolerances of the straight retreat.
         timing: time profiling of the output trajectory.
         max_grasps: grasp candidates tried before giving up (>= 1; reference 20 retries).
-        approach_time: time limit of each approach search, seconds (> 0; reference 2 s).
-        home_time: time limit of each return-home search, seconds (> 0; reference 4 s).
+        approach_iterations: RRT-Connect iterations of each approach search (>= 1; the
+            staging search and the direct one each get this many). The reference limited the
+            search time (2 s); an iteration limit keeps the result a function of the scene and
+            the seed only.
+        home_iterations: RRT-Connect iterations of each return-home search (>= 1; the
+            reference limited it to 4 s).
+        reuse_grasps: compute the grasp kinematics (IK solutions and straight moves) of an OoI
+            placement once per planner and reuse them in later calls, from a generator seeded
+            by `grasp_seed` (`m4m_core.planning.grasps.GraspMemo`); the collision tests still
+            run per call, and each call starts at a height drawn from its own generator. The
+            memo only stores functions of the OoI placement, so results never depend on
+            earlier calls. False (default) samples fresh grasps from each call's generator
+            (the reference).
+        grasp_seed: seed of the reused grasp kinematics (>= 0).
         ooi_exempt_radius: joint-space distance (Euclidean, rad) from the pre-grasp state
             within which the approach may touch the OoI (>= 0; the reference removed the OoI
             from the whole approach, but the executor flags any touch before the gripper
@@ -103,8 +125,10 @@ class RetrievalOptions:
     cartesian: CartesianOptions = field(default_factory=CartesianOptions)
     timing: TimingOptions = field(default_factory=TimingOptions)
     max_grasps: int = 20
-    approach_time: float = 2.0
-    home_time: float = 4.0
+    approach_iterations: int = 300
+    home_iterations: int = 600
+    reuse_grasps: bool = False
+    grasp_seed: int = 0
     ooi_exempt_radius: float = 0.0
     finger_opening: float = 0.5
     retreat_clearance: float = 0.03
@@ -116,8 +140,14 @@ class RetrievalOptions:
         if self.max_grasps < 1:
             msg = f'max_grasps must be >= 1, got {self.max_grasps}'
             raise ValueError(msg)
-        if not (self.approach_time > 0 and self.home_time > 0):
-            msg = 'approach_time and home_time must be > 0 s'
+        if min(self.approach_iterations, self.home_iterations) < 1:
+            msg = (
+                'approach_iterations and home_iterations must be >= 1, got '
+                f'{self.approach_iterations} and {self.home_iterations}'
+            )
+            raise ValueError(msg)
+        if self.grasp_seed < 0:
+            msg = f'grasp_seed must be >= 0, got {self.grasp_seed}'
             raise ValueError(msg)
         if min(self.ooi_exempt_radius, self.retreat_clearance, self.staging_clearance) < 0:
             msg = 'ooi_exempt_radius (rad), retreat and staging clearances (m) must be >= 0'
@@ -262,6 +292,7 @@ class RetrievalPlannerImpl:
         self.open_collision = open_collision
         self.space = space if space is not None else JointSpace.pr2_right_arm()
         self.joint_planner = JointPlanner(self.space, self.options.joint_planner)
+        self.grasp_memo = GraspMemo(self.options.grasp_seed) if self.options.reuse_grasps else None
 
     def plan_retrieval(
         self,
@@ -326,6 +357,7 @@ class RetrievalPlannerImpl:
             self.options.grasp,
             self.space,
             opening,
+            self.grasp_memo,
         )
         for grasp in grasps:
             if tried >= self.options.max_grasps:
@@ -402,7 +434,12 @@ class RetrievalPlannerImpl:
         carried = [move_in[-1:], np.asarray(grasp.lift)[1:], retreat[1:]]
         if options.return_home:
             home = self.joint_planner.plan(
-                retreat[-1], np.asarray(options.home), carry, deadline.sub(options.home_time), rng
+                retreat[-1],
+                np.asarray(options.home),
+                carry,
+                deadline,
+                rng,
+                options.home_iterations,
             )
             if home.status is not PlanningStatus.SUCCESS:
                 return _Failure('return home with the object', home.message)
@@ -440,15 +477,17 @@ class RetrievalPlannerImpl:
         straight move out (toward -x, else back along the approach yaw), so the search only
         has to reach free space; then, if that fails, by a direct search to the pre-grasp.
         """
-        budget = deadline.sub(self.options.approach_time)
+        iterations = self.options.approach_iterations
         staging = self._straight_out(grasp, grasp.q_pregrasp, grasp.pregrasp_pose, checker)
         if staging is not None:
             outside = self.joint_planner.plan(
-                q_start, staging[-1], checker, budget.sub(budget.remaining / 2), rng
+                q_start, staging[-1], checker, deadline, rng, iterations
             )
             if outside.status is PlanningStatus.SUCCESS:
                 return np.vstack([outside.as_array(), staging[::-1][1:]])
-        direct = self.joint_planner.plan(q_start, grasp.q_pregrasp, checker, budget, rng)
+        direct = self.joint_planner.plan(
+            q_start, grasp.q_pregrasp, checker, deadline, rng, iterations
+        )
         if direct.status is not PlanningStatus.SUCCESS:
             return _Failure('approach to the pre-grasp', direct.message)
         return direct.as_array()

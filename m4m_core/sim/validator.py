@@ -40,7 +40,9 @@ from m4m_core.sim.constraints import (
 )
 from m4m_core.sim.world import (
     DEFAULT_SOLVER_ITERATIONS,
+    DEFAULT_SOLVER_RESIDUAL_THRESHOLD,
     MAX_SOLVER_ITERATIONS,
+    MAX_SOLVER_RESIDUAL_THRESHOLD,
     STEPS_PER_SECOND,
     TIME_STEP,
     SimWorld,
@@ -73,6 +75,12 @@ class ExecutionOptions:
             [1, 1000]; default 50 (PyBullet's default, which the reference used). Fewer are
             faster (20: about 1.5x) but change the physics, so rollouts and their violations
             differ from the reference's (`SimWorld`).
+        sleeping: let objects that have rested for 2 s fall asleep until touched, so the
+            solver skips their contacts; default False (PyBullet's default, the reference's
+            physics). Faster, but changes the physics (`SimWorld`).
+        solver_residual_threshold: the solver stops iterating once its residual is below
+            this, in (0, 1]; default 1e-7 (PyBullet's default, the reference's physics).
+            Larger values are faster but change the physics (`SimWorld`).
     """
 
     settle_duration: float = 2.0
@@ -86,6 +94,8 @@ class ExecutionOptions:
     retrieval_clearance: float = 0.05
     min_push_displacement: float = 0.01
     solver_iterations: int = DEFAULT_SOLVER_ITERATIONS
+    sleeping: bool = False
+    solver_residual_threshold: float = DEFAULT_SOLVER_RESIDUAL_THRESHOLD
 
     def __post_init__(self) -> None:
         bounds = {
@@ -115,6 +125,13 @@ class ExecutionOptions:
             msg = (
                 f'solver_iterations must be in [1, {MAX_SOLVER_ITERATIONS}], '
                 f'got {self.solver_iterations}'
+            )
+            raise ValueError(msg)
+        threshold = self.solver_residual_threshold
+        if not (math.isfinite(threshold) and 0.0 < threshold <= MAX_SOLVER_RESIDUAL_THRESHOLD):
+            msg = (
+                f'solver_residual_threshold must be in (0, {MAX_SOLVER_RESIDUAL_THRESHOLD}], '
+                f'got {threshold}'
             )
             raise ValueError(msg)
 
@@ -423,7 +440,11 @@ class Validator:
         self.constraints = constraints or ConstraintOptions()
         self.execution = execution or ExecutionOptions()
         self.world = SimWorld(
-            scene, robot_urdf=robot_urdf, solver_iterations=self.execution.solver_iterations
+            scene,
+            robot_urdf=robot_urdf,
+            solver_iterations=self.execution.solver_iterations,
+            sleeping=self.execution.sleeping,
+            solver_residual_threshold=self.execution.solver_residual_threshold,
         )
         self.world.reset_arm(HOME_ARM_POSITIONS, fingers=self.execution.push_finger_position)
         self._initial_state = self.world.save_state()

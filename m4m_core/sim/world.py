@@ -8,6 +8,11 @@ scene's mass and lateral friction (spinning and rolling friction 0); the PR2
 and the left arm tucked. ``deterministicOverlappingPairs`` is switched on before any body
 exists, so that a rollout started from a restored state replays bit for bit.
 
+Two optional speed-ups change the physics and are off by default (the reference used PyBullet's
+defaults): *sleeping* lets objects that have rested for 2 s be deactivated, so their contacts
+are no longer solved until something touches them; a larger *solver residual threshold* ends
+the solver's iterations early once the residual is below it.
+
 Bodies are created once; rollouts restore a saved state and reset poses (removing bodies leaks
 collision shapes in PyBullet). `SimWorld.restore_state` also drops cached contacts, without which
 restored rollouts still depend on the previous rollout.
@@ -48,6 +53,9 @@ GRAVITY = -9.81
 DEFAULT_SOLVER_ITERATIONS = 50
 """Constraint-solver iterations per step: PyBullet's default, which the reference used."""
 MAX_SOLVER_ITERATIONS = 1000
+DEFAULT_SOLVER_RESIDUAL_THRESHOLD = 1e-7
+"""Residual below which the constraint solver stops iterating: PyBullet's default."""
+MAX_SOLVER_RESIDUAL_THRESHOLD = 1.0
 
 Rgba = tuple[float, float, float, float]
 KIND_COLOURS: Mapping[ObjectKind, Rgba] = {
@@ -119,9 +127,17 @@ class SimWorld:
             `DEFAULT_SOLVER_ITERATIONS` (the reference's physics). Fewer iterations make steps
             faster (the solver takes most of a step's time) but change the physics: contacts
             and motors are solved less exactly, and rollouts diverge from the reference's.
+        sleeping: let non-shelf objects that have rested for 2 s fall asleep (Bullet's
+            deactivation), so their contacts are skipped by the solver until an awake body
+            touches them; default False (PyBullet's default for created bodies, the
+            reference's physics). Changes the physics: sleeping objects are frozen. Every
+            `restore_state` wakes all objects and clears their rest timers.
+        solver_residual_threshold: the solver stops iterating once its residual is below
+            this, in (0, 1]; default `DEFAULT_SOLVER_RESIDUAL_THRESHOLD` (PyBullet's). Larger
+            values save iterations and change the physics.
 
     Raises:
-        ValueError: ``solver_iterations`` is out of range.
+        ValueError: ``solver_iterations`` or ``solver_residual_threshold`` is out of range.
         FileNotFoundError: the robot description does not exist.
     """
 
@@ -131,6 +147,8 @@ class SimWorld:
         *,
         robot_urdf: str | Path | None = None,
         solver_iterations: int = DEFAULT_SOLVER_ITERATIONS,
+        sleeping: bool = False,
+        solver_residual_threshold: float = DEFAULT_SOLVER_RESIDUAL_THRESHOLD,
     ) -> None:
         if not 1 <= solver_iterations <= MAX_SOLVER_ITERATIONS:
             msg = (
@@ -138,8 +156,16 @@ class SimWorld:
                 f'got {solver_iterations}'
             )
             raise ValueError(msg)
+        if not 0.0 < solver_residual_threshold <= MAX_SOLVER_RESIDUAL_THRESHOLD:
+            msg = (
+                f'solver_residual_threshold must be in (0, {MAX_SOLVER_RESIDUAL_THRESHOLD}], '
+                f'got {solver_residual_threshold}'
+            )
+            raise ValueError(msg)
         self.scene = scene
         self.solver_iterations = solver_iterations
+        self.sleeping = sleeping
+        self.solver_residual_threshold = solver_residual_threshold
         with quiet_stdout():
             self.client = BulletClient(connection_mode=pybullet.DIRECT)
         client = self.client
@@ -148,7 +174,9 @@ class SimWorld:
         self.client_id: int = client._client
         # Must precede body creation, else restored rollouts are not reproducible.
         client.setPhysicsEngineParameter(
-            deterministicOverlappingPairs=1, numSolverIterations=solver_iterations
+            deterministicOverlappingPairs=1,
+            numSolverIterations=solver_iterations,
+            solverResidualThreshold=solver_residual_threshold,
         )
         client.setGravity(0.0, 0.0, GRAVITY)
         client.setTimeStep(TIME_STEP)
@@ -158,6 +186,8 @@ class SimWorld:
             self.body_of[obj.id] = self._create_object(obj)
         self.object_of: dict[int, int] = {body: oid for oid, body in self.body_of.items()}
         self.shelf_bodies = frozenset(self.body_of[o.id] for o in scene.shelf_parts)
+        self.dynamic_bodies = tuple(sorted(set(self.object_of) - self.shelf_bodies))
+        """Bodies of the non-shelf objects, ascending."""
         urdf = Path(robot_urdf) if robot_urdf is not None else default_robot_urdf()
         if not urdf.is_file():
             msg = f'robot description {urdf} does not exist'
@@ -204,6 +234,10 @@ class SimWorld:
             )
         )
         client.changeDynamics(body, -1, lateralFriction=obj.friction)
+        if self.sleeping and obj.kind is not ObjectKind.SHELF:
+            client.changeDynamics(
+                body, -1, activationState=pybullet.ACTIVATION_STATE_ENABLE_SLEEPING
+            )
         return body
 
     def _index_robot(self, body: int) -> RobotIndices:
@@ -277,6 +311,11 @@ class SimWorld:
         end of the previous rollout (with their warm-starting impulses) would survive into the
         next one and make it depend on history. So every object is first moved far apart and
         the arm to its home configuration, and one collision pass drops all those contacts.
+
+        With sleeping on, ``restoreState`` restores neither which objects sleep nor how long
+        they have rested. That collision pass is then a physics step taken with sleeping
+        disabled, which wakes every object and zeroes its rest timer (the step's motion is
+        undone by ``restoreState``).
         """
         cid = self.client_id
         for i, body in enumerate(sorted(self.object_of)):
@@ -287,8 +326,21 @@ class SimWorld:
                 )
         for index, value in zip(self.robot.arm_joints, HOME_ARM_POSITIONS, strict=True):
             pybullet.resetJointState(self.robot.body, index, value, physicsClientId=cid)
-        pybullet.performCollisionDetection(physicsClientId=cid)
+        if self.sleeping:
+            self._set_sleeping(
+                pybullet.ACTIVATION_STATE_DISABLE_SLEEPING | pybullet.ACTIVATION_STATE_WAKE_UP
+            )
+            pybullet.stepSimulation(physicsClientId=cid)
+            self._set_sleeping(pybullet.ACTIVATION_STATE_ENABLE_SLEEPING)
+        else:
+            pybullet.performCollisionDetection(physicsClientId=cid)
         self.client.restoreState(stateId=state_id)
+
+    def _set_sleeping(self, activation_state: int) -> None:
+        for body in self.dynamic_bodies:
+            pybullet.changeDynamics(
+                body, -1, activationState=activation_state, physicsClientId=self.client_id
+            )
 
     def object_pose(self, object_id: int) -> Pose:
         """Current pose of one object."""

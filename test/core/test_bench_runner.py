@@ -17,6 +17,7 @@ from conftest_sim import lane_scene, still
 
 from m4m_core.bench import algorithms
 from m4m_core.bench.algorithms import (
+    PAPER_ALGORITHMS,
     AlgorithmRun,
     BenchmarkAlgorithm,
     ImportedFactory,
@@ -234,11 +235,22 @@ def test_worker_processes_give_the_same_records(tmp_path: Path) -> None:
 
 def test_unknown_algorithms_are_named_with_the_available_ones() -> None:
     with pytest.raises(UnknownAlgorithmError) as caught:
-        resolve_algorithms(['m4m', 'dogar', 'nope'])
+        resolve_algorithms(['m4m', 'nope', 'astar'])
     message = str(caught.value)
-    assert 'dogar, nope' in message and 'paper baseline' in message
-    assert 'available: ' in message and 'm4m_hat' in message
-    assert set(resolve_algorithms(['m4m', 'm4m_hat'])) == {'m4m', 'm4m_hat'}
+    assert 'nope, astar' in message or 'astar, nope' in message
+    assert 'available: ' in message
+    assert all(name in message for name in PAPER_ALGORITHMS)
+    every = resolve_algorithms(list(PAPER_ALGORITHMS))
+    assert set(every) == set(PAPER_ALGORITHMS)
+
+
+def test_a_paper_baseline_that_is_not_registered_is_named_as_such(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.delitem(algorithms.ALGORITHMS, 'dogar')
+    with pytest.raises(UnknownAlgorithmError, match='paper baseline') as caught:
+        resolve_algorithms(['m4m', 'dogar'])
+    assert 'dogar' in str(caught.value)
 
 
 def test_an_imported_factory_builds_the_named_class() -> None:
@@ -278,8 +290,8 @@ def test_the_cli_runs_summarizes_and_merges(
         for r in records
         if r.replay_ok is not None
     )
-    assert main('run', '--algorithms', 'dogar', '--results', str(results)) == 2
-    assert 'dogar' in capsys.readouterr().err
+    assert main('run', '--algorithms', 'nope', '--results', str(results)) == 2
+    assert 'nope' in capsys.readouterr().err
     assert (
         main(
             'run',

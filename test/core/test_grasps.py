@@ -11,6 +11,8 @@ import pytest
 from m4m_core.deadline import Deadline
 from m4m_core.planning.adapters import ArmCollisionWorld, NumericIK
 from m4m_core.planning.grasps import (
+    GraspCandidate,
+    GraspMemo,
     GraspOptions,
     GripperOpening,
     approach_geometry,
@@ -18,9 +20,11 @@ from m4m_core.planning.grasps import (
     sample_grasps,
 )
 from m4m_core.planning.joint_planner import JointSpace
+from m4m_core.planning.ports import ArmCollisionChecker
 from m4m_core.robot.kinematics import default_arm
 from m4m_core.robot.pr2 import GRASP_FRAME
 from m4m_core.scene.library import load_reference_scene
+from m4m_core.scene.model import Scene
 from m4m_core.scene.shelf import FLOOR_TOP_Z, INTERIOR_MAX
 
 WORLD = ArmCollisionWorld()
@@ -189,3 +193,43 @@ def test_tight_room_centres_the_lifted_object_between_floor_and_top() -> None:
     assert available_lift(tall_scene, options) == pytest.approx(room / 2)
     # With room to spare, the lift is the wanted one.
     assert available_lift(scene, options) == pytest.approx(options.lift_height)
+
+
+def _grasp_list(
+    scene: Scene, checker: ArmCollisionChecker, memo: GraspMemo, seed: int = 0, count: int = 3
+) -> list[GraspCandidate]:
+    grasps = sample_grasps(
+        scene,
+        default_arm(),
+        NumericIK(),
+        checker,
+        Deadline(30.0),
+        np.random.default_rng(seed),
+        memo=memo,
+    )
+    return [g for _, g in zip(range(count), grasps, strict=False)]
+
+
+def test_a_grasp_memo_changes_the_speed_not_the_grasps() -> None:
+    scene = load_reference_scene('000000')
+    free = WORLD.checker(scene, frozenset(o.id for o in scene.obstacles), None)
+
+    class Everything:
+        def in_collision(self, q_batch):  # type: ignore[no-untyped-def]
+            return np.ones(len(np.atleast_2d(q_batch)), dtype=bool)
+
+        def colliding_objects(self, q):  # type: ignore[no-untyped-def]
+            return frozenset()
+
+    memo = GraspMemo(7)
+    # A checker that rejects everything fills the memo with kinematics but yields nothing ...
+    assert _grasp_list(scene, Everything(), memo) == []
+    # ... and the memo then gives, for another checker, exactly what a fresh memo of the same
+    # seed gives with the same generator.
+    reused = _grasp_list(scene, free, memo, seed=1)
+    fresh = _grasp_list(scene, free, GraspMemo(7), seed=1)
+    assert reused and reused == fresh
+    assert reused != _grasp_list(scene, free, GraspMemo(8), seed=1)
+    # Another generator starts elsewhere in the same samples.
+    other = _grasp_list(scene, free, memo, seed=2)
+    assert other and other != reused

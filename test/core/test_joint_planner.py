@@ -94,6 +94,20 @@ def test_iteration_limit_gives_no_path_when_goal_is_enclosed() -> None:
     assert result.iterations == 200
 
 
+def test_a_per_query_iteration_limit_overrides_the_options() -> None:
+    class Enclosed(WallChecker):
+        def in_collision(self, q_batch: FloatArray) -> NDArray[np.bool_]:
+            q = np.atleast_2d(q_batch)
+            return np.asarray(np.abs(np.linalg.norm(q - GOAL, axis=1) - 0.3) < 0.05)
+
+    planner = JointPlanner(SPACE_2D, JointPlannerOptions(max_iterations=200))
+    rng = np.random.default_rng(0)
+    limited = planner.plan(START, GOAL, Enclosed(), Deadline(10.0), rng, max_iterations=30)
+    assert limited.status is PlanningStatus.NO_PATH and limited.iterations == 30
+    bad = planner.plan(START, GOAL, Enclosed(), Deadline(10.0), rng, max_iterations=0)
+    assert bad.status is PlanningStatus.INVALID_INPUT and 'max_iterations' in bad.message
+
+
 @pytest.mark.parametrize(
     ('start', 'goal', 'reason'),
     [

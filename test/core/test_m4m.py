@@ -85,10 +85,14 @@ class Attempt:
 
 class ToyRetrieval:
     def __init__(
-        self, simple: PlanningStatus = PlanningStatus.SUCCESS, delay: float = 0.0
+        self,
+        simple: PlanningStatus = PlanningStatus.SUCCESS,
+        delay: float = 0.0,
+        unlucky_final: int = 0,
     ) -> None:
         self.simple = simple
         self.delay = delay
+        self.unlucky_final = unlucky_final  # final retrievals that fail although unblocked
         self.calls: list[frozenset[int]] = []
 
     def plan_retrieval(
@@ -107,6 +111,9 @@ class ToyRetrieval:
         blocking = [o.id for o in movables if inside(o.pose)]
         if blocking:
             return Attempt(PlanningStatus.NO_RETRIEVAL_PATH, f'toy: blocked by {blocking}')
+        if movables and self.unlucky_final > 0:
+            self.unlucky_final -= 1
+            return Attempt(PlanningStatus.NO_RETRIEVAL_PATH, 'toy: unlucky approach')
         start = [float(v) for v in start_q]
         return Attempt(PlanningStatus.SUCCESS, 'ok', trajectory(start, [0.1] * 7, [0.2] * 7), 1)
 
@@ -182,9 +189,12 @@ class ToyValidation:
     The final plan replays fine unless ``reject_final`` retrievals are to be rejected first.
     """
 
-    def __init__(self, always_fail: bool = False, reject_final: int = 0) -> None:
+    def __init__(
+        self, always_fail: bool = False, reject_final: int = 0, no_time_to_simulate: bool = False
+    ) -> None:
         self.always_fail = always_fail
         self.reject_final = reject_final
+        self.no_time_to_simulate = no_time_to_simulate
         self.replayed: list[int] = []
 
     def validate(
@@ -209,6 +219,8 @@ class ToyValidation:
     def simulate(self, steps: Sequence[PlanStep], deadline: Deadline) -> SimulationReport | None:
         self.replayed.append(len(steps))
         assert steps[-1].kind is StepKind.RETRIEVE
+        if self.no_time_to_simulate:
+            return None
         violations: tuple[Violation, ...] = ()
         if self.reject_final > 0:
             self.reject_final -= 1
@@ -286,6 +298,24 @@ def test_a_failing_push_planner_for_one_object_moves_on_to_the_next() -> None:
     assert [s.object_id for s in result.plan.steps] == [12]
     assert 'PlanPush, object 11' in result.message
     assert planner.calls[:3] == [11, 12, 11]
+
+
+@pytest.mark.parametrize(('unlucky', 'succeeds'), [(2, True), (3, False)])
+def test_an_unblocked_retrieval_that_fails_is_retried_a_bounded_number_of_rounds(
+    unlucky: int, succeeds: bool
+) -> None:
+    # Nothing is in the NGR, CBS moves nothing, yet the final retrieval fails `unlucky` times:
+    # it is retried `clear_retrieval_rounds` (2) more times, then the run ends at once.
+    retrieval = ToyRetrieval(unlucky_final=unlucky)
+    ports, parts = toy_ports(retrieval=retrieval)
+    result = plan_m4m(toy_scene((13, 0.7, -0.2)), ports, M4MOptions(budget=10))
+    assert result.succeeded is succeeds
+    assert result.stats.pushes_committed == 0
+    assert len(retrieval.calls) == 1 + min(unlucky + 1, 3)  # π̂, then 1 + 2 rounds at most
+    assert parts['mapf'].calls == min(unlucky, 3)  # type: ignore[attr-defined]
+    if not succeeds:
+        assert result.status is PlanningStatus.NO_RETRIEVAL_PATH
+        assert 'CBS moves no object' in result.message and 'unlucky' in result.message
 
 
 def test_cbs_failure_is_mapf_failed_naming_the_object() -> None:
@@ -383,6 +413,19 @@ def test_retrievals_that_never_replay_end_without_success_naming_the_ooi() -> No
     assert 'final simulation' in result.message and f'object {OOI}' in result.message
 
 
+@pytest.mark.parametrize('algorithm', ['m4m', 'm4m_hat'])
+def test_a_final_simulation_skipped_for_lack_of_time_is_a_timeout(algorithm: str) -> None:
+    # The retrieval is found but the plan cannot be simulated before the deadline: the run
+    # ends as a timeout at once (not as 'no retrieval path', nor by pushing on).
+    validation = ToyValidation(no_time_to_simulate=True)
+    ports, _ = toy_ports(push_validation=validation)
+    options = M4MOptions(budget=5, algorithm=algorithm)  # type: ignore[arg-type]
+    result = plan_m4m(toy_scene((13, 0.7, -0.2)), ports, options)
+    assert result.status is PlanningStatus.TIMEOUT
+    assert 'final simulation' in result.message
+    assert validation.replayed == [1] and result.stats.cbs_calls == 0
+
+
 def test_without_final_simulation_the_first_retrieval_is_accepted() -> None:
     validation = ToyValidation(reject_final=100)
     ports, _ = toy_ports(push_validation=validation)
@@ -428,8 +471,12 @@ def test_the_budget_holds_on_a_reference_problem() -> None:
 
 @pytest.mark.slow
 def test_same_seed_and_scene_give_the_same_plan_json() -> None:
+    # The stages are bounded by iterations and sample counts, not by wall time, so a loaded
+    # machine changes how long this takes, not the plan (the generous budget is never reached).
     scene = load_reference_scene('100001')
-    plans = [plan_to_json(plan_scene(scene, M4MOptions(budget=60, seed=5)).plan) for _ in range(2)]
+    results = [plan_scene(scene, M4MOptions(budget=600, seed=5)) for _ in range(2)]
+    assert all(r.succeeded for r in results), [r.message for r in results]
+    plans = [plan_to_json(r.plan) for r in results]
     assert plans[0] == plans[1]
     assert '"retrieve"' in plans[0]
 

@@ -156,3 +156,27 @@ def test_shrinking_the_robot_spheres_gives_a_smaller_region(swept) -> None:  # t
     )
     assert shrunk.volume < ngr.volume
     assert not (shrunk.occupancy & ~ngr.occupancy).any()
+
+
+def test_the_goal_region_of_the_loop_also_covers_the_open_gripper(swept) -> None:  # type: ignore[no-untyped-def]
+    # NgrFromRetrieval (the M4M loop's NGR) with open_gripper also sweeps the fingers open on
+    # the segment from the opening state to the grasp state: it contains the closed-finger
+    # sweep (the default), and more.
+    from m4m_core.planning.m4m import NgrFromRetrieval
+
+    scene, result, _, _, _ = swept
+    kin = default_arm()
+    closed = NgrFromRetrieval(kin, OPTIONS).goal_region(scene, result)
+    opened = NgrFromRetrieval(kin, OPTIONS, open_gripper=True).goal_region(scene, result)
+    assert closed.ngr.occupancy.sum() < opened.ngr.occupancy.sum()  # type: ignore[attr-defined]
+    assert np.all(opened.ngr.occupancy[closed.ngr.occupancy])  # type: ignore[attr-defined]
+    wide = ArmSphereModel(scene, ArmCollisionOptions(object_ids=frozenset(), finger_angle=0.5))
+    # Every open-finger sphere centre (within the grid) from the opening state to the grasp
+    # state is inside the loop's NGR.
+    for index in (result.grasp_index, result.attach_index):
+        q = np.asarray(result.trajectory.arm_positions(index))
+        centres = [c for c in wide.sphere_centres(q[None, :])[0] if in_bounds(c)]
+        assert centres
+        for centre in centres:
+            tip = probe(centre, half=0.003)
+            assert not opened.ngr.is_outside(tip, tip.pose)  # type: ignore[attr-defined]

@@ -146,6 +146,7 @@ class OverTheTopPlanner:
         checker: ArmCollisionChecker,
         deadline: Deadline,
         rng: np.random.Generator,
+        max_iterations: int | None = None,
     ) -> JointPath:
         up, across = start.copy(), goal.copy()
         up[2] = across[2] = 1.05

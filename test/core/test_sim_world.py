@@ -24,7 +24,12 @@ from m4m_core.robot.pr2 import (
     TORSO_POSITION,
 )
 from m4m_core.scene.model import ObjectKind, Shape
-from m4m_core.sim.world import DEFAULT_SOLVER_ITERATIONS, TIME_STEP, SimWorld
+from m4m_core.sim.world import (
+    DEFAULT_SOLVER_ITERATIONS,
+    DEFAULT_SOLVER_RESIDUAL_THRESHOLD,
+    TIME_STEP,
+    SimWorld,
+)
 
 
 @pytest.fixture(scope='module')
@@ -76,6 +81,53 @@ def test_solver_iterations_default_to_the_reference_and_are_validated() -> None:
     for bad in (0, 1001):
         with pytest.raises(ValueError, match=f'solver_iterations must be in .* got {bad}'):
             SimWorld(scene, solver_iterations=bad)
+
+
+def test_solver_residual_threshold_is_validated() -> None:
+    assert DEFAULT_SOLVER_RESIDUAL_THRESHOLD == 1e-7  # PyBullet's default
+    for bad in (0.0, -1.0, 1.5):
+        with pytest.raises(ValueError, match=f'solver_residual_threshold must be in .* {bad}'):
+            SimWorld(lane_scene(), solver_residual_threshold=bad)
+
+
+def _steps_with_a_new_pose(world: SimWorld, object_id: int, steps: int) -> list[bool]:
+    """Per step, whether the object's pose changed in it."""
+    changed = []
+    for _ in range(steps):
+        before = world.object_pose(object_id)
+        world.step()
+        changed.append(world.object_pose(object_id) != before)
+    return changed
+
+
+def test_only_a_sleeping_world_freezes_objects_after_2_s_of_rest(world: SimWorld) -> None:
+    state = world.save_state()
+    world.reset_arm(HOME_ARM_POSITIONS, fingers=0.2)
+    awake = _steps_with_a_new_pose(world, 7, 720)
+    world.restore_state(state)
+    assert not world.sleeping and all(awake)  # resting bodies keep a tiny residual motion
+    sleepy = SimWorld(world.scene, sleeping=True)
+    sleepy.reset_arm(HOME_ARM_POSITIONS, fingers=0.2)
+    changed = _steps_with_a_new_pose(sleepy, 7, 720)
+    sleepy.close()
+    assert all(changed[:400])  # still awake before 2 s of rest
+    assert not any(changed[600:])  # asleep: frozen bit for bit
+
+
+def test_restore_state_wakes_sleeping_objects_and_restarts_their_rest() -> None:
+    scene = lane_scene(box(7, ObjectKind.MOVABLE, 0.6, LANE_Y, (0.03, 0.05, 0.09)))
+    sleepy = SimWorld(scene, sleeping=True)
+    sleepy.reset_arm(HOME_ARM_POSITIONS, fingers=0.2)
+    state = sleepy.save_state()
+    first = _steps_with_a_new_pose(sleepy, 7, 400), sleepy.object_pose(7)
+    sleepy.restore_state(state)
+    asleep = not any(_steps_with_a_new_pose(sleepy, 7, 720)[600:])
+    sleepy.restore_state(state)
+    again = _steps_with_a_new_pose(sleepy, 7, 400), sleepy.object_pose(7)
+    sleepy.close()
+    assert asleep
+    assert all(first[0])
+    assert again == first  # awake again, same rest timer: the same rollout bit for bit
 
 
 def test_pr2_posture_and_tool_frame_agree_with_the_kinematics(world: SimWorld) -> None:

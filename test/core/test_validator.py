@@ -333,3 +333,69 @@ def test_fewer_solver_iterations_change_the_physics_but_not_the_checks(
     assert again.poses == outcome.poses  # still deterministic
     with pytest.raises(ValueError, match='solver_iterations'):
         ExecutionOptions(solver_iterations=0)
+
+
+def _rest_then_push(
+    scene: Scene, execution: ExecutionOptions, pushed: int
+) -> tuple[Validator, list[PlanStep]]:
+    """A validator and a plan: the arm waits 0.5 s (+ the 2 s settle), then sweeps the lane."""
+    trajectory = lane_push(LANE_END, speed=0.1)
+    wait = still(trajectory.arm_positions(0), 0.5)
+    steps = [_push(wait, pushed), _push(trajectory, pushed)]
+    return Validator(scene, execution=execution), steps
+
+
+def test_sleeping_objects_wake_when_the_arm_reaches_them(push_lane: Validator) -> None:
+    sleeping = ExecutionOptions(sleeping=True)
+    validator, steps = _rest_then_push(push_lane.scene, sleeping, 7)
+    with validator:
+        pushed = validator.run(steps)
+        assert validator.world.sleeping
+    reference = push_lane.run(steps)
+    assert pushed.violations == reference.violations == ()
+    start = push_lane.scene[7].pose
+    moved = displacement(pushed.final_poses[7], start)
+    assert moved > 0.03  # the cylinder had rested 2.5 s (asleep) and was pushed all the same
+    assert moved == pytest.approx(displacement(reference.final_poses[7], start), abs=0.01)
+    obstacle = box(7, ObjectKind.IMMOVABLE, 0.58, LANE_Y, (0.03, 0.03, 0.09))
+    validator, steps = _rest_then_push(lane_scene(obstacle, _far_box()), sleeping, FAR)
+    with validator:
+        contacts = {
+            (v.kind, v.object_id, v.step_index)
+            for v in validator.run(steps).violations
+            if v.kind is ViolationKind.IMMOVABLE_CONTACT
+        }
+    assert contacts == {(ViolationKind.IMMOVABLE_CONTACT, 7, 1)}
+
+
+@pytest.mark.parametrize(
+    'execution',
+    [ExecutionOptions(sleeping=True), ExecutionOptions(solver_residual_threshold=1e-3)],
+    ids=['sleeping', 'residual-threshold'],
+)
+def test_speed_settings_change_the_physics_but_stay_deterministic(
+    push_lane: Validator, execution: ExecutionOptions
+) -> None:
+    trajectory = lane_push(LANE_END, speed=0.1)
+    start = trajectory.arm_positions(0)
+    pose = push_lane.scene[7].pose
+    shifted = {7: pose.with_position(0.54, LANE_Y + 0.01, pose.position[2])}
+    with Validator(push_lane.scene, execution=execution) as validator:
+        first = validator.simulate_push(shifted, start, trajectory, 7)
+        validator.simulate_push({}, start, trajectory, 7)
+        again = validator.simulate_push(shifted, start, trajectory, 7)
+    with Validator(push_lane.scene, execution=execution) as fresh:
+        assert fresh.simulate_push(shifted, start, trajectory, 7).poses == first.poses
+    reference = push_lane.simulate_push(shifted, start, trajectory, 7)
+    assert again.poses == first.poses  # bit for bit, after an unrelated rollout
+    assert first.status is reference.status is PushStatus.VALID
+    assert first.displacement == pytest.approx(reference.displacement, abs=0.01)
+
+
+def test_speed_settings_default_to_the_reference_and_are_validated() -> None:
+    options = ExecutionOptions()
+    assert options.sleeping is False
+    assert options.solver_residual_threshold == 1e-7  # PyBullet's default
+    for bad in (0.0, -1e-7, 2.0, math.nan):
+        with pytest.raises(ValueError, match='solver_residual_threshold must be in'):
+            ExecutionOptions(solver_residual_threshold=bad)

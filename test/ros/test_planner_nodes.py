@@ -221,6 +221,11 @@ def client(suite: Suite) -> Iterator[Client]:
     client = Client(DOMAIN_ID)
     try:
         client.publish_scene(EASY)
+        # The scene is latched, but the planner may not have it yet when the first goal goes
+        # out: an unknown object is refused with UNKNOWN_OBJECT only once it has.
+        assert wait_for(
+            lambda: client.retrieve(4242).error_code != Retrieve.Result.NO_SCENE, TIMEOUT
+        )
         yield client
     finally:
         client.close()

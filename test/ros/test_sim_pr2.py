@@ -227,8 +227,10 @@ def test_garbage_trajectories_are_reported_and_ignored(sim: Probe) -> None:
     arm_errors = [e for e in sim.errors if e.startswith('arm trajectory ignored')]
     gripper_errors = [e for e in sim.errors if e.startswith('gripper trajectory ignored')]
     assert len(arm_errors) == 3 and len(gripper_errors) == 1, sim.errors
-    for index, (_, expected) in enumerate(garbage[:3]):
-        assert expected in arm_errors[index]  # one topic: in the order sent
+    # Callbacks may run on several executor threads, so the reports can come in any order:
+    # each bad trajectory must be named by exactly one of them.
+    for _, expected in garbage[:3]:
+        assert sum(expected in error for error in arm_errors) == 1, (expected, arm_errors)
     assert garbage[3][1] in gripper_errors[0]
     np.testing.assert_allclose(sim.arm_positions(), HOME_ARM_POSITIONS, atol=1e-3)
     # Still serving: a valid trajectory after the garbage is followed.
