@@ -30,7 +30,7 @@ setup: msgs
 	$(PY) -m m4m_ros.install_layout --prefix $(VENV)
 
 demo: setup
-	$(PY) -m m4m_core.cli.main demo --out out/demo
+	$(PY) -m m4m_ros.demo --out out/demo
 
 lint: setup
 	$(VENV)/bin/ruff check .

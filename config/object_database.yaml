@@ -2,99 +2,99 @@
 # size: full size along the object's own x, y, z [m] (a cylinder: diameter, diameter, height);
 # mass [kg]; friction: lateral Coulomb coefficient; movable: false = an immovable obstacle.
 #
-# ref200000_obj<N>: object N of reference scene 200000 (the demo's level-2 problem, 10 movables),
+# ref200001_obj<N>: object N of reference scene 200001 (the demo's level-2 problem, 10 movables),
 # written from m4m_core's copy of the scene with every float in full (repr) precision, so that the
 # ingested scene equals the reference scene bit for bit (sizes are 2 x the half extents).
 classes:
-  ref200000_obj6:
+  ref200001_obj6:
+    shape: cylinder
+    size: [0.11340901941588152, 0.11340901941588152, 0.18019581357476566]
+    mass: 0.25521370473479643
+    friction: 0.9618046754539039
+    movable: false
+  ref200001_obj7:
+    shape: cylinder
+    size: [0.13976344077864272, 0.13976344077864272, 0.15]
+    mass: 0.4496037266676366
+    friction: 1.1070327733446261
+    movable: false
+  ref200001_obj8:
+    shape: box
+    size: [0.06, 0.076582566808235, 0.19863306185449942]
+    mass: 0.06283214654362773
+    friction: 0.9784928557247251
+    movable: false
+  ref200001_obj9:
+    shape: cylinder
+    size: [0.12171322862095375, 0.12171322862095375, 0.18210109215651787]
+    mass: 0.13851756242599228
+    friction: 0.8490979108735084
+    movable: false
+  ref200001_obj10:
+    shape: box
+    size: [0.06, 0.06145951019700919, 0.2621625043036596]
+    mass: 0.3493625628658711
+    friction: 0.8727128035411876
+    movable: false
+  ref200001_obj11:
+    shape: box
+    size: [0.07834806641195265, 0.06, 0.18]
+    mass: 0.34423108775492645
+    friction: 1.0778803194001703
+    movable: true
+  ref200001_obj12:
+    shape: cylinder
+    size: [0.06, 0.06, 0.18746619539960663]
+    mass: 0.14019829371618708
+    friction: 1.1418351475583495
+    movable: true
+  ref200001_obj13:
+    shape: box
+    size: [0.06, 0.1193899113425653, 0.18]
+    mass: 0.192513949243921
+    friction: 0.915014508918827
+    movable: true
+  ref200001_obj14:
     shape: cylinder
     size: [0.06, 0.06, 0.15]
-    mass: 0.02235356150886858
-    friction: 0.8037133392150958
-    movable: false
-  ref200000_obj7:
-    shape: cylinder
-    size: [0.06, 0.06, 0.18793458398672766]
-    mass: 0.31016849150883896
-    friction: 1.1939037934203482
-    movable: false
-  ref200000_obj8:
-    shape: box
-    size: [0.08269812475527008, 0.15752513416736222, 0.1918909931826296]
-    mass: 0.4532431822607923
-    friction: 1.0314492133115334
-    movable: false
-  ref200000_obj9:
-    shape: box
-    size: [0.06, 0.14313155175095188, 0.18]
-    mass: 0.048999560672179365
-    friction: 0.8953951072287062
-    movable: false
-  ref200000_obj10:
-    shape: cylinder
-    size: [0.06343262009280971, 0.06343262009280971, 0.15]
-    mass: 0.2202671321402424
-    friction: 1.0251991251103751
-    movable: false
-  ref200000_obj11:
-    shape: box
-    size: [0.07831164279668294, 0.06599000741387918, 0.22918382000322796]
-    mass: 0.15383257920590093
-    friction: 0.8033713841830808
+    mass: 0.006610864501821023
+    friction: 1.0347180714563349
     movable: true
-  ref200000_obj12:
+  ref200001_obj15:
     shape: box
-    size: [0.06444350467902416, 0.08647203002257539, 0.18]
-    mass: 0.23324693522447443
-    friction: 0.972098842302215
+    size: [0.08490572069253156, 0.08558935193415797, 0.18]
+    mass: 0.4428538885812232
+    friction: 1.1457533270653117
     movable: true
-  ref200000_obj13:
-    shape: cylinder
-    size: [0.10506083517066003, 0.10506083517066003, 0.15]
-    mass: 0.42379043567120045
-    friction: 1.156683099101786
-    movable: true
-  ref200000_obj14:
-    shape: cylinder
-    size: [0.06, 0.06, 0.17010647952408361]
-    mass: 0.374821156121065
-    friction: 0.9231822124067136
-    movable: true
-  ref200000_obj15:
+  ref200001_obj16:
     shape: cylinder
     size: [0.06, 0.06, 0.15]
-    mass: 0.11314247221462354
-    friction: 1.0807725016135323
+    mass: 0.46577873449814317
+    friction: 1.1694959830790372
     movable: true
-  ref200000_obj16:
-    shape: box
-    size: [0.06, 0.06, 0.2800694701122499]
-    mass: 0.3476502322844195
-    friction: 0.9944119887956028
-    movable: true
-  ref200000_obj17:
-    shape: cylinder
-    size: [0.12262829242465792, 0.12262829242465792, 0.1684678889775229]
-    mass: 0.19166962867159099
-    friction: 0.808330039425431
-    movable: true
-  ref200000_obj18:
+  ref200001_obj17:
     shape: cylinder
     size: [0.06, 0.06, 0.15]
-    mass: 0.11184439939424773
-    friction: 1.1255924506061952
+    mass: 0.2821942877015046
+    friction: 1.0471940288048853
     movable: true
-  ref200000_obj19:
+  ref200001_obj18:
     shape: box
-    size: [0.06, 0.06, 0.2617305645079088]
-    mass: 0.032060285153686474
-    friction: 0.909459250529517
+    size: [0.06599237016103196, 0.07228978300727006, 0.18]
+    mass: 0.26856000385865736
+    friction: 1.0768003002119233
     movable: true
-  ref200000_obj20:
+  ref200001_obj19:
     shape: cylinder
     size: [0.06, 0.06, 0.15]
-    mass: 0.32354376310087485
-    friction: 1.1617106551851042
+    mass: 0.05082199002634791
+    friction: 1.162518623655396
+    movable: true
+  ref200001_obj20:
+    shape: cylinder
+    size: [0.06, 0.06, 0.172970089768544]
+    mass: 0.3815233766844582
+    friction: 1.0554362563696336
     movable: true
   # Generic YCB-like classes (sizes and masses after the YCB object set, rounded).
   ycb_002_master_chef_can:

@@ -8,7 +8,7 @@
    runner (``m4m_bringup``), on its own ``ROS_DOMAIN_ID`` with discovery limited to localhost.
 2. Records detections, the ingested scene, the planner's markers, the arm commands,
    ``/joint_states`` and sim_pr2's status into ``<out>/run_mcap`` (``m4m_bag_record``, MCAP).
-3. Replays the shipped perception bag of reference problem 200000 (``m4m_bag_play``).
+3. Replays the shipped perception bag of reference problem 200001 (``m4m_bag_play``).
 4. Sends a Retrieve goal with ``execute: true`` through `M4MCommander`, prints its feedback,
    and lets sim_pr2 execute the plan.
 5. Prints the outcome (success, pushes, planning and simulation time, violations), writes
@@ -32,7 +32,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-DEFAULT_BAG = Path(__file__).resolve().parent / 'data' / 'bags' / 'scene_200000'
+DEFAULT_BAG = Path(__file__).resolve().parent / 'data' / 'bags' / 'scene_200001'
 SUITE = (
     'scene_ingestion',
     'arm_planner',

@@ -10,7 +10,6 @@ import signal
 import subprocess
 import sys
 import time
-import zlib
 from collections.abc import Iterator
 from dataclasses import replace
 from pathlib import Path
@@ -35,10 +34,12 @@ from m4m_ros.qos import LATCHED, RELIABLE_STREAM  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
-DEMO_BAG = REPO / 'm4m_ros' / 'data' / 'bags' / 'scene_200000'
-DOMAIN = 1 + zlib.crc32(__name__.encode()) % 100
+DEMO_PROBLEM = '200001'
+"""The reference problem of the shipped demo bag and the object database's ref classes."""
+DEMO_BAG = REPO / 'm4m_ros' / 'data' / 'bags' / f'scene_{DEMO_PROBLEM}'
+DOMAIN = 11  # distinct per ROS test module (see test/ros/README.md)
 TIMEOUT = 15.0
-REFERENCE = load_reference_scene('200000')
+REFERENCE = load_reference_scene(DEMO_PROBLEM)
 
 
 @pytest.fixture(scope='module')
@@ -124,7 +125,7 @@ def test_recorder_writes_the_published_detections(recorded: dict[str, Path], sto
     detections = messages[-1].detections
     expected = [o for o in REFERENCE.objects if o not in REFERENCE.shelf_parts]
     assert [d.id for d in detections] == [str(o.id) for o in expected]
-    assert [d.class_id for d in detections] == [f'ref200000_obj{o.id}' for o in expected]
+    assert [d.class_id for d in detections] == [f'ref{DEMO_PROBLEM}_obj{o.id}' for o in expected]
     for detection, obj in zip(detections, expected, strict=True):
         p = detection.pose.position
         assert (p.x, p.y, p.z) == obj.pose.position

@@ -8,7 +8,6 @@ import signal
 import subprocess
 import sys
 import time
-import zlib
 from collections.abc import Callable
 from pathlib import Path
 
@@ -29,7 +28,7 @@ from m4m_ros.bringup import (
 
 REPO = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
-DOMAIN = 1 + zlib.crc32(__name__.encode()) % 100
+DOMAIN = 12  # distinct per ROS test module (see test/ros/README.md)
 TIMEOUT = 20.0
 
 

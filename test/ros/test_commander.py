@@ -8,7 +8,6 @@ usable for another goal after each.
 from __future__ import annotations
 
 import time
-import zlib
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -27,7 +26,7 @@ from m4m_ros.commander import M4MCommander  # noqa: E402
 from m4m_ros.conversions import scene_to_msg  # noqa: E402
 from m4m_ros.qos import LATCHED  # noqa: E402
 
-DOMAIN_ID = 1 + zlib.crc32(__name__.encode()) % 100
+DOMAIN_ID = 13  # distinct per ROS test module (see test/ros/README.md)
 EASY = '000010'
 HARD = '200000'
 R = Retrieve.Result

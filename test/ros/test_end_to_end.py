@@ -5,8 +5,8 @@ The bag is recorded here from the perception stand-in (scene_publisher) for a le
 problem, with an object database written from that scene, then replayed with m4m_bag_play. The
 Retrieve goal executes its plan; sim_pr2 must report the object retrieved and no violation, and
 the plan must equal the in-process core planner's (`plan_m4m` over the project's ports, with the
-planner node's per-call seeding) for the same scene and seed. A second test replays the shipped
-bag of reference problem 200000 and checks that the planner plans on exactly that scene.
+planner node's per-call seeding) for the same scene and seed. The shipped demo bag (problem
+200001) is exercised by `make demo` and, through scene_ingestion, by test_bags.py.
 """
 
 from __future__ import annotations
@@ -15,7 +15,6 @@ import json
 import subprocess
 import sys
 import threading
-import zlib
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -43,7 +42,7 @@ from m4m_ros.conversions import plan_from_msg, scene_from_msg  # noqa: E402
 from m4m_ros.nodes.planner import reseeded_ports  # noqa: E402
 from m4m_ros.qos import LATCHED  # noqa: E402
 
-DOMAIN_ID = 1 + zlib.crc32(__name__.encode()) % 100
+DOMAIN_ID = 14  # distinct per ROS test module (see test/ros/README.md)
 TIMEOUT = 30.0
 SCENE = '000010'
 SEED = 3

@@ -12,7 +12,6 @@ import subprocess
 import sys
 import threading
 import time
-import zlib
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -43,7 +42,7 @@ from m4m_core.robot.pr2 import ARM_JOINTS, HOME_ARM_POSITIONS  # noqa: E402
 from m4m_core.scene.library import load_reference_scene  # noqa: E402
 from m4m_ros.conversions import plan_to_msg  # noqa: E402
 
-DOMAIN_ID = 1 + zlib.crc32(__name__.encode()) % 100
+DOMAIN_ID = 15  # distinct per ROS test module (see test/ros/README.md)
 TIMEOUT = 30.0
 RTF = 5.0
 SCENE = '000010'

@@ -6,7 +6,6 @@ import os
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
-import zlib
 from pathlib import Path
 
 import pytest
@@ -18,7 +17,7 @@ from ament_index_python.packages import get_package_prefix
 from m4m_ros.install_layout import LAUNCHER_MARK, executables
 
 REPO = Path(__file__).resolve().parents[2]
-DOMAIN = 1 + zlib.crc32(__name__.encode()) % 100
+DOMAIN = 16  # distinct per ROS test module (see test/ros/README.md)
 NODES = (
     'scene_ingestion',
     'scene_publisher',

@@ -15,7 +15,6 @@ import subprocess
 import sys
 import threading
 import time
-import zlib
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -48,7 +47,7 @@ from m4m_core.scene.library import load_reference_scene  # noqa: E402
 from m4m_ros.conversions import scene_to_msg  # noqa: E402
 from m4m_ros.qos import LATCHED  # noqa: E402
 
-DOMAIN_ID = 1 + zlib.crc32(__name__.encode()) % 100
+DOMAIN_ID = 17  # distinct per ROS test module (see test/ros/README.md)
 TIMEOUT = 30.0
 EASY = '000010'
 """A level-0 reference scene: planned (retrieval + final simulation) in about 3 s."""

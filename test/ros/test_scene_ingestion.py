@@ -10,7 +10,6 @@ import signal
 import subprocess
 import sys
 import time
-import zlib
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -41,9 +40,11 @@ Parameter: Any = _RclpyParameter  # untyped constructor
 
 REPO = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
-DOMAIN = 1 + zlib.crc32(__name__.encode()) % 100
+DOMAIN = 18  # distinct per ROS test module (see test/ros/README.md)
 TIMEOUT = 15.0
-REFERENCE = load_reference_scene('200000')
+DEMO_PROBLEM = '200001'
+"""The reference problem whose classes the shipped object database holds."""
+REFERENCE = load_reference_scene(DEMO_PROBLEM)
 DATABASE = load_object_database(REPO / 'config' / 'object_database.yaml')
 
 
@@ -167,7 +168,9 @@ def test_published_scene_arrives_latched_and_equal_to_the_reference(
     assert msg.header.frame_id == 'base_footprint'
     scene = scene_from_msg(msg)
     assert _same_problem(scene, REFERENCE)
-    assert {o.name for o in scene.movables} == {f'ref200000_obj{o.id}' for o in REFERENCE.movables}
+    assert {o.name for o in scene.movables} == {
+        f'ref{DEMO_PROBLEM}_obj{o.id}' for o in REFERENCE.movables
+    }
 
     assert response.error_code == GetScene.Response.SUCCESS
     assert scene_from_msg(response.scene) == scene
@@ -218,7 +221,11 @@ def _bad_inputs() -> list[tuple[str, Callable[[Any], None], str]]:
         m.detections[9].pose.position.y = m.detections[10].pose.position.y
 
     return [
-        ('nan', nan_position, "detection 3 (id '9', class 'ref200000_obj9'): field pose.position"),
+        (
+            'nan',
+            nan_position,
+            f"detection 3 (id '9', class 'ref{DEMO_PROBLEM}_obj9'): field pose.position",
+        ),
         ('quaternion', long_quaternion, 'detection 4 (id '),
         ('class', unknown_class, "unknown class 'no_such_class'"),
         ('duplicate', duplicate, 'duplicate object id 13'),

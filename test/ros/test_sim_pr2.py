@@ -9,7 +9,6 @@ import subprocess
 import sys
 import threading
 import time
-import zlib
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
@@ -32,7 +31,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E
 from m4m_core.robot.pr2 import ARM_JOINTS, GRIPPER_JOINTS, HOME_ARM_POSITIONS  # noqa: E402
 from m4m_ros.qos import LATCHED  # noqa: E402
 
-DOMAIN_ID = 1 + zlib.crc32(__name__.encode()) % 100
+DOMAIN_ID = 19  # distinct per ROS test module (see test/ros/README.md)
 TIMEOUT = 20.0
 RTF = 5.0
 TOLERANCE = 0.02

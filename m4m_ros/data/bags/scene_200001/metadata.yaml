@@ -3,23 +3,23 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data: null
   duration:
-    nanoseconds: 3001366953
+    nanoseconds: 2800039941
   files:
   - duration:
-      nanoseconds: 3001366953
-    message_count: 16
-    path: scene_200000.mcap
+      nanoseconds: 2800039941
+    message_count: 15
+    path: scene_200001.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797161079720286231
-  message_count: 16
+      nanoseconds_since_epoch: 1797166318602209571
+  message_count: 15
   relative_file_paths:
-  - scene_200000.mcap
+  - scene_200001.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 1797161079720286231
+    nanoseconds_since_epoch: 1797166318602209571
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 16
+  - message_count: 15
     topic_metadata:
       name: /detections
       offered_qos_profiles:
