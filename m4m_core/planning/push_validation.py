@@ -36,7 +36,7 @@ from m4m_core.deadline import Deadline
 from m4m_core.geometry import Pose
 from m4m_core.plan.model import JointTrajectory, PlanStep, StepKind
 from m4m_core.planning.push import PushCandidate
-from m4m_core.sim.validator import PushOutcome, PushStatus, SimulationReport
+from m4m_core.sim.validator import PushOutcome, SimulationReport
 
 Selection = Literal['first', 'closest']
 
@@ -84,28 +84,9 @@ def push_outcome(
 ) -> PushOutcome:
     """The outcome of a push from the simulation of the committed prefix plus the push.
 
-    Args:
-        report: the simulation report.
-        object_id: the pushed object.
-        before: its pose before the push (after the prefix), for the displacement.
-        min_displacement: the least displacement of a valid push, metres.
+    The same judgement as `Validator.simulate_push` (`PushOutcome.judge`).
     """
-    after = report.final_poses[object_id]
-    displacement = math.dist(before.position, after.position)
-    if report.violations:
-        status = PushStatus.VIOLATION
-    elif displacement > min_displacement:
-        status = PushStatus.VALID
-    else:
-        status = PushStatus.NOT_MOVED
-    return PushOutcome(
-        status=status,
-        violations=report.violations,
-        poses=report.final_poses,
-        displacement=displacement,
-        simulated_time=report.simulated_time,
-        wall_time=report.wall_time,
-    )
+    return PushOutcome.judge(report, object_id, before, min_displacement)
 
 
 @dataclass(frozen=True, slots=True)

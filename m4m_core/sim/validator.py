@@ -256,6 +256,34 @@ class PushOutcome:
         """True if the push is valid."""
         return self.status is PushStatus.VALID
 
+    @classmethod
+    def judge(
+        cls, report: SimulationReport, object_id: int, before: Pose, min_displacement: float
+    ) -> PushOutcome:
+        """The outcome of a simulated push (reference notes §2.5).
+
+        Args:
+            report: the simulation report of the push (possibly after a committed prefix).
+            object_id: the pushed object.
+            before: its pose before the push, for the displacement.
+            min_displacement: the least displacement of a valid push, metres.
+        """
+        displacement = math.dist(before.position, report.final_poses[object_id].position)
+        if report.violations:
+            status = PushStatus.VIOLATION
+        elif displacement > min_displacement:
+            status = PushStatus.VALID
+        else:
+            status = PushStatus.NOT_MOVED
+        return cls(
+            status=status,
+            violations=report.violations,
+            poses=report.final_poses,
+            displacement=displacement,
+            simulated_time=report.simulated_time,
+            wall_time=report.wall_time,
+        )
+
 
 class PushSimulator(Protocol):
     """The port through which the push planner validates candidate pushes.
@@ -557,21 +585,8 @@ class Validator:
             [step], poses=scene_poses, arm_start=arm_start, stop_at_first=stop_at_first
         )
         before = scene_poses.get(pushed_object_id, self.scene[pushed_object_id].pose)
-        after = report.final_poses[pushed_object_id]
-        displacement = math.dist(before.position, after.position)
-        if report.violations:
-            status = PushStatus.VIOLATION
-        elif displacement > self.execution.min_push_displacement:
-            status = PushStatus.VALID
-        else:
-            status = PushStatus.NOT_MOVED
-        return PushOutcome(
-            status=status,
-            violations=report.violations,
-            poses=report.final_poses,
-            displacement=displacement,
-            simulated_time=report.simulated_time,
-            wall_time=report.wall_time,
+        return PushOutcome.judge(
+            report, pushed_object_id, before, self.execution.min_push_displacement
         )
 
     def _check_steps(self, steps: Sequence[PlanStep]) -> None:
