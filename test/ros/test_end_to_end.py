@@ -28,12 +28,13 @@ pytest.importorskip('m4m_msgs')
 
 from m4m_msgs.action import Retrieve  # noqa: E402
 from m4m_msgs.msg import Scene as SceneMsg  # noqa: E402
+from node_processes import stop_node, wait_for  # noqa: E402
 from rclpy.action import ActionClient  # type: ignore[attr-defined]  # noqa: E402
 from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
-from test_planner_nodes import ros_env, start_node, stop_node, wait_for  # noqa: E402
+from test_planner_nodes import ros_env, start_node  # noqa: E402
 
 from m4m_core.planning.m4m import M4MOptions, default_ports, plan_m4m  # noqa: E402
 from m4m_core.scene.library import load_reference_scene  # noqa: E402

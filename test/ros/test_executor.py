@@ -7,7 +7,6 @@ scene; the simulated PR2 then executes it and reports whether the object of inte
 from __future__ import annotations
 
 import os
-import signal
 import subprocess
 import sys
 import threading
@@ -25,6 +24,7 @@ pytest.importorskip('m4m_msgs')
 from m4m_msgs.action import ExecutePlan  # noqa: E402
 from m4m_msgs.msg import Plan as PlanMsg  # noqa: E402
 from m4m_msgs.msg import PlanStep as PlanStepMsg  # noqa: E402
+from node_processes import stop_node, wait_for  # noqa: E402
 from rclpy.action import ActionClient  # type: ignore[attr-defined]  # noqa: E402
 from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
@@ -67,25 +67,6 @@ def _start(node: str, params: dict[str, str], tmp: Path) -> subprocess.Popen[byt
         command += ['-p', f'{name}:={value}']
     with (tmp / f'{node}.log').open('wb') as log:
         return subprocess.Popen(command, env=_env(tmp), stdout=log, stderr=subprocess.STDOUT)
-
-
-def _stop(process: subprocess.Popen[bytes]) -> int:
-    process.send_signal(signal.SIGINT)
-    try:
-        return process.wait(timeout=10.0)
-    except subprocess.TimeoutExpired:
-        process.kill()
-        process.wait()
-        return -9
-
-
-def _wait_for(condition: Callable[[], bool], timeout: float = TIMEOUT) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if condition():
-            return True
-        time.sleep(0.01)
-    return False
 
 
 @dataclass
@@ -137,7 +118,7 @@ class Client:
     def reset(self) -> None:
         assert self.reset_client.wait_for_service(timeout_sec=TIMEOUT)
         future = self.reset_client.call_async(Trigger.Request())
-        assert _wait_for(future.done)
+        assert wait_for(future.done)
         response = future.result()  # type: ignore[no-untyped-call]
         assert response is not None and response.success
 
@@ -147,7 +128,7 @@ class Client:
             ExecutePlan.Goal(plan=plan),
             feedback_callback=lambda f: run.feedback.append(f.feedback),
         )
-        assert _wait_for(future.done)
+        assert wait_for(future.done)
         handle = future.result()
         assert handle is not None
         run.accepted = bool(handle.accepted)
@@ -194,11 +175,11 @@ def client(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Client]:
     client = Client()
     try:
         assert client.action.wait_for_server(timeout_sec=TIMEOUT)  # type: ignore[no-untyped-call]
-        assert _wait_for(lambda: bool(client.states)), 'no /joint_states'
+        assert wait_for(lambda: bool(client.states)), 'no /joint_states'
         yield client
     finally:
         client.close()
-        codes = (_stop(executor), _stop(sim))
+        codes = (stop_node(executor), stop_node(sim))
         assert codes == (0, 0), [p.read_text() for p in tmp.glob('*.log')]
 
 
@@ -302,14 +283,14 @@ def test_cancel_stops_the_arm_and_a_second_goal_is_rejected(client: Client) -> N
     run = client.send(_slow_push())
     assert run.accepted
     home = np.array(HOME_ARM_POSITIONS)
-    assert _wait_for(lambda: np.abs(client.arm_positions() - home).max() > 0.05)
+    assert wait_for(lambda: np.abs(client.arm_positions() - home).max() > 0.05)
     second = client.send(_slow_push())
     assert not second.accepted  # one plan at a time
     asked = time.monotonic()
     cancel = run.handle.cancel_goal_async()  # type: ignore[attr-defined]
     assert run.done.wait(10.0)
     stopped_after = time.monotonic() - asked
-    assert cancel.done() or _wait_for(cancel.done, 5.0)
+    assert cancel.done() or wait_for(cancel.done, 5.0)
     assert run.result is not None and run.result.error_code == Result.CANCELED
     assert stopped_after < 1.0
     time.sleep(0.3)

@@ -10,12 +10,11 @@ The scene comes from this test on the planner's latched scene topic.
 from __future__ import annotations
 
 import os
-import signal
 import subprocess
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -36,6 +35,7 @@ from m4m_msgs.srv import (  # noqa: E402
     RetrieveObject,
     ValidateTrajectories,
 )
+from node_processes import stop_node, wait_for  # noqa: E402
 from rclpy.action import ActionClient  # type: ignore[attr-defined]  # noqa: E402
 from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
@@ -78,29 +78,6 @@ def start_node(
         return subprocess.Popen(
             command, env=ros_env(tmp, domain_id), stdout=log, stderr=subprocess.STDOUT
         )
-
-
-def stop_node(process: subprocess.Popen[bytes]) -> int:
-    """SIGINT, then wait (kill after 10 s); the exit code (-9 if killed)."""
-    if process.poll() is not None:
-        return process.returncode
-    process.send_signal(signal.SIGINT)
-    try:
-        return process.wait(timeout=10.0)
-    except subprocess.TimeoutExpired:
-        process.kill()
-        process.wait()
-        return -9
-
-
-def wait_for(condition: Callable[[], bool], timeout: float = TIMEOUT) -> bool:
-    """Poll ``condition`` until true or ``timeout`` seconds passed."""
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if condition():
-            return True
-        time.sleep(0.01)
-    return False
 
 
 @dataclass

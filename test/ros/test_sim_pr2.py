@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import os
-import signal
 import subprocess
 import sys
 import threading
@@ -20,6 +19,7 @@ rclpy = pytest.importorskip('rclpy')
 pytest.importorskip('m4m_msgs')
 
 from builtin_interfaces.msg import Duration  # noqa: E402
+from node_processes import stop_node  # noqa: E402
 from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
@@ -48,16 +48,6 @@ def _env(tmp: Path) -> dict[str, str]:
         PYTHONUNBUFFERED='1',
     )
     return env
-
-
-def _stop(process: subprocess.Popen[bytes]) -> int:
-    process.send_signal(signal.SIGINT)
-    try:
-        return process.wait(timeout=10.0)
-    except subprocess.TimeoutExpired:
-        process.kill()
-        process.wait()
-        return -9
 
 
 class Probe:
@@ -168,7 +158,7 @@ def sim(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Probe]:
         yield probe
     finally:
         probe.close()
-        assert _stop(process) == 0
+        assert stop_node(process) == 0
 
 
 def test_joint_states_start_at_home(sim: Probe) -> None:
