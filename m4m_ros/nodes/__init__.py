@@ -7,11 +7,8 @@ platform_notes.md "rclpy behaviour seen here").
 
 from __future__ import annotations
 
-import logging
-import os
 import sys
 from collections.abc import Callable, Sequence
-from typing import NoReturn
 
 import rclpy
 from rclpy.exceptions import ParameterException
@@ -45,8 +42,7 @@ def run_node(
             threads (for async callbacks in a ReentrantCallbackGroup).
 
     Returns:
-        1 if the node could not start; after a clean shutdown the process ends with code 0
-        without returning (see `_exit_after_shutdown`).
+        The process exit code: 0 after a clean shutdown, 1 if the node could not start.
     """
     rclpy.init(args=list(args) if args is not None else sys.argv)
     try:
@@ -67,17 +63,4 @@ def run_node(
         executor.shutdown()
         node.destroy_node()  # type: ignore[no-untyped-call]
         try_shutdown()
-    return _exit_after_shutdown(0)
-
-
-def _exit_after_shutdown(code: int) -> NoReturn:
-    """End the process once ROS has shut down cleanly, skipping interpreter teardown.
-
-    The native extensions the nodes load (PyBullet, python-fcl) occasionally crashed while the
-    interpreter freed their objects at exit after a clean SIGINT shutdown (exit code -11 seen in
-    1 of 4 full test runs); nothing is left to do by then, so the process ends here.
-    """
-    logging.shutdown()
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(code)
+    return 0
