@@ -96,7 +96,7 @@ def _id(path: AgentPath) -> int:
 
 def main(args: list[str] | None = None) -> int:
     """Run the mapf_planner node until SIGINT."""
-    return run_node(MapfPlannerNode, 'mapf_planner', args, threads=2)
+    return run_node(MapfPlannerNode, 'mapf_planner', args)
 
 
 if __name__ == '__main__':
