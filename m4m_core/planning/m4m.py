@@ -65,6 +65,7 @@ from m4m_core.planning.push import (
     PushPlanResult,
     PushPorts,
 )
+from m4m_core.planning.push_room import PushRoomGoalRegion, PushRoomOptions
 from m4m_core.planning.push_validation import PushValidation, Selection, ValidationResult
 from m4m_core.planning.retrieval import RetrievalPlannerImpl
 from m4m_core.planning.status import PlanningStatus
@@ -72,7 +73,7 @@ from m4m_core.robot.ik import IKOptions, IKSolver
 from m4m_core.robot.kinematics import default_arm
 from m4m_core.robot.pr2 import GRASP_FRAME, HOME_ARM_POSITIONS
 from m4m_core.scene.model import ObjectKind, Scene
-from m4m_core.sim.validator import SimulationReport, Validator
+from m4m_core.sim.validator import ExecutionOptions, SimulationReport, Validator
 
 JointArray = NDArray[np.float64]
 Algorithm = Literal['m4m', 'm4m_hat']
@@ -775,14 +776,43 @@ class CbsRearrangement:
 
     Attributes:
         options: CBS options.
+        push_room: the goal test's room to push (`m4m_core.planning.push_room`; our addition,
+            disable it for the paper's goal test).
     """
 
     options: CbsOptions = field(default_factory=CbsOptions)
+    push_room: PushRoomOptions = field(default_factory=PushRoomOptions)
 
     def solve(self, scene: Scene, goal_region: GoalRegion, deadline: Deadline) -> MapfResult:
         """`m4m_core.mapf.cbs.solve` on `MapfProblem.from_scene`."""
         problem = MapfProblem.from_scene(scene)
+        if self.push_room.enabled:
+            goal_region = PushRoomGoalRegion(goal_region, scene, self.push_room)
         return cbs_solve(problem, SceneCollisionModel(scene), goal_region, self.options, deadline)
+
+
+PUSH_IK_RESTARTS = 32
+"""IK restarts per push-start orientation of the project's push planner."""
+
+
+def default_push_ports(ik_restarts: int = PUSH_IK_RESTARTS) -> PushPorts:
+    """The project's PlanPush ports (`m4m plan` and the arm_planner node).
+
+    The arm is checked with its fingers at the validator's push opening
+    (`ExecutionOptions.push_finger_position`, 0.2 rad): planned with closed fingers, pushes
+    passed the planner's checks while the opened fingers touched an immovable in simulation.
+
+    Args:
+        ik_restarts: IK restarts per push-start orientation (>= 1).
+    """
+    kinematics = default_arm()
+    return PushPorts(
+        kinematics,
+        NumericIK(IKSolver(kinematics, IKOptions(restarts=ik_restarts))),
+        ArmCollisionWorld(finger_angle=ExecutionOptions().push_finger_position),
+        FclObjectCollision(),
+        JointPlanner(JointSpace.pr2_right_arm()),
+    )
 
 
 def default_ports(scene: Scene, options: M4MOptions) -> tuple[M4MPorts, PushValidation]:
@@ -792,15 +822,7 @@ def default_ports(scene: Scene, options: M4MOptions) -> tuple[M4MPorts, PushVali
         The ports, and the push validation (close it when done: it may hold a process pool).
     """
     kinematics = default_arm()
-    world = ArmCollisionWorld()
-    retrieval = RetrievalPlannerImpl(kinematics, NumericIK(), world)
-    push_ports = PushPorts(
-        kinematics,
-        NumericIK(IKSolver(kinematics, IKOptions(restarts=32))),
-        world,
-        FclObjectCollision(),
-        JointPlanner(JointSpace.pr2_right_arm()),
-    )
+    retrieval = RetrievalPlannerImpl(kinematics, NumericIK(), ArmCollisionWorld())
     validation = PushValidation(
         functools.partial(Validator, scene), options.workers, options.selection
     )
@@ -808,7 +830,7 @@ def default_ports(scene: Scene, options: M4MOptions) -> tuple[M4MPorts, PushVali
         retrieval=retrieval,
         ngr=NgrFromRetrieval(kinematics),
         mapf=CbsRearrangement(),
-        push_planner=PushPlanner(push_ports, options.push),
+        push_planner=PushPlanner(default_push_ports(), options.push),
         push_validation=validation,
     )
     return ports, validation

@@ -23,10 +23,11 @@ import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.utilities import ok, remove_ros_args, try_shutdown
+from rclpy.utilities import remove_ros_args, try_shutdown
 from rosbags.rosbag2 import StoragePlugin, Writer
 
 from m4m_ros.bags import BagError, bag_qos, message_class, typestore_for
+from m4m_ros.shutdown import STOP_POLL, init_ros, running
 
 STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
 BAG_VERSION: Literal[9] = 9
@@ -145,8 +146,8 @@ def record(
             log.info(f'recording {sorted(types)} into {output} ({storage})')
             end = time.monotonic() + duration if duration > 0 else None
             try:
-                while ok() and (end is None or time.monotonic() < end):
-                    executor.spin_once(timeout_sec=0.05)
+                while running() and (end is None or time.monotonic() < end):
+                    executor.spin_once(timeout_sec=STOP_POLL)
             except (KeyboardInterrupt, ExternalShutdownException):
                 pass
         log.info(f'wrote {output}: {node.counts}')
@@ -160,7 +161,7 @@ def main(args: Sequence[str] | None = None) -> int:
     """Command line entry point (0 on success, 1 on a bag error)."""
     argv = list(args) if args is not None else sys.argv
     options = _parser().parse_args(remove_ros_args(args=argv)[1:])
-    rclpy.init(args=argv)
+    init_ros(argv)
     try:
         record(
             options.output,

@@ -24,11 +24,12 @@ from typing import Any
 
 import rclpy
 from rclpy.node import Node
-from rclpy.utilities import ok, remove_ros_args, try_shutdown
+from rclpy.utilities import remove_ros_args, try_shutdown
 from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.interfaces import ConnectionExtRosbag2
 
 from m4m_ros.bags import BagError, default_typestore, message_class, playback_qos
+from m4m_ros.shutdown import init_ros, running
 
 LINGER = 0.5
 """Seconds to keep the publishers after the last message so that it is delivered."""
@@ -56,8 +57,8 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _sleep_until(deadline: float) -> bool:
-    """Sleep until the monotonic ``deadline``; False if rclpy shut down meanwhile."""
-    while ok():
+    """Sleep until the monotonic ``deadline``; False if the process was told to stop meanwhile."""
+    while running():
         left = deadline - time.monotonic()
         if left <= 0:
             return True
@@ -109,7 +110,7 @@ class BagPlayer(Node):
         """Wait up to ``timeout`` s until every replayed topic has a subscriber."""
         deadline = time.monotonic() + timeout
         topics = {c.topic for c in self.connections}
-        while time.monotonic() < deadline and ok():
+        while time.monotonic() < deadline and running():
             if all(self.count_subscribers(t) > 0 for t in topics):
                 return
             time.sleep(0.05)
@@ -165,7 +166,7 @@ def play(
                     node.wait_for_subscribers(wait_for_subscribers)
                 _sleep_until(time.monotonic() + delay)
                 played = node.play_once(rate, start_offset)
-                while loop and ok():
+                while loop and running():
                     played += node.play_once(rate, start_offset)
                 _sleep_until(time.monotonic() + LINGER)
                 log.info(f'played {played} messages from {bag}')
@@ -185,7 +186,7 @@ def main(args: Sequence[str] | None = None) -> int:
     """
     argv = list(args) if args is not None else sys.argv
     options = _parser().parse_args(remove_ros_args(args=argv)[1:])
-    rclpy.init(args=argv)
+    init_ros(argv)
     try:
         play(
             options.bag,

@@ -1,8 +1,10 @@
 """One module per executable; each has one Node subclass and a ``main()`` entry point.
 
-`run_node` is the shared ``main()`` body: init, build the node, spin until SIGINT or an
-external shutdown, then shut down in the order that never aborts (executor, node, context;
-platform_notes.md "rclpy behaviour seen here").
+`run_node` is the shared ``main()`` body: init, build the node, spin until SIGINT or SIGTERM (or
+an external shutdown), then shut down in one thread, in the order that never aborts (executor,
+node, context; platform_notes.md "rclpy behaviour seen here").
+
+Signals only set a flag the spin loop polls (`m4m_ros.shutdown`).
 """
 
 from __future__ import annotations
@@ -10,7 +12,6 @@ from __future__ import annotations
 import sys
 from collections.abc import Callable, Sequence
 
-import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.executors import (
     Executor,
@@ -22,6 +23,8 @@ from rclpy.logging import get_logger
 from rclpy.node import Node
 from rclpy.utilities import try_shutdown
 
+from m4m_ros.shutdown import STOP_POLL, init_ros, running
+
 
 def run_node(
     factory: Callable[[], Node],
@@ -30,12 +33,13 @@ def run_node(
     *,
     threads: int = 1,
 ) -> int:
-    """Run one node until SIGINT (or SIGTERM, or a context shutdown).
+    """Run one node until SIGINT or SIGTERM (or a context shutdown).
 
     Args:
         factory: builds the node (after ``rclpy.init``); a `ValueError`, `OSError` or rclpy
             ``ParameterException`` it raises (bad parameters, unreadable files) is logged as
-            fatal and gives exit code 1.
+            fatal and gives exit code 1. Its ``destroy_node`` releases whatever else it holds
+            (threads, simulators).
         name: the node's name, for the fatal log line.
         args: the command line (default ``sys.argv``), ROS arguments included.
         threads: 1: a single-threaded executor; more: a multi-threaded one with that many
@@ -44,7 +48,7 @@ def run_node(
     Returns:
         The process exit code: 0 after a clean shutdown, 1 if the node could not start.
     """
-    rclpy.init(args=list(args) if args is not None else sys.argv)
+    init_ros(list(args) if args is not None else sys.argv)
     try:
         node = factory()
     except (ValueError, OSError, ParameterException) as err:
@@ -56,7 +60,8 @@ def run_node(
     )
     executor.add_node(node)
     try:
-        executor.spin()
+        while running():
+            executor.spin_once(timeout_sec=STOP_POLL)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

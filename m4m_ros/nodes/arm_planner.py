@@ -31,13 +31,16 @@ from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 
 from m4m_core.deadline import Deadline
 from m4m_core.planning.adapters import ArmCollisionWorld, NumericIK
-from m4m_core.planning.joint_planner import JointPlanner, JointSpace
-from m4m_core.planning.m4m import NgrFromRetrieval, SceneGoalRegion
+from m4m_core.planning.m4m import (
+    PUSH_IK_RESTARTS,
+    NgrFromRetrieval,
+    SceneGoalRegion,
+    default_push_ports,
+)
 from m4m_core.planning.ngr import NGROptions
-from m4m_core.planning.push import FclObjectCollision, PushOptions, PushPlanner, PushPorts
+from m4m_core.planning.push import PushOptions, PushPlanner
 from m4m_core.planning.retrieval import RetrievalPlannerImpl, RetrievalResult
 from m4m_core.planning.status import PlanningStatus
-from m4m_core.robot.ik import IKOptions, IKSolver
 from m4m_core.robot.kinematics import default_arm
 from m4m_core.robot.pr2 import HOME_ARM_POSITIONS
 from m4m_core.scene.model import ObjectKind, Scene
@@ -122,19 +125,11 @@ class ArmPlannerNode(Node):
             integer_range=[IntegerRange(from_value=1, to_value=1000, step=1)],
             read_only=True,
         )
-        restarts = int(self.declare_parameter('ik_restarts', 32, descriptor).value)
+        restarts = self.declare_parameter('ik_restarts', PUSH_IK_RESTARTS, descriptor).value
         kinematics = default_arm()
-        world = ArmCollisionWorld()
-        self._retrieval = RetrievalPlannerImpl(kinematics, NumericIK(), world)
+        self._retrieval = RetrievalPlannerImpl(kinematics, NumericIK(), ArmCollisionWorld())
         self._ngr = NgrFromRetrieval(kinematics, ngr_options)
-        push_ports = PushPorts(
-            kinematics,
-            NumericIK(IKSolver(kinematics, IKOptions(restarts=restarts))),
-            world,
-            FclObjectCollision(),
-            JointPlanner(JointSpace.pr2_right_arm()),
-        )
-        self._push = PushPlanner(push_ports, push_options)
+        self._push = PushPlanner(default_push_ports(int(restarts)), push_options)
         group = ReentrantCallbackGroup()
         self.create_service(
             PlanRetrieval, '~/plan_retrieval', self._on_retrieval, callback_group=group

@@ -30,7 +30,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import rclpy
 from m4m_msgs.action import ExecutePlan
 from m4m_msgs.msg import Plan as PlanMsg
 from m4m_msgs.msg import Violation as ViolationMsg
@@ -38,7 +37,6 @@ from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.action import ActionServer, CancelResponse, GoalResponse  # type: ignore[attr-defined]
 from rclpy.action.server import ServerGoalHandle
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
@@ -49,6 +47,7 @@ from m4m_core.plan.model import JointTrajectory, Plan, StepKind, TrajectoryPoint
 from m4m_core.robot.pr2 import ARM_JOINTS, GRIPPER_JOINTS
 from m4m_core.sim.live import wrapped_joint_gap
 from m4m_ros.conversions import MessageError, duration_to_msg, plan_from_msg, trajectory_to_msg
+from m4m_ros.nodes import run_node
 from m4m_ros.qos import LATCHED, RELIABLE_STREAM
 
 POLL = 0.005
@@ -477,19 +476,7 @@ class ExecutorNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Run the node until SIGINT; returns the process exit code."""
-    rclpy.init(args=args if args is not None else sys.argv)
-    node = ExecutorNode()
-    executor = MultiThreadedExecutor(num_threads=4)
-    executor.add_node(node)
-    try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        executor.shutdown()
-        node.destroy_node()  # type: ignore[no-untyped-call]
-        rclpy.try_shutdown()  # type: ignore[attr-defined]
-    return 0
+    return run_node(ExecutorNode, 'executor', args, threads=4)
 
 
 if __name__ == '__main__':

@@ -4,7 +4,8 @@ Design "mapf_planner". ``m4m_msgs/PlanMapf``: the scene's movables at their pose
 outside the negative goal region given as a sparse voxel grid; the answer is one
 ``m4m_msgs/MapfPath`` per movable object, in object id order. It wraps
 `m4m_core.planning.m4m.CbsRearrangement` (`m4m_core.mapf.cbs.solve` on
-`MapfProblem.from_scene`), the port `m4m plan` uses. Parameters: ``cbs.*`` = `CbsOptions`.
+`MapfProblem.from_scene`), the port `m4m plan` uses. Parameters: ``cbs.*`` = `CbsOptions`,
+``push_room.*`` = `PushRoomOptions` (goals must leave room behind the object to push it).
 Malformed requests get INVALID_INPUT naming the field; the node keeps serving.
 """
 
@@ -23,6 +24,7 @@ from m4m_core.mapf.options import CbsOptions
 from m4m_core.mapf.problem import AgentPath
 from m4m_core.planning.m4m import CbsRearrangement, SceneGoalRegion
 from m4m_core.planning.ngr import NGR, VoxelGrid
+from m4m_core.planning.push_room import PushRoomOptions
 from m4m_ros.conversions import MessageError, mapf_path_to_msg, voxel_grid_from_msg
 from m4m_ros.nodes import run_node
 from m4m_ros.nodes.arm_planner import request_scene, time_budget
@@ -49,7 +51,10 @@ class MapfPlannerNode(Node):
     def __init__(self) -> None:
         super().__init__('mapf_planner')
         self._log = self.get_logger()  # type: ignore[no-untyped-call]
-        self._cbs = CbsRearrangement(declare_options(self, CbsOptions, 'cbs.'))
+        self._cbs = CbsRearrangement(
+            declare_options(self, CbsOptions, 'cbs.'),
+            declare_options(self, PushRoomOptions, 'push_room.'),
+        )
         self.create_service(
             PlanMapf, '~/plan_mapf', self._on_mapf, callback_group=ReentrantCallbackGroup()
         )

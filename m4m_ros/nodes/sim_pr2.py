@@ -21,7 +21,6 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
-import rclpy
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Vector3
 from m4m_msgs.msg import ObjectDetection, ObjectDetectionArray
@@ -30,7 +29,6 @@ from m4m_msgs.msg import Violation as ViolationMsg
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -56,6 +54,7 @@ from m4m_ros.conversions import (
     trajectory_from_msg,
     violation_to_msg,
 )
+from m4m_ros.nodes import run_node
 from m4m_ros.params import declare_options
 from m4m_ros.qos import LATCHED, RELIABLE_STREAM
 
@@ -284,10 +283,11 @@ class SimPr2Node(Node):
 
     # -- the physics thread ---------------------------------------------------------------------
 
-    def shutdown(self) -> None:
-        """Stop the physics thread and wait for it."""
+    def destroy_node(self) -> None:
+        """Stop the physics thread and wait for it, then the node."""
         self._stop.set()
         self._thread.join(timeout=5.0)
+        super().destroy_node()  # type: ignore[no-untyped-call]
 
     def _run(self) -> None:
         while not self._scene_ready.wait(0.1):
@@ -436,25 +436,7 @@ class SimPr2Node(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Run the node until SIGINT; returns the process exit code."""
-    rclpy.init(args=args if args is not None else sys.argv)
-    try:
-        node = SimPr2Node()
-    except (ValueError, SceneError) as err:
-        rclpy.logging.get_logger('sim_pr2').fatal(str(err))  # type: ignore[no-untyped-call]
-        rclpy.try_shutdown()  # type: ignore[attr-defined]
-        return 1
-    executor = MultiThreadedExecutor(num_threads=2)
-    executor.add_node(node)
-    try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        executor.shutdown()
-        node.shutdown()
-        node.destroy_node()  # type: ignore[no-untyped-call]
-        rclpy.try_shutdown()  # type: ignore[attr-defined]
-    return 0
+    return run_node(SimPr2Node, 'sim_pr2', args, threads=2)
 
 
 if __name__ == '__main__':

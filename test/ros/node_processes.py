@@ -12,15 +12,23 @@ WAIT_TIMEOUT = 30.0
 
 
 def stop_node(process: subprocess.Popen[bytes]) -> int:
-    """SIGINT, then wait (kill after 10 s); the exit code (-9 if killed)."""
+    """SIGINT, then wait; the exit code, or -9 if it did not stop within 10 s.
+
+    A process that hangs gets SIGABRT first, so that its `faulthandler` (the nodes enable it)
+    writes every thread's stack to its log, and is killed if that does not end it.
+    """
     if process.poll() is not None:
         return process.returncode
     process.send_signal(signal.SIGINT)
     try:
         return process.wait(timeout=10.0)
     except subprocess.TimeoutExpired:
-        process.kill()
-        process.wait()
+        process.send_signal(signal.SIGABRT)
+        try:
+            process.wait(timeout=2.0)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait()
         return -9
 
 

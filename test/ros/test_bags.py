@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import itertools
 import os
-import signal
 import subprocess
 import sys
 import time
@@ -20,6 +19,7 @@ import pytest
 rclpy = pytest.importorskip('rclpy')
 
 from m4m_msgs.msg import Scene as SceneMsg  # noqa: E402
+from node_processes import stop_node  # noqa: E402
 from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rosbags.highlevel import AnyReader  # noqa: E402
@@ -38,7 +38,6 @@ DEMO_PROBLEM = '200001'
 """The reference problem of the shipped demo bag and the object database's ref classes."""
 DEMO_BAG = REPO / 'm4m_ros' / 'data' / 'bags' / f'scene_{DEMO_PROBLEM}'
 DOMAIN = 11  # distinct per ROS test module (see test/ros/README.md)
-TIMEOUT = 15.0
 REFERENCE = load_reference_scene(DEMO_PROBLEM)
 
 
@@ -66,12 +65,7 @@ def _node(name: str) -> list[str]:
 
 
 def _stop(process: subprocess.Popen[bytes], log: Path) -> None:
-    process.send_signal(signal.SIGINT)
-    try:
-        code = process.wait(timeout=TIMEOUT)
-    finally:
-        process.kill()
-    assert code == 0, log.read_text(errors='replace')
+    assert stop_node(process) == 0, log.read_text(errors='replace')
 
 
 def _finish(process: subprocess.Popen[bytes], log: Path, timeout: float = 30.0) -> None:

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import math
 import os
-import signal
 import subprocess
 import sys
 import time
@@ -22,6 +21,7 @@ rclpy = pytest.importorskip('rclpy')
 from m4m_msgs.msg import ObjectDetectionArray  # noqa: E402
 from m4m_msgs.msg import Scene as SceneMsg  # noqa: E402
 from m4m_msgs.srv import GetScene  # noqa: E402
+from node_processes import stop_node  # noqa: E402
 from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter as _RclpyParameter  # noqa: E402
@@ -80,12 +80,7 @@ def _start(name: str, env: dict[str, str], log: Path, *ros_args: str) -> subproc
 
 
 def _stop(process: subprocess.Popen[bytes], log: Path) -> None:
-    process.send_signal(signal.SIGINT)
-    try:
-        code = process.wait(timeout=TIMEOUT)
-    finally:
-        process.kill()
-    assert code == 0, log.read_text(errors='replace')
+    assert stop_node(process) == 0, log.read_text(errors='replace')
 
 
 class _Probe:
