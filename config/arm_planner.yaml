@@ -8,6 +8,7 @@ arm_planner:
     push.push_height: 0.03          # m above the shelf floor
     push.standoff: 0.05             # m before the object
     push.samples: 1
+    push.approach_speed_fraction: 0.3  # of the velocity limits; push and retreat use 0.1
     ngr.resolution: 0.01            # m (reference: 1 cm voxels)
     ngr.bounds_min: [0.25, -1.0, 0.70]
     ngr.bounds_max: [1.15, 0.0, 1.15]

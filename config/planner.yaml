@@ -2,7 +2,6 @@
 # The M4MOptions fields it uses, 1:1 (push options live in arm_planner.yaml).
 planner:
   ros__parameters:
-    time_budget: 120.0              # s, for goals with time_budget 0 (paper: 120)
     object_order: paper             # 'paper' (Algorithm 1) or 'random' (reference code)
     candidates_per_push: 1
     simulate_final: true

@@ -11,7 +11,7 @@
    reference scene onto ``/scene_ingestion/scene`` (an object database with the scene's classes
    is written under ``--logs``); the scene the planner receives must equal the one planned
    in-process (`fuse_detections` of the same detections), so both sides plan on one scene.
-3. Each run plans the problem in-process (`plan_m4m` over ``reseeded_ports(default_ports(...))``,
+3. Each run plans the problem in-process (`plan_m4m` over ``default_ports(...)``, as `m4m plan`,
    the node's per-call seeding; `InProcessPlanner` keeps the planners for the whole benchmark
    and one simulator per scene, as the nodes do) and through the nodes (a Retrieve goal with
    ``execute: false`` sent with `M4MCommander`, timed from sending the goal to receiving the
@@ -291,7 +291,7 @@ def format_report(
         '- nodes: arm_planner, mapf_planner, sim_validator ×2, planner (m4m_bringup, own '
         'ROS_DOMAIN_ID, localhost discovery); Retrieve goals with execute: false via '
         'M4MCommander, wall time from sending the goal to the result',
-        '- in-process: `plan_m4m(scene, reseeded_ports(default_ports(scene, options)), options)` '
+        '- in-process: `plan_m4m(scene, default_ports(scene, options), options)` '
         "(the node's per-call seeding) on the scene scene_ingestion publishes; planners built "
         'once, one simulator per scene, like the nodes',
         '- overhead = (nodes − in-process) / in-process; "planning" compares the planning_time '
@@ -576,15 +576,14 @@ class InProcessPlanner:
 
     def _ports_for(self, scene: Scene) -> M4MPorts:
         from m4m_core.planning.m4m import default_ports
-        from m4m_ros.nodes.planner import reseeded_ports
 
         if self._ports is None or scene != self._scene:
             fresh, validation = default_ports(scene, self.options)
             self._validations.append(validation)
             if self._planners is None:
                 self._planners = fresh
-            self._ports = reseeded_ports(
-                dataclasses.replace(self._planners, push_validation=fresh.push_validation)
+            self._ports = dataclasses.replace(
+                self._planners, push_validation=fresh.push_validation
             )
             self._scene = scene
         return self._ports

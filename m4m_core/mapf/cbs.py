@@ -57,7 +57,7 @@ class MapfStatus(enum.Enum):
     """Some agent cannot reach the outside of the NGR, or no conflict-free combination exists
     within the horizon."""
     TIMEOUT = 'timeout'
-    """The time limit or the caller's deadline passed first."""
+    """The time limit, the expansion limit or the caller's deadline came first."""
     INVALID_INPUT = 'invalid_input'
     """The problem cannot be searched (e.g. a start outside the floor rectangle)."""
 
@@ -315,6 +315,9 @@ class _Search:
                     for a in problem.agents
                 )
                 return self.result(MapfStatus.SUCCESS, paths=paths, sum_of_costs=node.cost)
+            if self.high_level_expansions >= self.options.max_expansions:
+                message = f'CBS reached its limit of {self.options.max_expansions} expansions'
+                return self.result(MapfStatus.TIMEOUT, message)
             self.high_level_expansions += 1
             for new_constraints in self.split(self.choose_conflict(node)):
                 child = self.child(node, new_constraints)

@@ -41,6 +41,10 @@ class CbsOptions:
     Attributes:
         time_limit: CBS wall-time limit in seconds (> 0; reference 30 s), on top of the
             caller's `Deadline`.
+        max_expansions: largest number of high-level (constraint-tree) expansions (>= 1); the
+            search then ends as TIMEOUT. Unlike the time limit it does not depend on the
+            machine's speed, so a search it ends ends the same way everywhere: the default stops
+            well before 30 s on the 2-core dev VM (optimal CBS: about 110-300 expansions/s).
         focal_weight: high-level suboptimality bound w (>= 1). 1 is plain optimal CBS (the
             paper); w > 1 expands, among the nodes whose cost is at most w times the lowest,
             the one with the fewest conflicting agent pairs (bounded-suboptimal, as the
@@ -63,6 +67,7 @@ class CbsOptions:
     """
 
     time_limit: float = 30.0
+    max_expansions: int = 3000
     focal_weight: float = 1.0
     max_time_steps: int = 300
     cost_scale: float = 1000.0
@@ -81,6 +86,7 @@ class CbsOptions:
                 raise InvalidProblemError(msg)
 
         require(self.time_limit > 0, 'time_limit', '> 0 s')
+        require(self.max_expansions >= 1, 'max_expansions', '>= 1')
         require(
             math.isfinite(self.focal_weight) and self.focal_weight >= 1, 'focal_weight', '>= 1'
         )

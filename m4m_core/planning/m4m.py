@@ -65,7 +65,11 @@ from m4m_core.planning.push import (
     PushPlanResult,
     PushPorts,
 )
-from m4m_core.planning.push_room import PushRoomGoalRegion, PushRoomOptions
+from m4m_core.planning.push_room import (
+    ForbiddenDirections,
+    PushRoomGoalRegion,
+    PushRoomOptions,
+)
 from m4m_core.planning.push_validation import PushValidation, Selection, ValidationResult
 from m4m_core.planning.retrieval import RetrievalPlannerImpl
 from m4m_core.planning.status import PlanningStatus
@@ -214,6 +218,14 @@ class M4MOptions:
             run ends with NO_RETRIEVAL_PATH (>= 0). Algorithm 1 does not cover this case (it
             would loop without replanning until the time runs out); the failure then comes
             from sampling (grasp, approach) or the simulation, so another round can succeed.
+        replan_after: M4M loop iterations in a row without a valid push after which CBS
+            replans with, for every object it moved, the goals in the direction the pushes
+            failed forbidden (`m4m_core.planning.push_room.ForbiddenDirections`); >= 0, 0 never
+            (Algorithm 1, which then retries the same goals until the budget runs out). The
+            forbidden directions are dropped when a push is committed, or when CBS finds no
+            solution with them. Our addition.
+        forbidden_half_angle: half the opening of each forbidden cone of directions, radians,
+            in (0, π].
         push: PlanPush parameters.
         start_q: the arm's start configuration, radians (default the home configuration).
     """
@@ -228,6 +240,8 @@ class M4MOptions:
     simulate_final: bool = True
     retrieval_attempts: int = 2
     clear_retrieval_rounds: int = 2
+    replan_after: int = 20
+    forbidden_half_angle: float = math.radians(45.0)
     push: PushOptions = field(default_factory=PushOptions)
     start_q: tuple[float, ...] = HOME_ARM_POSITIONS
 
@@ -260,6 +274,15 @@ class M4MOptions:
             msg = (
                 'M4MOptions.clear_retrieval_rounds must be >= 0, got '
                 f'{self.clear_retrieval_rounds}'
+            )
+            raise ValueError(msg)
+        if self.replan_after < 0:
+            msg = f'M4MOptions.replan_after must be >= 0, got {self.replan_after}'
+            raise ValueError(msg)
+        if not 0 < self.forbidden_half_angle <= math.pi:
+            msg = (
+                'M4MOptions.forbidden_half_angle must be in (0, π] rad, got '
+                f'{self.forbidden_half_angle}'
             )
             raise ValueError(msg)
         if len(self.start_q) != len(HOME_ARM_POSITIONS) or not all(
@@ -601,6 +624,8 @@ def _m4m_loop(run: _Run, goal_region: GoalRegion, every_id: frozenset[int]) -> M
     replan = True
     clear_rounds = 0
     mapf: MapfResult | None = None
+    forbidden: dict[int, list[float]] = {}
+    failed_rounds = 0
     while not run.deadline.expired:
         run.counts['iterations'] += 1
         if replan:
@@ -609,7 +634,8 @@ def _m4m_loop(run: _Run, goal_region: GoalRegion, every_id: frozenset[int]) -> M
                 return run.result(PlanningStatus.SUCCESS, 'retrieval found', final)
             if run.deadline.expired or run.out_of_time:
                 break
-            mapf = run.cbs(goal_region)
+        if replan or mapf is None:
+            mapf = _cbs_without(run, goal_region, forbidden)
             if not mapf:
                 return _mapf_failure(run, mapf)
             replan = False
@@ -624,7 +650,6 @@ def _m4m_loop(run: _Run, goal_region: GoalRegion, every_id: frozenset[int]) -> M
                     f'{run.last_failure}'
                 )
                 return run.result(PlanningStatus.NO_RETRIEVAL_PATH, message)
-        assert mapf is not None
         for object_id in _moving_objects(run, mapf):
             if run.deadline.expired or run.out_of_time:
                 break
@@ -633,7 +658,35 @@ def _m4m_loop(run: _Run, goal_region: GoalRegion, every_id: frozenset[int]) -> M
                 break
         if run.out_of_time:
             break
+        if replan:
+            forbidden.clear()
+            failed_rounds = 0
+            continue
+        failed_rounds += 1
+        if run.options.replan_after and failed_rounds >= run.options.replan_after:
+            for path in mapf.paths:
+                if path.agent_id in mapf.moved_agents:
+                    start, end = path.start.position, path.final_pose.position
+                    heading = math.atan2(end[1] - start[1], end[0] - start[0])
+                    forbidden.setdefault(path.agent_id, []).append(heading)
+            failed_rounds = 0
+            mapf = None
     return run.timeout('M4M loop')
+
+
+def _cbs_without(
+    run: _Run, goal_region: GoalRegion, forbidden: dict[int, list[float]]
+) -> MapfResult:
+    """CBS with the ``forbidden`` push directions; without them if that finds no solution."""
+    if forbidden:
+        restricted = ForbiddenDirections(
+            goal_region, run.scene, forbidden, run.options.forbidden_half_angle
+        )
+        mapf = run.cbs(restricted)
+        if mapf or run.deadline.expired:
+            return mapf
+        forbidden.clear()
+    return run.cbs(goal_region)
 
 
 def _m4m_hat_loop(run: _Run, goal_region: GoalRegion, every_id: frozenset[int]) -> M4MResult:
@@ -791,6 +844,55 @@ class CbsRearrangement:
         return cbs_solve(problem, SceneCollisionModel(scene), goal_region, self.options, deadline)
 
 
+def stage_seed(rng: np.random.Generator) -> int:
+    """The seed (32 bits) of one retrieval or push planning call, drawn from the loop's generator.
+
+    Every such call plans with its own ``default_rng(stage_seed(rng))``, so a stage's result does
+    not depend on how many numbers the stages before it drew, and a remote planner (the ROS
+    planner node sends the seed with each request) plans exactly what the in-process one does.
+    """
+    return int(rng.integers(2**32))
+
+
+@dataclass(frozen=True, slots=True)
+class ReseededRetrieval:
+    """A `RetrievalPort` calling ``inner`` with its own generator per call (`stage_seed`)."""
+
+    inner: RetrievalPort
+
+    def plan_retrieval(
+        self,
+        scene: Scene,
+        obstacle_ids: frozenset[int],
+        start_q: JointArray,
+        deadline: Deadline,
+        rng: np.random.Generator,
+    ) -> RetrievalAttempt:
+        """See `RetrievalPort`."""
+        stage = np.random.default_rng(stage_seed(rng))
+        return self.inner.plan_retrieval(scene, obstacle_ids, start_q, deadline, stage)
+
+
+@dataclass(frozen=True, slots=True)
+class ReseededPushPlanner:
+    """A `PushPlannerPort` calling ``inner`` with its own generator per call (`stage_seed`)."""
+
+    inner: PushPlannerPort
+
+    def plan_push(
+        self,
+        scene: Scene,
+        object_id: int,
+        path: Sequence[XY],
+        q_start: JointArray,
+        rng: np.random.Generator,
+        deadline: Deadline,
+    ) -> PushPlanResult:
+        """See `PushPlannerPort`."""
+        stage = np.random.default_rng(stage_seed(rng))
+        return self.inner.plan_push(scene, object_id, path, q_start, stage, deadline)
+
+
 PUSH_IK_RESTARTS = 32
 """IK restarts per push-start orientation of the project's push planner."""
 
@@ -818,6 +920,8 @@ def default_push_ports(ik_restarts: int = PUSH_IK_RESTARTS) -> PushPorts:
 def default_ports(scene: Scene, options: M4MOptions) -> tuple[M4MPorts, PushValidation]:
     """The project's planners bound to the ports, for one scene.
 
+    Retrieval and push planning get a generator per call (`stage_seed`), as over ROS.
+
     Returns:
         The ports, and the push validation (close it when done: it may hold a process pool).
     """
@@ -827,10 +931,10 @@ def default_ports(scene: Scene, options: M4MOptions) -> tuple[M4MPorts, PushVali
         functools.partial(Validator, scene), options.workers, options.selection
     )
     ports = M4MPorts(
-        retrieval=retrieval,
+        retrieval=ReseededRetrieval(retrieval),
         ngr=NgrFromRetrieval(kinematics),
         mapf=CbsRearrangement(),
-        push_planner=PushPlanner(default_push_ports(), options.push),
+        push_planner=ReseededPushPlanner(PushPlanner(default_push_ports(), options.push)),
         push_validation=validation,
     )
     return ports, validation

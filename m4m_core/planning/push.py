@@ -155,6 +155,11 @@ class PushOptions:
         start_iterations: damped least-squares iterations per start (>= 1).
         start_candidates: collision-free push-start configurations tried per sample, best
             orientation first (>= 1).
+        approach_speed_fraction: fraction of the joint velocity limits the approach is timed
+            at, in (0, 1]. The approach touches nothing (planned with every object as an
+            obstacle), so it runs faster than the push and the retreat, which are timed by
+            `PushPorts.timing` (10 %, the reference's single speed): 0.3 cuts the simulated
+            time, and so the validation time, of a typical push by about a third.
         approach_iterations: RRT-Connect iterations of the approach planner per attempt (>= 1;
             the reference limited the approach search's time, an iteration limit keeps the
             result a function of the inputs and the generator state).
@@ -178,6 +183,7 @@ class PushOptions:
     start_seeds: int = 64
     start_iterations: int = 50
     start_candidates: int = 3
+    approach_speed_fraction: float = field(default=0.3, metadata={'min': 0.01, 'max': 1.0})
     approach_iterations: int = 300
     samples: int = 1
     require_contact: bool = True
@@ -230,6 +236,12 @@ class PushOptions:
             raise ValueError(msg)
         if self.samples < 1:
             msg = f'PushOptions.samples must be >= 1, got {self.samples}'
+            raise ValueError(msg)
+        if not 0 < self.approach_speed_fraction <= 1:
+            msg = (
+                'PushOptions.approach_speed_fraction must be in (0, 1], got '
+                f'{self.approach_speed_fraction}'
+            )
             raise ValueError(msg)
 
 
@@ -569,7 +581,9 @@ def _sample_push(
         push = push + (approach_states[-1] - q_push0)
         waypoints = np.vstack([approach_states, push[1:], push[-2::-1]])
         approach_end = len(approach_states) - 1
-        trajectory, _ = profile(waypoints, ports.timing)
+        fractions = [options.approach_speed_fraction] * approach_end
+        fractions += [ports.timing.speed_fraction] * (len(waypoints) - 1 - approach_end)
+        trajectory, _ = profile(waypoints, ports.timing, fractions)
         return PushCandidate(
             object_id=object_id,
             trajectory=trajectory,

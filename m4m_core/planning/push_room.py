@@ -20,6 +20,7 @@ necessary condition of the push planner's first sample point, not a sufficient o
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 from m4m_core.collision.objects import ObjectCollisionChecker
@@ -132,3 +133,54 @@ def _finger_box(options: PushRoomOptions) -> SceneObject:
         friction=0.0,
         name='finger_box',
     )
+
+
+class ForbiddenDirections:
+    """The `GoalRegion` port: ``region`` minus the directions pushes failed in (our addition).
+
+    When every push toward an object's CBS goal fails (no collision-free start, the arm
+    blocked, ...), CBS would return the same goal after every replan. The M4M loop then forbids,
+    for that object, the goals within ``half_angle`` of the failed direction of motion from its
+    current pose, and replans.
+
+    Args:
+        region: the goal test to restrict.
+        scene: the scene at the start of the CBS call (the agents' start poses).
+        directions: per agent id, the forbidden directions of motion, radians (atan2 of the
+            move in the planning frame's x-y plane).
+        half_angle: half the opening of each forbidden cone, radians, in (0, π].
+    """
+
+    def __init__(
+        self,
+        region: GoalRegion,
+        scene: Scene,
+        directions: Mapping[int, Sequence[float]],
+        half_angle: float,
+    ) -> None:
+        if not 0 < half_angle <= math.pi:
+            msg = f'ForbiddenDirections.half_angle must be in (0, π] rad, got {half_angle}'
+            raise ValueError(msg)
+        self.region = region
+        self.scene = scene
+        self.directions = {k: tuple(v) for k, v in directions.items()}
+        self.half_angle = half_angle
+
+    def is_outside(self, agent_id: int, pose: Pose) -> bool:
+        """True if ``region`` accepts the pose and the move to it is in no forbidden direction."""
+        if not self.region.is_outside(agent_id, pose):
+            return False
+        forbidden = self.directions.get(agent_id)
+        if not forbidden:
+            return True
+        start = self.scene[agent_id].pose.position
+        dx, dy = pose.position[0] - start[0], pose.position[1] - start[1]
+        if math.hypot(dx, dy) < 1e-9:
+            return True
+        heading = math.atan2(dy, dx)
+        return all(abs(_wrap(heading - d)) >= self.half_angle for d in forbidden)
+
+
+def _wrap(angle: float) -> float:
+    """The angle in [-π, π), radians."""
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi

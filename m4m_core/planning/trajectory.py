@@ -86,6 +86,7 @@ def segment_durations(
     waypoints: FloatArray,
     options: TimingOptions,
     velocity_limits: Sequence[float] | None = None,
+    speed_fractions: FloatArray | None = None,
 ) -> FloatArray:
     """(N-1,) durations in seconds: max_j |Δq_j| / (speed_fraction × v_j), floored.
 
@@ -93,28 +94,54 @@ def segment_durations(
         waypoints: (N, 7) joint states in rad.
         options: timing options.
         velocity_limits: rad/s per joint (default the PR2 arm's URDF limits).
+        speed_fractions: (N-1,) fraction of the velocity limits per segment, each in (0, 1]
+            (default ``options.speed_fraction`` for all).
     """
     limits = np.asarray(
         velocity_limits if velocity_limits is not None else [lim.velocity for lim in ARM_LIMITS]
     )
     steps = np.abs(np.diff(np.asarray(waypoints, dtype=np.float64), axis=0))
-    durations = np.max(steps / (options.speed_fraction * limits), axis=1, initial=0.0)
+    fractions = (
+        np.full(len(steps), options.speed_fraction)
+        if speed_fractions is None
+        else np.asarray(speed_fractions, dtype=np.float64)
+    )
+    if fractions.shape != (len(steps),) or not np.all((fractions > 0) & (fractions <= 1)):
+        msg = f'speed_fractions must be {len(steps)} values in (0, 1], got {fractions}'
+        raise ValueError(msg)
+    durations = np.max(steps / (fractions[:, None] * limits), axis=1, initial=0.0)
     return np.asarray(np.maximum(durations, options.min_segment_duration), dtype=np.float64)
 
 
 def profile(
-    waypoints: FloatArray, options: TimingOptions | None = None
+    waypoints: FloatArray,
+    options: TimingOptions | None = None,
+    speed_fractions: Sequence[float] | None = None,
 ) -> tuple[JointTrajectory, NDArray[np.int64]]:
     """A timed, densified `JointTrajectory` (joint names `ARM_JOINTS`) through the waypoints.
 
     Args:
         waypoints: (N, 7) joint states in rad, N >= 1 (continuous joints already unwrapped).
         options: timing options (default `TimingOptions()`).
+        speed_fractions: (N-1,) fraction of the velocity limits for each segment between input
+            waypoints, in (0, 1] (default ``options.speed_fraction`` for every segment).
 
     Returns:
         The trajectory, starting at time 0, and per input waypoint its point index in it.
     """
     options = options if options is not None else TimingOptions()
     dense, index = densify(waypoints, options.max_waypoint_step)
-    times = np.concatenate([[0.0], np.cumsum(segment_durations(dense, options))])
+    dense_fractions = None
+    if speed_fractions is not None:
+        if len(speed_fractions) != len(index) - 1:
+            msg = (
+                f'speed_fractions needs one value per segment ({len(index) - 1}), '
+                f'got {len(speed_fractions)}'
+            )
+            raise ValueError(msg)
+        # Dense segment j lies in input segment i when index[i] <= j < index[i + 1].
+        owner = np.searchsorted(index, np.arange(len(dense) - 1), side='right') - 1
+        dense_fractions = np.asarray(speed_fractions, dtype=np.float64)[owner]
+    durations = segment_durations(dense, options, speed_fractions=dense_fractions)
+    times = np.concatenate([[0.0], np.cumsum(durations)])
     return JointTrajectory.from_arrays(times.tolist(), dense.tolist(), ARM_JOINTS), index

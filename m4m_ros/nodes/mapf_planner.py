@@ -6,11 +6,14 @@ outside the negative goal region given as a sparse voxel grid; the answer is one
 `m4m_core.planning.m4m.CbsRearrangement` (`m4m_core.mapf.cbs.solve` on
 `MapfProblem.from_scene`), the port `m4m plan` uses. Parameters: ``cbs.*`` = `CbsOptions`,
 ``push_room.*`` = `PushRoomOptions` (goals must leave room behind the object to push it).
+Goals in the request's forbidden directions of motion (per object) are refused
+(`m4m_core.planning.push_room.ForbiddenDirections`, the planner's replan after failed pushes).
 Malformed requests get INVALID_INPUT naming the field; the node keeps serving.
 """
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -21,10 +24,12 @@ from rclpy.node import Node
 from m4m_core.deadline import Deadline
 from m4m_core.mapf.cbs import MapfStatus
 from m4m_core.mapf.options import CbsOptions
+from m4m_core.mapf.ports import GoalRegion
 from m4m_core.mapf.problem import AgentPath
 from m4m_core.planning.m4m import CbsRearrangement, SceneGoalRegion
 from m4m_core.planning.ngr import NGR, VoxelGrid
-from m4m_core.planning.push_room import PushRoomOptions
+from m4m_core.planning.push_room import ForbiddenDirections, PushRoomOptions
+from m4m_core.scene.model import Scene
 from m4m_ros.conversions import MessageError, mapf_path_to_msg, voxel_grid_from_msg
 from m4m_ros.nodes import run_node
 from m4m_ros.nodes.arm_planner import request_scene, time_budget
@@ -71,7 +76,13 @@ class MapfPlannerNode(Node):
             if not grid.occupied:
                 raise MessageError(field='ngr.occupied_indices', reason='the NGR has no cell')
             deadline = Deadline(time_budget(request.time_budget))
-            result = self._cbs.solve(scene, SceneGoalRegion(scene, ngr_from_grid(grid)), deadline)
+            region: GoalRegion = SceneGoalRegion(scene, ngr_from_grid(grid))
+            forbidden = forbidden_directions(request, scene)
+            if forbidden:
+                region = ForbiddenDirections(
+                    region, scene, forbidden, float(request.forbidden_half_angle)
+                )
+            result = self._cbs.solve(scene, region, deadline)
             response.error_code = _CODES[result.status]
             response.expansions = result.low_level_expansions
             if result:
@@ -93,6 +104,40 @@ class MapfPlannerNode(Node):
             self._log.warning(response.error_message)
         response.planning_time = time.perf_counter() - started
         return response
+
+
+def forbidden_directions(request: PlanMapf.Request, scene: Scene) -> dict[int, list[float]]:
+    """The request's forbidden directions of motion (rad) per movable object id.
+
+    Raises:
+        MessageError: arrays of different lengths, a non-finite direction, an id that is not a
+            movable object of the scene, or a half angle outside (0, π] with directions given.
+    """
+    ids = [int(i) for i in request.forbidden_object_ids]
+    directions = [float(d) for d in request.forbidden_directions]
+    if len(ids) != len(directions):
+        raise MessageError(
+            field='forbidden_directions',
+            reason=f'has {len(directions)} values for {len(ids)} forbidden_object_ids',
+        )
+    forbidden: dict[int, list[float]] = {}
+    for index, (object_id, direction) in enumerate(zip(ids, directions, strict=True)):
+        if object_id not in scene or not scene[object_id].is_movable:
+            raise MessageError(
+                field=f'forbidden_object_ids[{index}]',
+                reason=f'object {object_id} is not a movable object of the scene',
+            )
+        if not math.isfinite(direction):
+            raise MessageError(
+                field=f'forbidden_directions[{index}]', reason=f'must be finite, got {direction}'
+            )
+        forbidden.setdefault(object_id, []).append(direction)
+    half_angle = float(request.forbidden_half_angle)
+    if forbidden and not 0 < half_angle <= math.pi:
+        raise MessageError(
+            field='forbidden_half_angle', reason=f'must be in (0, π] rad, got {half_angle}'
+        )
+    return forbidden
 
 
 def _id(path: AgentPath) -> int:

@@ -14,9 +14,9 @@ Design "planner". `m4m_core.planning.m4m.plan_m4m` runs here unchanged; its port
   process (`m4m_core.planning.push_validation`, the same check as `m4m plan`).
 
 Randomness: each retrieval and push planning call gets its own seed, drawn from the loop's one
-generator (`stage_seed`), and the node plans with ``default_rng(seed)``. `reseeded_ports` gives
-the in-process ports the same per-call seeding, so `plan_m4m` over `reseeded_ports(default_ports
-(...))` gives the plan this node gives for the same scene, options and seed.
+generator (`m4m_core.planning.m4m.stage_seed`), and the node plans with ``default_rng(seed)``:
+the in-process ports of `m4m plan` (`default_ports`) seed every call the same way, so this node
+gives the plan `m4m plan` gives for the same scene, options and seed.
 
 Interfaces: the ``retrieve`` action (``m4m_msgs/action/Retrieve``) and the ``~/retrieve_object``
 service (``m4m_msgs/srv/RetrieveObject``, the same as one blocking call). One retrieval at a time
@@ -70,13 +70,13 @@ from m4m_core.planning.m4m import (
     M4MOptions,
     M4MPorts,
     M4MResult,
-    PushPlannerPort,
     RetrievalAttempt,
-    RetrievalPort,
     SceneGoalRegion,
     plan_m4m,
+    stage_seed,
 )
 from m4m_core.planning.push import PushCandidate, PushFailure, PushPlanResult
+from m4m_core.planning.push_room import ForbiddenDirections
 from m4m_core.planning.push_validation import (
     INITIAL_SLOWNESS,
     SETTLE_ALLOWANCE,
@@ -121,59 +121,6 @@ _STATUS_CODES = {
     PlanningStatus.MAPF_FAILED: R.MAPF_FAILED,
     PlanningStatus.INVALID_INPUT: R.INVALID_INPUT,
 }
-
-
-def stage_seed(rng: np.random.Generator) -> int:
-    """The seed (32 bits) of one planning call, drawn from the loop's generator."""
-    return int(rng.integers(2**32))
-
-
-@dataclass(frozen=True, slots=True)
-class ReseededRetrieval:
-    """A `RetrievalPort` calling ``inner`` with ``default_rng(stage_seed(rng))``."""
-
-    inner: RetrievalPort
-
-    def plan_retrieval(
-        self,
-        scene: Scene,
-        obstacle_ids: frozenset[int],
-        start_q: JointArray,
-        deadline: Deadline,
-        rng: np.random.Generator,
-    ) -> RetrievalAttempt:
-        """See `RetrievalPort`."""
-        stage = np.random.default_rng(stage_seed(rng))
-        return self.inner.plan_retrieval(scene, obstacle_ids, start_q, deadline, stage)
-
-
-@dataclass(frozen=True, slots=True)
-class ReseededPushPlanner:
-    """A `PushPlannerPort` calling ``inner`` with ``default_rng(stage_seed(rng))``."""
-
-    inner: PushPlannerPort
-
-    def plan_push(
-        self,
-        scene: Scene,
-        object_id: int,
-        path: Sequence[XY],
-        q_start: JointArray,
-        rng: np.random.Generator,
-        deadline: Deadline,
-    ) -> PushPlanResult:
-        """See `PushPlannerPort`."""
-        stage = np.random.default_rng(stage_seed(rng))
-        return self.inner.plan_push(scene, object_id, path, q_start, stage, deadline)
-
-
-def reseeded_ports(ports: M4MPorts) -> M4MPorts:
-    """In-process ports with this node's per-call seeding (for comparisons with the node)."""
-    return dataclasses.replace(
-        ports,
-        retrieval=ReseededRetrieval(ports.retrieval),
-        push_planner=ReseededPushPlanner(ports.push_planner),
-    )
 
 
 class GoalCancelledError(Exception):
@@ -367,10 +314,19 @@ class RemoteMapf:
     def solve(self, scene: Scene, goal_region: GoalRegion, deadline: Deadline) -> MapfResult:
         """See `RearrangementPort`."""
         self.remote.progress.enter(Retrieve.Feedback.PHASE_MAPF)
+        forbidden: list[tuple[int, float]] = []
+        half_angle = 0.0
+        if isinstance(goal_region, ForbiddenDirections):
+            forbidden = [(k, d) for k, ds in goal_region.directions.items() for d in ds]
+            half_angle = goal_region.half_angle
+            goal_region = goal_region.region
         assert isinstance(goal_region, SceneGoalRegion)
         request = PlanMapf.Request(
             scene=scene_to_msg(scene),
             ngr=voxel_grid_to_msg(goal_region.ngr.to_voxel_grid()),
+            forbidden_object_ids=[k for k, _ in forbidden],
+            forbidden_directions=[d for _, d in forbidden],
+            forbidden_half_angle=half_angle,
             time_budget=max(deadline.remaining, 1e-3),
         )
         response = self.remote.call(self.client, request, self.remote.timeout(deadline), 'CBS')
@@ -708,7 +664,6 @@ class PlannerNode(Node):
             self.declare_parameter(name, default, ParameterDescriptor(description=description))
 
         defaults = M4MOptions()
-        declare('time_budget', defaults.budget, 'budget of a goal with time_budget 0, s (> 0)')
         declare(
             'object_order', defaults.object_order, "M4MOptions.object_order: 'paper' or 'random'"
         )
@@ -876,14 +831,10 @@ class PlannerNode(Node):
 
     def _options(self, request: RetrieveRequest) -> M4MOptions | str:
         value = self.get_parameter
-        budget = request.time_budget
-        if budget == 0.0:
-            budget = float(value('time_budget').value)
+        budget = float(request.time_budget)
         if not (math.isfinite(budget) and budget > 0):
-            return (
-                'time_budget: must be a finite number of seconds > 0 (0: the default), '
-                f'got {request.time_budget}'
-            )
+            return f'time_budget: must be a finite number of seconds > 0, got {budget}'
+
         if request.algorithm not in (Retrieve.Goal.ALGORITHM_M4M, Retrieve.Goal.ALGORITHM_M4M_HAT):
             return f"algorithm: must be 'm4m' or 'm4m_hat', got {request.algorithm!r}"
         try:

@@ -142,6 +142,8 @@ def test_options_are_validated() -> None:
         CbsOptions(focal_weight=0.5)
     with pytest.raises(InvalidProblemError, match='proximity_scale'):
         CbsOptions(proximity_scale=0.0)
+    with pytest.raises(InvalidProblemError, match='max_expansions'):
+        CbsOptions(max_expansions=0)
     with pytest.raises(InvalidProblemError, match='duplicate agent id 2'):
         MapfProblem.of([(2, Pose()), (2, Pose())])
 
@@ -210,6 +212,18 @@ def test_the_deadline_is_honoured(budget: float) -> None:
     limited = solve(problem, world, world, CbsOptions.optimal(time_limit=budget))
     assert limited.status is MapfStatus.TIMEOUT
     assert limited.elapsed <= budget + 0.1
+
+
+def test_the_expansion_limit_ends_the_search_the_same_way_every_time() -> None:
+    problem, world = toy_shelf(0)
+    options = CbsOptions.optimal(max_expansions=7, time_limit=1e6)
+    runs = [solve(problem, world, world, options) for _ in range(2)]
+    for result in runs:
+        assert result.status is MapfStatus.TIMEOUT
+        assert result.high_level_expansions == 7
+        assert '7 expansions' in result.message
+        assert not result.paths
+    assert runs[0].low_level_expansions == runs[1].low_level_expansions
 
 
 def test_a_focal_weight_bounds_the_cost() -> None:

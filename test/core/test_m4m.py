@@ -23,6 +23,7 @@ from m4m_core.cli import plan_cmd
 from m4m_core.deadline import Deadline
 from m4m_core.geometry import Pose
 from m4m_core.mapf.cbs import MapfResult, MapfStatus
+from m4m_core.mapf.ports import GoalRegion
 from m4m_core.mapf.problem import AgentPath, cell_of
 from m4m_core.plan.io import plan_from_json, plan_to_json, read_plan
 from m4m_core.plan.model import JointTrajectory, PlanStep, StepKind
@@ -279,7 +280,8 @@ def test_no_rearrangement_needed_gives_just_the_retrieval() -> None:
 def test_a_push_simulator_that_always_fails_times_out_within_the_budget() -> None:
     ports, _ = toy_ports(push_validation=ToyValidation(always_fail=True))
     started = time.monotonic()
-    result = plan_m4m(toy_scene(*TWO_BLOCKERS), ports, M4MOptions(budget=0.5))
+    options = M4MOptions(budget=0.5, replan_after=0)  # the paper's loop: CBS only after a push
+    result = plan_m4m(toy_scene(*TWO_BLOCKERS), ports, options)
     elapsed = time.monotonic() - started
     assert result.status is PlanningStatus.TIMEOUT
     assert elapsed < 0.5 + 1.0
@@ -298,6 +300,79 @@ def test_a_failing_push_planner_for_one_object_moves_on_to_the_next() -> None:
     assert [s.object_id for s in result.plan.steps] == [12]
     assert 'PlanPush, object 11' in result.message
     assert planner.calls[:3] == [11, 12, 11]
+
+
+class SidewaysMapf:
+    """Each object in the NGR goes straight out of it: +y if the goal test allows, else -y."""
+
+    def __init__(self) -> None:
+        self.goals: list[dict[int, int]] = []  # per call: object id -> direction (+1 / -1)
+
+    def solve(self, scene: Scene, goal_region: GoalRegion, deadline: Deadline) -> MapfResult:
+        paths, chosen = [], {}
+        for obj in scene.movables:
+            x, y, z = obj.pose.position
+            cells = [cell_of(x, y)]
+            if inside(obj.pose):
+                for sign in (1, -1):
+                    cells = [cell_of(x, y)]
+                    edge = NGR_Y[1] + 0.02 if sign > 0 else NGR_Y[0] - 0.02
+                    while sign * (cells[-1][1] * 0.01 - edge) < 0:
+                        cells.append((cells[-1][0], cells[-1][1] + sign))
+                    goal = obj.pose.with_position(x, cells[-1][1] * 0.01, z)
+                    if goal_region.is_outside(obj.id, goal):
+                        chosen[obj.id] = sign
+                        break
+                else:
+                    return MapfResult(MapfStatus.NO_SOLUTION, 'toy: no goal', failed_agent=obj.id)
+            paths.append(AgentPath(obj.id, obj.pose, tuple(cells), float(len(cells))))
+        self.goals.append(chosen)
+        return MapfResult(MapfStatus.SUCCESS, paths=tuple(paths))
+
+
+class PushesOnlyTowardMinusY(ToyPushPlanner):
+    """Pushes of ``object_id`` in +y always fail (as if no push start were collision-free)."""
+
+    def __init__(self, object_id: int) -> None:
+        super().__init__()
+        self.object_id = object_id
+
+    def plan_push(
+        self,
+        scene: Scene,
+        object_id: int,
+        path: Sequence[tuple[float, float]],
+        q_start: np.ndarray,
+        rng: np.random.Generator,
+        deadline: Deadline,
+    ) -> PushPlanResult:
+        if object_id == self.object_id and path[-1][1] > path[0][1]:
+            self.calls.append(object_id)
+            return PushPlanResult(object_id, None, (PushFailure.START_IK,))
+        return super().plan_push(scene, object_id, path, q_start, rng, deadline)
+
+
+def test_cbs_replans_without_the_direction_every_push_failed_in() -> None:
+    mapf, planner = SidewaysMapf(), PushesOnlyTowardMinusY(11)
+    ports, _ = toy_ports(mapf=mapf, push_planner=planner)
+    scene = toy_scene((11, 0.75, -0.5))
+    result = plan_m4m(scene, ports, M4MOptions(budget=10, seed=0, replan_after=3))
+    assert result.status is PlanningStatus.SUCCESS, result.message
+    # Three rounds of failed +y pushes, then CBS again with +y forbidden for object 11.
+    assert mapf.goals[:2] == [{11: 1}, {11: -1}]
+    assert planner.calls[:4] == [11, 11, 11, 11]
+    assert result.poses[11].position[1] < NGR_Y[0]
+    assert [s.object_id for s in result.plan.steps[:-1]] == [11]
+
+
+def test_without_replanning_the_loop_keeps_the_goal_no_push_reaches() -> None:
+    mapf, planner = SidewaysMapf(), PushesOnlyTowardMinusY(11)
+    ports, _ = toy_ports(mapf=mapf, push_planner=planner)
+    options = M4MOptions(budget=0.5, seed=0, replan_after=0)
+    result = plan_m4m(toy_scene((11, 0.75, -0.5)), ports, options)
+    assert result.status is PlanningStatus.TIMEOUT
+    assert mapf.goals == [{11: 1}]
+    assert 'no collision-free IK' in result.message
 
 
 @pytest.mark.parametrize(('unlucky', 'succeeds'), [(2, True), (3, False)])
@@ -447,7 +522,8 @@ def _replay(scene: Scene, plan_json: str) -> SimulationReport:
 @pytest.mark.parametrize('scene_id', ['100000', '100002', '200002'])
 def test_a_reference_plan_replays_from_scratch_and_retrieves_the_ooi(scene_id: str) -> None:
     scene = load_reference_scene(scene_id)
-    budget = 120.0
+    # Generous: these solve in 10-60 s on the 2-core VM, and a loaded machine must not fail them.
+    budget = 300.0
     started = time.monotonic()
     result = plan_scene(scene, M4MOptions(budget=budget, seed=0))
     assert time.monotonic() - started < budget + 1.0

@@ -28,6 +28,7 @@ from m4m_core.planning.push import (
     shortcut_path,
 )
 from m4m_core.planning.status import PlanningStatus
+from m4m_core.planning.trajectory import TimingOptions, profile
 from m4m_core.robot.pr2 import TOOL_FRAME
 from m4m_core.scene.model import ObjectKind, Scene, SceneObject, Shape
 from m4m_core.scene.shelf import FLOOR_TOP_Z, shelf_part_poses
@@ -291,6 +292,27 @@ def test_plan_push_approaches_pushes_through_the_object_and_retreats() -> None:
     assert times[0] == 0.0 and len(times) >= len(cand.waypoints)
 
 
+def test_the_approach_is_timed_faster_than_the_push_and_the_retreat() -> None:
+    scene = toy_scene()
+    path = straight_path((0.75, -0.5), (0.75, -0.3))
+    found = {}
+    for fraction in (0.1, 0.3):
+        options = replace(TOY_OPTIONS, approach_speed_fraction=fraction)
+        result = plan_push(
+            scene, 10, path, HOME, ports(), options, np.random.default_rng(0), Deadline(10)
+        )
+        assert result.candidate is not None, result.describe()
+        found[fraction] = result.candidate
+    slow, fast = found[0.1], found[0.3]
+    assert np.array_equal(slow.waypoints, fast.waypoints)
+    approach = slow.waypoints[: slow.approach_end + 1]
+    at_push_speed = profile(approach, TimingOptions(speed_fraction=0.1))[0].duration
+    at_approach_speed = profile(approach, TimingOptions(speed_fraction=0.3))[0].duration
+    assert at_approach_speed < at_push_speed
+    expected = slow.trajectory.duration - at_push_speed + at_approach_speed
+    assert fast.trajectory.duration == pytest.approx(expected, rel=1e-9)
+
+
 def test_plan_push_is_a_function_of_the_generator_state() -> None:
     scene = toy_scene()
     path = straight_path((0.75, -0.5), (0.6, -0.5))
@@ -384,6 +406,7 @@ def test_an_expired_deadline_stops_sampling() -> None:
         ('samples', 0),
         ('tool_pitches', ()),
         ('standoff', math.nan),
+        ('approach_speed_fraction', 0.0),
     ],
 )
 def test_bad_options_name_the_field(field: str, value: object) -> None:

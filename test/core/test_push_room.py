@@ -18,7 +18,7 @@ from m4m_core.deadline import Deadline
 from m4m_core.geometry import Pose
 from m4m_core.planning.m4m import CbsRearrangement
 from m4m_core.planning.push import aabb_exit_point
-from m4m_core.planning.push_room import PushRoomGoalRegion, PushRoomOptions
+from m4m_core.planning.push_room import ForbiddenDirections, PushRoomGoalRegion, PushRoomOptions
 from m4m_core.scene.library import load_reference_scene
 from m4m_core.scene.model import Scene
 from m4m_core.scene.shelf import FLOOR_TOP_Z
@@ -134,3 +134,28 @@ def test_options_are_validated(field: str, value: float) -> None:
     changed: dict[str, Any] = {field: value}
     with pytest.raises(ValueError, match=f'PushRoomOptions.{field}'):
         PushRoomOptions(**changed)
+
+
+def test_forbidden_directions_reject_goals_in_their_cone_only() -> None:
+    ring = Ring(SCENE, BEHIND_OOI, 0.015)
+    region = ForbiddenDirections(ring, SCENE, {BEHIND_OOI: [0.0]}, math.radians(45))
+    for angle, allowed in (
+        (0.0, False),
+        (40.0, False),
+        (-40.0, False),
+        (50.0, True),
+        (180.0, True),
+    ):
+        goal = moved(
+            SCENE,
+            BEHIND_OOI,
+            0.02 * math.cos(math.radians(angle)),
+            0.02 * math.sin(math.radians(angle)),
+        )
+        assert region.is_outside(BEHIND_OOI, goal) is allowed, angle
+    # Other agents, the start itself and the underlying test are untouched.
+    other = next(o.id for o in SCENE.movables if o.id != BEHIND_OOI)
+    assert region.is_outside(other, moved(SCENE, other, 0.02, 0.0))
+    assert not region.is_outside(BEHIND_OOI, moved(SCENE, BEHIND_OOI, -0.005, 0.0))
+    with pytest.raises(ValueError, match='half_angle'):
+        ForbiddenDirections(ring, SCENE, {}, 0.0)

@@ -4,8 +4,8 @@ arm_planner, mapf_planner, sim_validator ×2) → executor → sim_pr2, every no
 The bag is recorded here from the perception stand-in (scene_publisher) for a level-0 reference
 problem, with an object database written from that scene, then replayed with m4m_bag_play. The
 Retrieve goal executes its plan; sim_pr2 must report the object retrieved and no violation, and
-the plan must equal the in-process core planner's (`plan_m4m` over the project's ports, with the
-planner node's per-call seeding) for the same scene and seed. The shipped demo bag (problem
+the plan must equal the one `m4m plan` (run as a command: the in-process planner) gives for the
+scene scene_ingestion published, with the same seed. The shipped demo bag (problem
 200001) is exercised by `make demo` and, through scene_ingestion, by test_bags.py.
 """
 
@@ -36,11 +36,10 @@ from rclpy.node import Node  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 from test_planner_nodes import ros_env, start_node  # noqa: E402
 
-from m4m_core.planning.m4m import M4MOptions, default_ports, plan_m4m  # noqa: E402
-from m4m_core.scene.library import load_reference_scene  # noqa: E402
+from m4m_core.plan.io import read_plan  # noqa: E402
+from m4m_core.scene.library import load_reference_scene, save_scene  # noqa: E402
 from m4m_core.scene.model import ObjectKind, Scene, Shape  # noqa: E402
 from m4m_ros.conversions import plan_from_msg, scene_from_msg  # noqa: E402
-from m4m_ros.nodes.planner import reseeded_ports  # noqa: E402
 from m4m_ros.qos import LATCHED  # noqa: E402
 
 DOMAIN_ID = 14  # distinct per ROS test module (see test/ros/README.md)
@@ -183,13 +182,15 @@ def test_replayed_scene_is_planned_executed_and_equal_to_the_in_process_plan(
     assert wait_for(lambda: bool(client.status.get('retrieved')), 10.0), client.status
     assert client.status.get('violations', []) == [], client.status
     remote = plan_from_msg(result.plan)
-    options = M4MOptions(budget=BUDGET, seed=SEED)
-    ports, validation = default_ports(ingested, options)
-    with validation:
-        local = plan_m4m(ingested, reseeded_ports(ports), options)
-    assert local.succeeded, local.message
-    assert [s.kind for s in remote.steps] == [s.kind for s in local.plan.steps]
-    for ours, theirs in zip(remote.steps, local.plan.steps, strict=True):
+    scene_file = save_scene(ingested, tmp / 'ingested.yaml')
+    local_file = tmp / 'local_plan.json'
+    command = [sys.executable, '-m', 'm4m_core.cli.main', 'plan', str(scene_file)]
+    command += ['--budget', str(BUDGET), '--seed', str(SEED), '--out', str(local_file)]
+    done = subprocess.run(command, capture_output=True, timeout=BUDGET + 60.0, check=False)
+    assert done.returncode == 0, done.stdout.decode()[-2000:] + done.stderr.decode()[-2000:]
+    local = read_plan(local_file)
+    assert [s.kind for s in remote.steps] == [s.kind for s in local.steps]
+    for ours, theirs in zip(remote.steps, local.steps, strict=True):
         assert ours.grasp_index == theirs.grasp_index
         assert ours.object_id == theirs.object_id
         a, b = ours.trajectory, theirs.trajectory

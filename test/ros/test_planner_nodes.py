@@ -283,7 +283,24 @@ def test_malformed_planning_requests_get_codes_and_the_nodes_keep_serving(
     assert len(response.ngr.occupied_indices) > 100
     cells = response.ngr.size_x * response.ngr.size_y * response.ngr.size_z
     assert max(response.ngr.occupied_indices) < cells
-    mapf = PlanMapf.Request(scene=scene, ngr=response.ngr, time_budget=10.0)
+    ngr = response.ngr
+    ooi = load_reference_scene(EASY).ooi_id
+    for ids, directions, half, named in (
+        ([ooi], [0.0], 0.5, 'forbidden_object_ids[0]'),  # the OoI is not movable
+        ([], [0.3], 0.5, 'forbidden_directions'),  # lengths differ
+    ):
+        forbidding = PlanMapf.Request(
+            scene=scene,
+            ngr=ngr,
+            forbidden_object_ids=ids,
+            forbidden_directions=directions,
+            forbidden_half_angle=half,
+            time_budget=10.0,
+        )
+        answer = client.call(PlanMapf, '/mapf_planner/plan_mapf', forbidding)
+        assert answer.error_code == PlanMapf.Response.INVALID_INPUT, named
+        assert named in answer.error_message
+    mapf = PlanMapf.Request(scene=scene, ngr=ngr, time_budget=10.0)
     response = client.call(PlanMapf, '/mapf_planner/plan_mapf', mapf)
     assert response.error_code == PlanMapf.Response.SUCCESS, response.error_message
     assert list(response.paths) == []  # level 0: no movable object
@@ -299,7 +316,7 @@ def test_bad_goals_are_refused_with_their_codes_and_the_planner_keeps_serving(
     assert '4242' in unknown.error_message
     movable_or_shelf = client.retrieve(1)  # a shelf part
     assert movable_or_shelf.error_code == Retrieve.Result.UNKNOWN_OBJECT
-    for budget in (-1.0, float('nan')):
+    for budget in (0.0, -1.0, float('nan')):
         bad = client.retrieve(ooi, budget=budget)
         assert bad.error_code == Retrieve.Result.INVALID_INPUT
         assert 'time_budget' in bad.error_message
