@@ -52,6 +52,21 @@ class NumericIK:
         result = self.solver.solve(target, rng, frame, seed_q, max_solutions)
         return [np.asarray(s.positions, dtype=np.float64) for s in result.solutions]
 
+    def solutions_many(
+        self,
+        targets: Sequence[Pose],
+        frame: str,
+        rngs: Sequence[np.random.Generator],
+        max_solutions: int,
+    ) -> list[Sequence[FloatArray]]:
+        """`solutions` for each target (its own generator), solved together (`solve_many`).
+
+        Makes this a `m4m_core.planning.grasps.BatchIKSolver`; the results are those of
+        `solutions` target by target.
+        """
+        results = self.solver.solve_many(targets, rngs, frame, None, max_solutions)
+        return [[np.asarray(s.positions, dtype=np.float64) for s in r.solutions] for r in results]
+
 
 @dataclass(frozen=True, slots=True)
 class ArmCollisionWorld:

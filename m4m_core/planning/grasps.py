@@ -21,13 +21,23 @@ every state before it) and the open gripper are clear of the OoI and the obstacl
 which the open gripper's single joint-space segment to the grasp state is free of the
 obstacles. The executor opens the gripper there and moves in open: a closed gripper moved all
 the way in would shove the OoI, since the grasp frame ends past its centre.
+
+The tests of a grasp solution run cheapest first, each only once the earlier ones passed, so that
+a rejected solution costs as little as possible while every yielded grasp is the same: the
+solution itself, closed and (with a `GripperOpening`) open, against the obstacles; the straight
+move back to the pre-grasp and its collisions; the opening state; then the lift and its
+collisions. Testing the open gripper at the grasp state already with the IK solutions is what
+made the difference: every open segment ends there, and on the cluttered level-3 scene 300001 it
+caused every failed opening (97 of the 98 candidates of one final retrieval), each of which had
+cost both straight moves (about 20 ms each) before.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -36,7 +46,7 @@ from m4m_core.deadline import Deadline
 from m4m_core.geometry import Pose
 from m4m_core.planning.cartesian import CartesianOptions, straight_line
 from m4m_core.planning.joint_planner import JointSpace
-from m4m_core.planning.ports import ArmCollisionChecker, ArmKinematics, IKSolver
+from m4m_core.planning.ports import ArmCollisionChecker, ArmKinematics, BoolArray, IKSolver
 from m4m_core.robot.pr2 import GRASP_FRAME
 from m4m_core.scene.model import Scene
 from m4m_core.scene.shelf import FLOOR_TOP_Z, INTERIOR_MAX
@@ -104,6 +114,41 @@ class GraspOptions:
         if self.top_clearance < 0 or self.pregrasp_distance_range[0] <= 0:
             msg = 'top_clearance must be >= 0 and pre-grasp distances > 0 (metres)'
             raise ValueError(msg)
+
+
+@runtime_checkable
+class BatchIKSolver(Protocol):
+    """An `IKSolver` port that also solves several targets in one call.
+
+    `sample_grasps` hands it the height samples of a yaw together: the first alone (a grasp
+    is often found at once), then all the others. `m4m_core.robot.ik.IKSolver.solve_many`
+    takes the damped least-squares steps of all their starts together, with the solutions of
+    one target at a time (measured on the seven final retrievals of the level-2/3 scenes
+    200000-200001 and 300000-300002 that found no grasp, which the IK dominates: 46 % of the
+    CPU time of solving one target at a time; runs of 1, 2, 4, 8, ... or 1, 4, 16 samples were
+    slower).
+    """
+
+    def solutions(
+        self,
+        target: Pose,
+        frame: str,
+        rng: np.random.Generator,
+        seed_q: FloatArray | None,
+        max_solutions: int,
+    ) -> Sequence[FloatArray]:
+        """As `IKSolver.solutions`."""
+        ...
+
+    def solutions_many(
+        self,
+        targets: Sequence[Pose],
+        frame: str,
+        rngs: Sequence[np.random.Generator],
+        max_solutions: int,
+    ) -> list[Sequence[FloatArray]]:
+        """``solutions(target, frame, rng, None, max_solutions)`` per target, the same values."""
+        ...
 
 
 @dataclass(frozen=True, slots=True)
@@ -179,6 +224,16 @@ class GripperOpening:
             msg = f'collision_step must be > 0 rad, got {self.collision_step}'
             raise ValueError(msg)
 
+    def grasp_clear(self, q_grasp: FloatArray) -> BoolArray:
+        """(N,) True where the open gripper at a grasp state of the (N, 7) batch is free.
+
+        Every open segment of `opening_index` ends at the grasp state (up to the rounding of
+        the unwrapped move in, about 1e-15 rad), so a grasp state that fails this has no
+        opening state; `sample_grasps` applies it to the IK solutions, before any straight move
+        is computed.
+        """
+        return ~np.asarray(self.open_without_ooi.in_collision(q_grasp), dtype=bool)
+
     def opening_index(self, move_in: FloatArray, space: JointSpace) -> int | None:
         """Index of the opening state of a (N, 7) move in (pre-grasp first), or None."""
         hits = np.flatnonzero(self.closed_with_ooi.in_collision(move_in))
@@ -234,14 +289,6 @@ class _HeightSample:
     solutions: tuple[FloatArray, ...]
 
 
-@dataclass(frozen=True, slots=True)
-class _Moves:
-    """The straight moves from one grasp solution: back to the pre-grasp, up to the lift."""
-
-    back: FloatArray | None
-    up: FloatArray | None
-
-
 class GraspMemo:
     """Grasp kinematics per OoI placement, computed once and reused across calls.
 
@@ -250,6 +297,9 @@ class GraspMemo:
     everything stored is a function of the OoI placement (object, pose, scene pre-grasp), the
     options and `seed`: a memo changes how fast `sample_grasps` is, never what it yields. The
     collision tests (which depend on the other objects) are not stored.
+
+    The straight moves of a solution are computed when first needed (the lift only for a
+    solution whose move in passed its tests).
 
     Each yaw has a pool of ``pool_factor`` times its number of height samples; a call of
     `sample_grasps` tries a run of consecutive samples of the pool (cyclically) starting at one
@@ -273,50 +323,85 @@ class GraspMemo:
         self.pool_factor = pool_factor
         self.max_entries = max_entries
         self._heights: dict[tuple[object, ...], _HeightSample] = {}
-        self._moves: dict[tuple[object, ...], _Moves] = {}
+        self._moves: dict[tuple[object, ...], FloatArray | None] = {}
 
     def _room(self) -> None:
         if len(self._heights) >= self.max_entries:
             self._heights.clear()
             self._moves.clear()
 
-    def height_sample(
+    def height_samples(
         self,
         scene: Scene,
         ik: IKSolver,
         options: GraspOptions,
         space: JointSpace,
         offset_index: int,
-        height_index: int,
+        height_indices: Sequence[int],
         lift: float,
-    ) -> tuple[tuple[object, ...], _HeightSample]:
-        """The (key, kinematics) of one height sample, computed on first use."""
-        key = (scene.ooi, scene.pregrasp, options, offset_index, height_index, lift)
-        found = self._heights.get(key)
-        if found is None:
-            self._room()
-            rng = np.random.default_rng([self.seed, offset_index, height_index])
-            found = _sample_height(
-                scene, ik, options, space, rng, options.yaw_offsets[offset_index], lift
-            )
-            self._heights[key] = found
-        return key, found
+    ) -> list[tuple[tuple[object, ...], _HeightSample]]:
+        """The (key, kinematics) of some height samples of one yaw, computed on first use.
 
-    def moves(
+        The missing ones are solved together if `ik` is a `BatchIKSolver`.
+        """
+        keys = [
+            (scene.ooi, scene.pregrasp, options, offset_index, height, lift)
+            for height in height_indices
+        ]
+        missing = [
+            (key, k)
+            for key, k in zip(keys, height_indices, strict=True)
+            if key not in self._heights
+        ]
+        if missing:
+            self._room()
+            rngs = [np.random.default_rng([self.seed, offset_index, k]) for _, k in missing]
+            yaw_offset = options.yaw_offsets[offset_index]
+            geometry = [_height_geometry(scene, options, rng, yaw_offset, lift) for rng in rngs]
+            targets = [poses[0] for _, poses in geometry]
+            if isinstance(ik, BatchIKSolver):
+                found = ik.solutions_many(targets, GRASP_FRAME, rngs, options.ik_solutions)
+            else:
+                found = [
+                    ik.solutions(target, GRASP_FRAME, rng, None, options.ik_solutions)
+                    for target, rng in zip(targets, rngs, strict=True)
+                ]
+            for (key, _), (yaw, poses), solutions in zip(missing, geometry, found, strict=True):
+                within = [np.asarray(q, dtype=np.float64) for q in solutions]
+                self._heights[key] = _HeightSample(
+                    yaw, poses, tuple(q for q in within if space.within_limits(q))
+                )
+        return [(key, self._heights[key]) for key in keys]
+
+    def move(
         self,
         key: tuple[object, ...],
         index: int,
+        to_lift: bool,
         sample: _HeightSample,
         kinematics: ArmKinematics,
         space: JointSpace,
         options: GraspOptions,
-    ) -> _Moves:
-        """The straight moves of solution `index` of the height sample stored under `key`."""
-        found = self._moves.get((key, index))
-        if found is None:
-            found = _straight_moves(kinematics, space, options, sample, index)
-            self._moves[(key, index)] = found
-        return found
+    ) -> FloatArray | None:
+        """A straight move of solution `index` of the height sample stored under `key`.
+
+        Returns:
+            (N, 7) states from the grasp state to the pre-grasp (`to_lift` False) or to the
+            lifted pose (`to_lift` True), in rad; None if the move is kinematically impossible.
+        """
+        move_key = (key, index, to_lift)
+        if move_key not in self._moves:
+            _, pregrasp, lifted = sample.poses
+            path = straight_line(
+                kinematics,
+                sample.solutions[index],
+                (lifted if to_lift else pregrasp).matrix(),
+                GRASP_FRAME,
+                space,
+                options.cartesian,
+            )
+            self._moves[move_key] = path.states if path.reached else None
+        return self._moves[move_key]
 
 
 def sample_grasps(
@@ -336,7 +421,8 @@ def sample_grasps(
     Args:
         scene: the scene; its OoI is grasped.
         kinematics: forward kinematics and Jacobians.
-        ik: the IK solver for the grasp poses.
+        ik: the IK solver for the grasp poses; a `BatchIKSolver` solves the height samples of
+            a yaw together (the same solutions, faster).
         checker: collision test against the obstacles, **without** the OoI.
         deadline: sampling stops when it expires.
         rng: the only source of randomness: the first height sample of each yaw, and without
@@ -358,37 +444,52 @@ def sample_grasps(
     lift = available_lift(scene, options)
     if lift < options.min_lift_height:
         return
+    tests = _Tests(kinematics, space, options, checker, opening)
     for offset_index, offset in enumerate(options.yaw_offsets):
         heights = options.height_samples if offset == 0.0 else options.offset_height_samples
         pool = heights * memo.pool_factor
         first = int(rng.integers(pool))
-        for height_index in ((first + k) % pool for k in range(heights)):
+        order = [(first + k) % pool for k in range(heights)]
+        together = isinstance(ik, BatchIKSolver)
+        for run in (order[:1], order[1:]) if together else ([k] for k in order):
             if deadline.expired:
                 return
-            key, sample = memo.height_sample(
-                scene, ik, options, space, offset_index, height_index, lift
-            )
-            if not sample.solutions:
-                continue
-            free = ~checker.in_collision(np.stack(sample.solutions))
-            for index in np.flatnonzero(free).tolist():
-                if deadline.expired:
-                    return
-                moves = memo.moves(key, index, sample, kinematics, space, options)
-                candidate = _candidate(checker, space, opening, sample, index, moves)
-                if candidate is not None:
-                    yield candidate
+            for key, sample in memo.height_samples(
+                scene, ik, options, space, offset_index, run, lift
+            ):
+                yield from _grasps_of(sample, key, memo, tests, deadline)
 
 
-def _sample_height(
+def _grasps_of(
+    sample: _HeightSample,
+    key: tuple[object, ...],
+    memo: GraspMemo,
+    tests: _Tests,
+    deadline: Deadline,
+) -> Iterator[GraspCandidate]:
+    """The grasps of one height sample, in the order of its IK solutions."""
+    if deadline.expired or not sample.solutions:
+        return
+    solutions = np.stack(sample.solutions)
+    free = ~tests.checker.in_collision(solutions)
+    if tests.opening is not None and free.any():
+        free[free] = tests.opening.grasp_clear(solutions[free])
+    for index in np.flatnonzero(free).tolist():
+        if deadline.expired:
+            return
+        candidate = tests.candidate(memo, key, sample, index)
+        if candidate is not None:
+            yield candidate
+
+
+def _height_geometry(
     scene: Scene,
-    ik: IKSolver,
     options: GraspOptions,
-    space: JointSpace,
     rng: np.random.Generator,
     yaw_offset: float,
     lift: float,
-) -> _HeightSample:
+) -> tuple[float, tuple[Pose, Pose, Pose]]:
+    """(yaw, (grasp, pre-grasp, lifted poses)) of one height sample, drawn from `rng`."""
     cx, cy, _ = scene.ooi.pose.position
     yaw, (gx, gy) = approach_geometry(scene, options, rng, yaw_offset)
     z = FLOOR_TOP_Z + float(rng.uniform(*options.height_range))
@@ -396,62 +497,52 @@ def _sample_height(
     grasp = Pose.from_xyz_rpy(cx + ahead * math.cos(yaw), cy + ahead * math.sin(yaw), z, 0, 0, yaw)
     pregrasp = grasp.with_position(gx, gy, z)
     lifted = grasp.with_position(grasp.position[0], grasp.position[1], z + lift)
-    found = ik.solutions(grasp, GRASP_FRAME, rng, None, options.ik_solutions)
-    solutions = [np.asarray(q, dtype=np.float64) for q in found]
-    return _HeightSample(
-        yaw, (grasp, pregrasp, lifted), tuple(q for q in solutions if space.within_limits(q))
-    )
+    return yaw, (grasp, pregrasp, lifted)
 
 
-def _straight_moves(
-    kinematics: ArmKinematics,
-    space: JointSpace,
-    options: GraspOptions,
-    sample: _HeightSample,
-    index: int,
-) -> _Moves:
-    _, pregrasp, lifted = sample.poses
-    q_grasp = sample.solutions[index]
-    back = straight_line(
-        kinematics, q_grasp, pregrasp.matrix(), GRASP_FRAME, space, options.cartesian
-    )
-    if not back.reached:
-        return _Moves(None, None)
-    up = straight_line(kinematics, q_grasp, lifted.matrix(), GRASP_FRAME, space, options.cartesian)
-    return _Moves(back.states, up.states if up.reached else None)
+@dataclass(frozen=True, slots=True)
+class _Tests:
+    """What turns one collision-free IK solution into a grasp (`_Tests.candidate`)."""
 
+    kinematics: ArmKinematics
+    space: JointSpace
+    options: GraspOptions
+    checker: ArmCollisionChecker
+    opening: GripperOpening | None
 
-def _candidate(
-    checker: ArmCollisionChecker,
-    space: JointSpace,
-    opening: GripperOpening | None,
-    sample: _HeightSample,
-    index: int,
-    moves: _Moves,
-) -> GraspCandidate | None:
-    """The grasp of one solution if its straight moves are free (and it has an opening)."""
-    back, up = moves.back, moves.up
-    if back is None or up is None:
-        return None
-    if checker.in_collision(back[1:]).any() or checker.in_collision(up[1:]).any():
-        return None
-    approach = space.unwrap(back[::-1])
-    open_index = len(approach) - 2
-    if opening is not None:
-        found = opening.opening_index(approach, space)
-        if found is None:
+    def candidate(
+        self, memo: GraspMemo, key: tuple[object, ...], sample: _HeightSample, index: int
+    ) -> GraspCandidate | None:
+        """The grasp of solution `index` if its straight moves are free (and it has an opening).
+
+        The tests run in order of cost, each only if the earlier ones passed (module
+        docstring): the move back to the pre-grasp, its collisions, the opening state, the
+        lift, its collisions.
+        """
+        kinematics, space, options = self.kinematics, self.space, self.options
+        back = memo.move(key, index, False, sample, kinematics, space, options)
+        if back is None or self.checker.in_collision(back[1:]).any():
             return None
-        open_index = found
-    grasp, pregrasp, lifted = sample.poses
-    return GraspCandidate(
-        yaw=sample.yaw,
-        grasp_pose=grasp,
-        pregrasp_pose=pregrasp,
-        lift_pose=lifted,
-        approach=_rows(approach),
-        lift=_rows(approach[-1] + (up - up[0])),
-        open_index=open_index,
-    )
+        approach = space.unwrap(back[::-1])
+        open_index = len(approach) - 2
+        if self.opening is not None:
+            found = self.opening.opening_index(approach, space)
+            if found is None:
+                return None
+            open_index = found
+        up = memo.move(key, index, True, sample, kinematics, space, options)
+        if up is None or self.checker.in_collision(up[1:]).any():
+            return None
+        grasp, pregrasp, lifted = sample.poses
+        return GraspCandidate(
+            yaw=sample.yaw,
+            grasp_pose=grasp,
+            pregrasp_pose=pregrasp,
+            lift_pose=lifted,
+            approach=_rows(approach),
+            lift=_rows(approach[-1] + (up - up[0])),
+            open_index=open_index,
+        )
 
 
 def _rows(states: FloatArray) -> tuple[tuple[float, ...], ...]:

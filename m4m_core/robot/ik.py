@@ -7,6 +7,15 @@ clipped to their limits after every step. It replaces the reference planner's KD
 §3.6): the random starts cover the redundancy the same way, and the distinct converged starts are
 the several solutions a caller may choose from. All randomness comes from the caller's generator.
 
+The starts form batches of `IKOptions.batch_size`; each batch stops once it holds the solutions
+still missing, the search once it has them all. The batches are not run one after another but
+side by side, each settled when the batches before it are (`_BatchSearch`): the solutions, and
+the draws from the generator, are those of running them in turn (bit for bit), while a step of
+all the starts costs about what a step of one batch did, since the kinematics call dominates
+(measured: the 80 grasp IK solves of a final retrieval of the level-2 scene 200000, 2.7 batches
+each on average, in 36 % of the CPU time; solves that the first batch settles cost about the
+same as before). `IKSolver.solve_many` takes the steps of several targets' starts together.
+
 Why numeric rather than the analytic ``pr2-ikfast`` (40 µs a call, platform notes): ikfast solves
 only for ``r_gripper_tool_frame`` from ``base_link`` at given free joints (torso, upper-arm roll),
 its solutions are not limit-filtered, and it is a C++ extension built from an sdist on every user
@@ -18,8 +27,11 @@ order of magnitude.
 
 from __future__ import annotations
 
+import copy
 import enum
+import itertools
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -30,6 +42,12 @@ from m4m_core.robot.kinematics import ArmKinematics, LimitKind, cross, default_a
 from m4m_core.robot.pr2 import GRASP_FRAME, TOOL_FRAME, TORSO_POSITION
 
 FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+BoolArray = NDArray[np.bool_]
+
+MANY_TARGETS_WINDOW = 2
+"""Batches of each target running at once in `IKSolver.solve_many` with several targets (one
+target runs all its batches at once: then the steps, not the starts, cost the time)."""
 
 IK_FRAMES = (GRASP_FRAME, TOOL_FRAME)
 """Frames the solver accepts targets for."""
@@ -56,8 +74,10 @@ class IKOptions:
         orientation_tolerance: accepted rotation angle between reached and wanted orientation,
             in rad (> 0).
         max_iterations: damped least-squares steps per start (>= 1).
-        restarts: random starts in total, seed included (>= 1).
-        batch_size: starts iterated together as one numpy batch (>= 1).
+        restarts: random starts in total, seed included (>= 1); all of them may be iterated at
+            once (module docstring), so keep it to a few batches.
+        batch_size: starts per batch, the unit in which the search stops once it has the
+            solutions wanted (>= 1).
         damping: damping factor of the least-squares step, in m (> 0); larger is slower but
             steadier near singularities.
         max_step: largest change of any joint per step, in rad (> 0).
@@ -169,6 +189,11 @@ class IKSolver:
     ) -> IKResult:
         """Arm configurations placing `frame` at `target`.
 
+        The random starts are iterated in batches of `IKOptions.batch_size`, each batch
+        stopping once it has the solutions still missing, the search once it has
+        `max_solutions`; all batches run side by side (`_BatchSearch`), with the results, and
+        the starts drawn from `rng`, of running them one after another.
+
         Args:
             target: wanted pose of `frame` in ``base_footprint`` (a `Pose` or a 4x4 matrix).
             rng: source of the random starts.
@@ -182,86 +207,145 @@ class IKSolver:
         Raises:
             ValueError: an unsupported frame, a malformed target or seed, or max_solutions < 1.
         """
-        goal = _target_matrix(target)
+        return self.solve_many([target], [rng], frame, [seed_q], max_solutions)[0]
+
+    def solve_many(
+        self,
+        targets: Sequence[Pose | ArrayLike],
+        rngs: Sequence[np.random.Generator],
+        frame: str = GRASP_FRAME,
+        seeds: Sequence[ArrayLike | None] | None = None,
+        max_solutions: int = 1,
+    ) -> list[IKResult]:
+        """`solve` for several targets, each with its own generator (and seed), in one search.
+
+        The result for each target is the one `solve` gives it, and each generator is
+        advanced as `solve` would; only the damped least-squares steps of all the targets'
+        starts are taken together, one kinematics call per step. That call costs about as
+        much for a hundred starts as for one (0.18 ms for 1 start, 0.23 ms for 16, 0.31 ms for
+        160 on the PR2), so a step of many targets costs little more than a step of one. With
+        several targets, each runs `MANY_TARGETS_WINDOW` of its batches at a time (one target
+        runs all of them at once).
+
+        Args:
+            targets: wanted poses of `frame` in ``base_footprint``.
+            rngs: one generator per target.
+            frame: the grasp frame (default) or the tool frame.
+            seeds: per target, a configuration to start from and sort by, or None.
+            max_solutions: distinct solutions wanted per target (>= 1).
+
+        Raises:
+            ValueError: as `solve`, or `rngs` (or `seeds`) not one per target.
+        """
+        goals = [_target_matrix(target) for target in targets]
         if frame not in IK_FRAMES:
             message = f'IK frame must be one of {IK_FRAMES}, got {frame!r}'
             raise ValueError(message)
         if max_solutions < 1:
             message = f'max_solutions must be at least 1, got {max_solutions}'
             raise ValueError(message)
-        seed = None
-        if seed_q is not None:
-            seed = np.asarray(seed_q, dtype=np.float64)
-            if seed.shape != self._lower.shape or not np.all(np.isfinite(seed)):
-                message = f'seed_q must be 7 finite joint positions, got {seed_q!r}'
-                raise ValueError(message)
+        wanted_seeds = [None] * len(goals) if seeds is None else list(seeds)
+        if not len(rngs) == len(wanted_seeds) == len(goals):
+            message = (
+                f'need one generator and seed per target: {len(goals)} targets, '
+                f'{len(rngs)} generators, {len(wanted_seeds)} seeds'
+            )
+            raise ValueError(message)
+        checked_seeds = [self._checked_seed(seed_q) for seed_q in wanted_seeds]
+        if not goals:
+            return []
         options = self.options
-        found: list[FloatArray] = []
-        errors: list[tuple[float, float]] = []
-        starts = 0
-        while starts < options.restarts and len(found) < max_solutions:
-            count = min(options.batch_size, options.restarts - starts)
-            batch = rng.uniform(self._lower, self._upper, size=(count, self._lower.size))
-            if starts == 0 and seed is not None:
-                batch[0] = np.clip(seed, self._lower, self._upper)
-                batch[0, self._continuous] = seed[self._continuous]
-            starts += count
-            q, position_error, angle_error = self._iterate(
-                batch, goal, frame, max_solutions - len(found)
-            )
-            ok = (position_error <= options.position_tolerance) & (
-                angle_error <= options.orientation_tolerance
-            )
-            for i in np.flatnonzero(ok):
-                candidate = self._normalise(q[i], seed)
-                if not any(self._same(candidate, other) for other in found):
-                    found.append(candidate)
-                    errors.append((float(position_error[i]), float(angle_error[i])))
-                if len(found) >= max_solutions:
-                    break
-        solutions = [
-            IKSolution(tuple(float(v) for v in q), p, a)
-            for q, (p, a) in zip(found, errors, strict=True)
+        sizes = [
+            min(options.batch_size, options.restarts - first)
+            for first in range(0, options.restarts, options.batch_size)
         ]
-        if seed is not None:
-            solutions.sort(key=lambda s: float(np.linalg.norm(np.array(s.positions) - seed)))
-        status = IKStatus.SUCCESS if solutions else IKStatus.NO_SOLUTION
-        return IKResult(status, tuple(solutions), starts)
+        count = options.restarts
+        window = len(sizes) if len(goals) == 1 else MANY_TARGETS_WINDOW
+        q = np.empty((len(goals) * count, self._lower.size))
+        running = np.zeros(len(goals) * count, dtype=bool)
+        searches = []
+        for k, (rng, seed) in enumerate(zip(rngs, checked_seeds, strict=True)):
+            rows = slice(k * count, (k + 1) * count)
+            # The starts of every batch, drawn as the batch-by-batch search would draw them,
+            # from a copy of the generator: `rng` itself is advanced below by the batches used.
+            q[rows] = copy.deepcopy(rng).uniform(self._lower, self._upper, size=q[rows].shape)
+            if seed is not None:
+                q[k * count] = np.clip(seed, self._lower, self._upper)
+                q[k * count, self._continuous] = seed[self._continuous]
+            found = _Found(self, q[rows], seed, max_solutions)
+            searches.append(
+                _BatchSearch(
+                    sizes, max_solutions, options.max_iterations, running[rows], found, window
+                )
+            )
+        self._iterate(q, np.stack(goals), frame, running, searches)
+        results = []
+        for rng, seed, search in zip(rngs, checked_seeds, searches, strict=True):
+            starts = sum(sizes[: search.batches_used])
+            rng.uniform(self._lower, self._upper, size=(starts, self._lower.size))
+            solutions = search.found.solutions()
+            if seed is not None:
+                solutions.sort(key=lambda s: float(np.linalg.norm(np.array(s.positions) - seed)))
+            status = IKStatus.SUCCESS if solutions else IKStatus.NO_SOLUTION
+            results.append(IKResult(status, tuple(solutions), starts))
+        return results
+
+    def _checked_seed(self, seed_q: ArrayLike | None) -> FloatArray | None:
+        if seed_q is None:
+            return None
+        seed = np.asarray(seed_q, dtype=np.float64)
+        if seed.shape != self._lower.shape or not np.all(np.isfinite(seed)):
+            message = f'seed_q must be 7 finite joint positions, got {seed_q!r}'
+            raise ValueError(message)
+        return seed
 
     def _iterate(
-        self, q: FloatArray, goal: FloatArray, frame: str, wanted: int
-    ) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """Damped least-squares steps from a batch of starts; returns q and final errors.
+        self,
+        q: FloatArray,
+        goals: FloatArray,
+        frame: str,
+        running: BoolArray,
+        searches: list[_BatchSearch],
+    ) -> None:
+        """Damped least-squares steps of all running starts at once, in place, until all end.
 
-        Stops early once `wanted` starts have converged.
+        Target ``k`` (pose ``goals[k]``) has the rows of `q` from ``k * restarts`` on and
+        ``searches[k]``; `running` (the searches' flags, side by side) marks the starts
+        stepped: begun, not converged, their batch not settled.
         """
         options = self.options
         kinematics = self.kinematics
-        goal_rotation = goal[:3, :3]
-        goal_position = goal[:3, 3]
+        count = options.restarts
+        offsets = np.arange(len(searches) + 1) * count
         damping = options.damping**2 * np.eye(6)
-        active = np.ones(q.shape[0], dtype=bool)
-        position_error = np.full(q.shape[0], np.inf)
-        angle_error = np.full(q.shape[0], np.inf)
-        for _ in range(options.max_iterations + 1):
-            index = np.flatnonzero(active)
+        limited = ~self._continuous
+        for round_index in itertools.count():
+            index = np.flatnonzero(running)
             if index.size == 0:
-                break
+                return
             pose, jacobian = kinematics.pose_and_jacobian(q[index], frame, options.torso)
-            linear = goal_position - pose[:, :3, 3]
-            angular = _rotation_error(pose[:, :3, :3], goal_rotation)
-            position_error[index] = np.linalg.norm(linear, axis=1)
-            angle_error[index] = _rotation_angle(pose[:, :3, :3], goal_rotation)
-            done = (position_error[index] <= options.position_tolerance) & (
-                angle_error[index] <= options.orientation_tolerance
+            goal = goals[index // count]
+            linear = goal[:, :3, 3] - pose[:, :3, 3]
+            angular = _rotation_error(pose[:, :3, :3], goal[:, :3, :3])
+            position_error = np.linalg.norm(linear, axis=1)
+            angle_error = _rotation_angle(pose[:, :3, :3], goal[:, :3, :3])
+            done = (position_error <= options.position_tolerance) & (
+                angle_error <= options.orientation_tolerance
             )
-            active[index[done]] = False
-            if np.count_nonzero(~active) >= wanted:
-                break  # only converged starts are ever deactivated
-            keep = ~done
+            cuts = np.searchsorted(index, offsets).tolist()
+            for k, (a, b) in enumerate(itertools.pairwise(cuts)):
+                if a < b:
+                    searches[k].evaluated(
+                        round_index,
+                        index[a:b] - offsets[k],
+                        position_error[a:b],
+                        angle_error[a:b],
+                        done[a:b],
+                    )
+            keep = running[index]
+            if not keep.any():
+                continue  # only batches begun for the next round run on
             index, jacobian = index[keep], jacobian[keep]
-            if index.size == 0:
-                break
             error = np.concatenate([linear[keep], angular[keep]], axis=1)
             normal = jacobian @ jacobian.transpose(0, 2, 1) + damping
             step = np.einsum(
@@ -270,12 +354,10 @@ class IKSolver:
             largest = np.max(np.abs(step), axis=1, keepdims=True)
             step *= np.minimum(1.0, options.max_step / np.maximum(largest, 1e-12))
             moved = q[index] + step
-            limited = ~self._continuous
             moved[:, limited] = np.clip(
                 moved[:, limited], self._lower[limited], self._upper[limited]
             )
             q[index] = moved
-        return q, position_error, angle_error
 
     def _normalise(self, q: FloatArray, seed: FloatArray | None) -> FloatArray:
         """Continuous joints wrapped to within pi of the seed (of 0 without one)."""
@@ -285,11 +367,160 @@ class IKSolver:
         out[self._continuous] = wrapped[self._continuous]
         return out
 
-    def _same(self, a: FloatArray, b: FloatArray) -> bool:
-        difference = np.abs(a - b)
+    def _same_as_any(self, q: FloatArray, others: FloatArray) -> bool:
+        """True if `q` is the same solution as a row of the (M, 7) `others`."""
+        difference = np.abs(others - q)
         cyclic = np.minimum(difference, 2 * math.pi - difference % (2 * math.pi))
         difference = np.where(self._continuous, cyclic, difference)
-        return bool(np.max(difference) <= self.options.distinct_tolerance)
+        return bool(np.any(np.max(difference, axis=1) <= self.options.distinct_tolerance))
+
+
+class _Found:
+    """The distinct solutions of one target, gathered as its batches settle.
+
+    Args:
+        solver: the solver (its normalisation and sameness of solutions).
+        q: the target's starts, (restarts, 7) rad, updated in place by the search.
+        seed: the target's seed, or None.
+        wanted: solutions wanted (>= 1).
+    """
+
+    def __init__(
+        self, solver: IKSolver, q: FloatArray, seed: FloatArray | None, wanted: int
+    ) -> None:
+        self.solver, self.q, self.seed, self.wanted = solver, q, seed, wanted
+        self.found: list[FloatArray] = []
+        self.errors: list[tuple[float, float]] = []
+
+    def add(self, converged: list[int], search: _BatchSearch) -> int:
+        """Add a settled batch's converged starts in order; return how many are still wanted."""
+        for i in converged:
+            candidate = self.solver._normalise(self.q[i], self.seed)
+            if not self.found or not self.solver._same_as_any(candidate, np.stack(self.found)):
+                self.found.append(candidate)
+                self.errors.append((float(search.position_error[i]), float(search.angle_error[i])))
+            if len(self.found) >= self.wanted:
+                break
+        return self.wanted - len(self.found)
+
+    def solutions(self) -> list[IKSolution]:
+        """The solutions, in the order found."""
+        return [
+            IKSolution(tuple(float(v) for v in q), p, a)
+            for q, (p, a) in zip(self.found, self.errors, strict=True)
+        ]
+
+
+class _BatchSearch:
+    """Which starts of `IKSolver.solve` count, as if their batches had run one after another.
+
+    Batch ``b`` (the starts from ``sum(sizes[:b])`` on) of the batch-by-batch search wants the
+    solutions still missing after the batches before it, and stops at the first evaluation at
+    which that many of its starts (or all of them) have converged, or after ``max_iterations``
+    steps; the search ends with the batch that completes the solutions, or with the last one.
+    A start's path depends on that start only, so up to `window` batches run side by side,
+    the later ones ahead of their turn: a batch is settled as soon as the batches before it
+    are and its own stop is known, its starts then stop moving and the next batch begins. A
+    settled batch's starts converged up to its stop are what the batch-by-batch search found,
+    with the same values.
+
+    Args:
+        sizes: starts per batch.
+        wanted: solutions wanted (>= 1).
+        max_iterations: damped least-squares steps per start.
+        running: one flag per start, all False, set while a start is stepped (a view into the
+            flags of every target searched together).
+        found: where a settled batch's converged starts go.
+        window: batches running at once (>= 1).
+    """
+
+    def __init__(
+        self,
+        sizes: list[int],
+        wanted: int,
+        max_iterations: int,
+        running: BoolArray,
+        found: _Found,
+        window: int,
+    ) -> None:
+        self.max_iterations = max_iterations
+        self.found = found
+        self.window = window
+        self.bounds = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+        count = int(self.bounds[-1])
+        self.running = running
+        self.begun = np.full(len(sizes), -1, dtype=np.int64)
+        """Round at which each batch took its first evaluation (-1: not begun)."""
+        self.converged_at = np.full(count, -1, dtype=np.int64)
+        """Evaluations a start took before it converged (-1: not converged)."""
+        self.position_error = np.full(count, np.inf)
+        """Position error of each converged start, m."""
+        self.angle_error = np.full(count, np.inf)
+        """Orientation error of each converged start, rad."""
+        self.wanted = wanted
+        self.batches_used = 0
+        self.finished = False
+        for batch in range(min(window, len(sizes))):
+            self._begin(batch, 0)
+
+    def _begin(self, batch: int, round_index: int) -> None:
+        self.begun[batch] = round_index
+        self.running[self.bounds[batch] : self.bounds[batch + 1]] = True
+
+    def evaluated(
+        self,
+        round_index: int,
+        index: IntArray,
+        position_error: FloatArray,
+        angle_error: FloatArray,
+        done: BoolArray,
+    ) -> None:
+        """Record the starts of `index` converged at one round; settle batches.
+
+        Args:
+            round_index: rounds of evaluations before this one (a batch begun in round r has
+                taken ``round_index - r`` steps).
+            index: the starts evaluated (all running).
+            position_error: their position errors, m.
+            angle_error: their orientation errors, rad.
+            done: which of them are within both tolerances (they stop there).
+        """
+        current = self.batches_used
+        settles = round_index - int(self.begun[current]) == self.max_iterations
+        if done.any():
+            newly = index[done]
+            self.position_error[newly] = position_error[done]
+            self.angle_error[newly] = angle_error[done]
+            batch_of = np.searchsorted(self.bounds, newly, side='right') - 1
+            self.converged_at[newly] = round_index - self.begun[batch_of]
+            self.running[newly] = False
+            settles = settles or bool(np.any(batch_of == current))
+        if not settles:
+            return  # only a convergence in the current batch, or its last step, settles it
+        while not self.finished:
+            batch = self.batches_used
+            lo, hi = int(self.bounds[batch]), int(self.bounds[batch + 1])
+            steps = round_index - int(self.begun[batch])
+            at = self.converged_at[lo:hi]
+            times = np.sort(at[at >= 0])
+            needed = min(self.wanted, hi - lo)
+            if times.size >= needed:
+                stop = int(times[needed - 1])
+            elif steps == self.max_iterations:
+                stop = steps
+            else:
+                return
+            self.running[lo:hi] = False
+            self.batches_used += 1
+            settled = (lo + np.flatnonzero((at >= 0) & (at <= stop))).tolist()
+            self.wanted = self.found.add(settled, self)
+            self.finished = self.wanted <= 0 or self.batches_used == len(self.begun)
+            if self.finished:
+                self.running[:] = False
+                return
+            following = self.batches_used + self.window - 1
+            if following < len(self.begun) and self.begun[following] < 0:
+                self._begin(following, round_index + 1)
 
 
 def solve(
@@ -319,18 +550,18 @@ def _target_matrix(target: Pose | ArrayLike) -> FloatArray:
 
 
 def _rotation_error(rotation: FloatArray, goal: FloatArray) -> FloatArray:
-    """(N, 3) world-frame rotation vector that turns each `rotation` towards `goal`.
+    """(N, 3) world-frame rotation vector that turns each `rotation` towards its `goal`.
 
     Half the sum of the column cross products: sin(angle) * axis, exact in direction and
-    first-order in size, which is what a Gauss-Newton step needs.
+    first-order in size, which is what a Gauss-Newton step needs. `goal` is (N, 3, 3).
     """
     columns = rotation.transpose(0, 2, 1)  # (N, column, component)
-    cross_sum: FloatArray = 0.5 * cross(columns, goal.T[None]).sum(axis=1)
+    cross_sum: FloatArray = 0.5 * cross(columns, goal.transpose(0, 2, 1)).sum(axis=1)
     return cross_sum
 
 
 def _rotation_angle(rotation: FloatArray, goal: FloatArray) -> FloatArray:
-    """(N,) angle in rad between each `rotation` and `goal`."""
-    cosine = (np.einsum('nij,ij->n', rotation, goal) - 1.0) / 2.0
+    """(N,) angle in rad between each `rotation` and its `goal` ((N, 3, 3))."""
+    cosine = (np.einsum('nij,nij->n', rotation, goal) - 1.0) / 2.0
     angle: FloatArray = np.arccos(np.clip(cosine, -1.0, 1.0))
     return angle

@@ -9,8 +9,10 @@ import numpy as np
 import pytest
 
 from m4m_core.deadline import Deadline
+from m4m_core.geometry import Pose
 from m4m_core.planning.adapters import ArmCollisionWorld, NumericIK
 from m4m_core.planning.grasps import (
+    BatchIKSolver,
     GraspCandidate,
     GraspMemo,
     GraspOptions,
@@ -233,3 +235,137 @@ def test_a_grasp_memo_changes_the_speed_not_the_grasps() -> None:
     # Another generator starts elsewhere in the same samples.
     other = _grasp_list(scene, free, memo, seed=2)
     assert other and other != reused
+
+
+class _Everything:
+    """Toy checker: every state collides."""
+
+    def in_collision(self, q_batch: np.ndarray) -> np.ndarray:
+        return np.ones(len(np.atleast_2d(q_batch)), dtype=bool)
+
+    def colliding_objects(self, q: np.ndarray) -> frozenset[int]:
+        return frozenset({1})
+
+
+class _MoveLog(GraspMemo):
+    """A grasp memo recording which straight moves are computed (True for a lift)."""
+
+    def __init__(self) -> None:
+        super().__init__(7)
+        self.lifts: list[bool] = []
+
+    def move(self, key, index, to_lift, *args):  # type: ignore[no-untyped-def]
+        self.lifts.append(to_lift)
+        return super().move(key, index, to_lift, *args)
+
+
+def _sample_with(opening: GripperOpening, memo: GraspMemo) -> list[GraspCandidate]:
+    scene = load_reference_scene('000000')
+    checker = WORLD.checker(scene, frozenset(o.id for o in scene.obstacles), None)
+    options = GraspOptions(height_samples=6, yaw_offsets=(0.0,), ik_solutions=4)
+    grasps = sample_grasps(
+        scene,
+        default_arm(),
+        NumericIK(),
+        checker,
+        Deadline(30.0),
+        np.random.default_rng(0),
+        options,
+        opening=opening,
+        memo=memo,
+    )
+    return list(grasps)
+
+
+def test_an_open_gripper_that_collides_at_the_grasp_state_costs_no_straight_move() -> None:
+    # Every open segment ends at the grasp state: the solution is dropped before its moves.
+    memo = _MoveLog()
+    opening = GripperOpening(_Band(), _Band(), _Everything())
+    assert _sample_with(opening, memo) == []
+    assert memo.lifts == []
+
+
+def test_the_lift_is_computed_only_for_a_move_in_with_an_opening_state() -> None:
+    # The closed gripper touches the OoI all along the move in: no opening state, no lift.
+    memo = _MoveLog()
+    assert _sample_with(GripperOpening(_Everything(), _Band(), _Band()), memo) == []
+    assert memo.lifts and not any(memo.lifts)
+    # With every test passing, each grasp had both moves computed, the move in first.
+    memo = _MoveLog()
+    grasps = _sample_with(GripperOpening(_Band(), _Band(), _Band()), memo)
+    assert grasps
+    assert memo.lifts[:2] == [False, True]
+    assert memo.lifts.count(True) == len(grasps)
+
+
+class _TogetherIK(NumericIK):
+    """The IK port with `BatchIKSolver.solutions_many`, recording the targets of each call."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.calls: list[int] = []
+
+    def solutions_many(  # type: ignore[no-untyped-def]
+        self, targets, frame, rngs, max_solutions
+    ):
+        self.calls.append(len(targets))
+        results = self.solver.solve_many(targets, rngs, frame, None, max_solutions)
+        return [[np.asarray(s.positions) for s in r.solutions] for r in results]
+
+
+class _OneAtATimeIK:
+    """The IK port without `solutions_many`: every target is solved alone."""
+
+    def __init__(self) -> None:
+        self.inner = NumericIK()
+
+    def solutions(
+        self,
+        target: Pose,
+        frame: str,
+        rng: np.random.Generator,
+        seed_q: np.ndarray | None,
+        max_solutions: int,
+    ) -> list[np.ndarray]:
+        return list(self.inner.solutions(target, frame, rng, seed_q, max_solutions))
+
+
+def test_height_samples_solved_together_give_the_same_grasps() -> None:
+    scene = load_reference_scene('000003')
+    checker = WORLD.checker(scene, frozenset(o.id for o in scene.obstacles), None)
+    options = GraspOptions(
+        height_samples=5, offset_height_samples=3, yaw_offsets=(0.0, 0.2), ik_solutions=3
+    )
+    together = _TogetherIK()
+    assert isinstance(together, BatchIKSolver)
+    alone = _OneAtATimeIK()
+    assert not isinstance(alone, BatchIKSolver)
+    found = []
+    for ik in (alone, together):
+        grasps = sample_grasps(
+            scene, default_arm(), ik, checker, Deadline(30.0), np.random.default_rng(5), options
+        )
+        found.append(list(grasps))
+    assert found[0] and found[0] == found[1]
+    # Per yaw, the first height sample alone, then the others together.
+    assert together.calls == [1, 4, 1, 2]
+
+
+def test_the_project_ik_solves_targets_together_with_the_same_results() -> None:
+    ik = NumericIK()
+    assert isinstance(ik, BatchIKSolver)
+    scene = load_reference_scene('100000')
+    x, y, z = scene.ooi.pose.position
+    assert scene.pregrasp is not None
+    targets = [
+        Pose((x - 0.02, y + dy, z + dz), scene.pregrasp.orientation)
+        for dy, dz in ((0.0, 0.0), (0.01, 0.02), (-0.01, -0.02))
+    ]
+    together = ik.solutions_many(
+        targets, GRASP_FRAME, [np.random.default_rng(k) for k in range(3)], 2
+    )
+    for k, target in enumerate(targets):
+        alone = ik.solutions(target, GRASP_FRAME, np.random.default_rng(k), None, 2)
+        assert len(alone) == len(together[k]) > 0
+        for a, b in zip(alone, together[k], strict=True):
+            assert np.array_equal(a, b)

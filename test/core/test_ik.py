@@ -128,3 +128,67 @@ def test_invalid_queries_are_rejected() -> None:
         solve(np.eye(3), rng)
     with pytest.raises(ValueError, match='seed_q'):
         solve(Pose(), rng, seed_q=[0.0, 1.0])
+
+
+@pytest.mark.parametrize('max_solutions', [1, 4, 10])
+def test_batches_run_side_by_side_find_what_they_find_one_after_another(
+    max_solutions: int,
+) -> None:
+    # The oracle: one single-batch solver per batch, each asked for the solutions still
+    # missing, drawing its starts from the same generator in turn. A distinct tolerance far
+    # below the solver's accuracy keeps two batches from ever finding the same solution (the
+    # single-batch solvers could not tell).
+    options = IKOptions(restarts=40, batch_size=8, distinct_tolerance=1e-9, max_iterations=30)
+    one_batch = IKOptions(restarts=8, batch_size=8, distinct_tolerance=1e-9, max_iterations=30)
+    rng = np.random.default_rng(18)
+    kinematics = default_arm()
+    targets = list(kinematics.fk(reachable_configurations(rng, 6), GRASP_FRAME))
+    for reach in (0.3, 2.0):  # toward the edge of the workspace, and far out of it
+        far = targets[0].copy()
+        far[0, 3] += reach
+        targets.append(far)
+    used = set()
+    for k, target in enumerate(targets):
+        together, in_turn = np.random.default_rng(k), np.random.default_rng(k)
+        result = IKSolver(kinematics, options).solve(target, together, max_solutions=max_solutions)
+        found: list[object] = []
+        starts = 0
+        while starts < options.restarts and len(found) < max_solutions:
+            part = IKSolver(kinematics, one_batch).solve(
+                target, in_turn, max_solutions=max_solutions - len(found)
+            )
+            starts += part.starts
+            found.extend(part.solutions)
+        assert result.solutions == tuple(found)
+        assert result.starts == starts
+        # The generator is advanced by the starts of the batches used only.
+        assert together.bit_generator.state == in_turn.bit_generator.state
+        used.add(starts)
+    assert len(used) > 1  # some targets needed more batches than others
+
+
+def test_several_targets_solved_together_get_what_each_gets_alone() -> None:
+    rng = np.random.default_rng(19)
+    kinematics = default_arm()
+    targets = list(kinematics.fk(reachable_configurations(rng, 5), GRASP_FRAME))
+    edge = targets[0].copy()
+    edge[0, 3] += 0.3
+    far = targets[1].copy()
+    far[0, 3] += 2.0
+    targets += [edge, far]
+    seeds = [None, reachable_configurations(rng, 1)[0], None, None, HOME_ARM_POSITIONS, None, None]
+    solver = IKSolver(kinematics, IKOptions(restarts=48))
+    alone = [np.random.default_rng([20, k]) for k in range(len(targets))]
+    together = [np.random.default_rng([20, k]) for k in range(len(targets))]
+    expected = [
+        solver.solve(target, g, GRASP_FRAME, seed, max_solutions=4)
+        for target, g, seed in zip(targets, alone, seeds, strict=True)
+    ]
+    results = solver.solve_many(targets, together, GRASP_FRAME, seeds, max_solutions=4)
+    assert results == expected
+    assert [r.status for r in results[-1:]] == [IKStatus.NO_SOLUTION]
+    assert {r.starts for r in results} != {48}  # not every target used every start
+    for a, b in zip(alone, together, strict=True):
+        assert a.bit_generator.state == b.bit_generator.state
+    with pytest.raises(ValueError, match='one generator and seed per target'):
+        solver.solve_many(targets, together[:2])

@@ -147,3 +147,51 @@ def test_options_are_validated() -> None:
         JointPlannerOptions(collision_step=-1.0)
     with pytest.raises(ValueError, match='same, non-zero length'):
         JointSpace(lower=(0.0,), upper=(1.0, 2.0), continuous=(False,))
+
+
+class BatchRecorder(WallChecker):
+    """The wall world, recording the size of every batch checked."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.batches: list[int] = []
+
+    def in_collision(self, q_batch: FloatArray) -> NDArray[np.bool_]:
+        self.batches.append(len(np.atleast_2d(q_batch)))
+        return super().in_collision(q_batch)
+
+
+@pytest.mark.parametrize(
+    ('a', 'b'),
+    [
+        ((-1.5, 0.0), (1.5, 0.0)),  # hits the wall after about 57 states
+        ((-0.55, 0.0), (1.5, 0.0)),  # hits it at the third state
+        ((-0.5, 1.0), (1.5, 1.0)),  # starts in it
+        ((-1.5, 1.6), (1.5, 1.6)),  # free above it
+    ],
+)
+def test_an_extension_stops_at_its_first_colliding_state_checked_in_growing_batches(
+    a: tuple[float, float], b: tuple[float, float]
+) -> None:
+    planner = JointPlanner(SPACE_2D, JointPlannerOptions(collision_step=math.radians(1.0)))
+    states = SPACE_2D.interpolate(np.array(a), np.array(b), planner.options.collision_step)
+    hits = np.flatnonzero(WallChecker().in_collision(states))
+    recorder = BatchRecorder()
+    reached_state, reached = planner._free_prefix(np.array(a), np.array(b), recorder)
+    # The same answer as checking every state at once ...
+    if hits.size == 0:
+        assert reached
+        np.testing.assert_array_equal(reached_state, states[-1])
+    else:
+        assert not reached
+        if hits[0] == 0:
+            assert reached_state is None
+        else:
+            assert reached_state is not None
+            np.testing.assert_array_equal(reached_state, states[hits[0] - 1])
+    # ... from batches of 2, 4, 8, ... states, the last one holding the first hit.
+    expected = [2 * 2**k for k in range(len(recorder.batches))]
+    expected[-1] = recorder.batches[-1]
+    assert recorder.batches == expected
+    checked = sum(recorder.batches)
+    assert checked == len(states) if hits.size == 0 else checked <= 2 * hits[0] + 2

@@ -3,14 +3,17 @@
 from __future__ import annotations
 
 import itertools
+import math
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from m4m_core.collision.arm import ArmCollisionOptions, AttachedObject, ExactArmChecker
 from m4m_core.deadline import Deadline
 from m4m_core.geometry import Pose
 from m4m_core.planning.adapters import ArmCollisionWorld, NumericIK
+from m4m_core.planning.cartesian import PoseJacobianKinematics, rotation_vector, straight_line
 from m4m_core.planning.joint_planner import JointSpace
 from m4m_core.planning.retrieval import RetrievalPlannerImpl, RetrievalResult
 from m4m_core.planning.status import PlanningStatus
@@ -168,3 +171,50 @@ def test_expired_budget_gives_timeout() -> None:
     )
     assert result.status is PlanningStatus.TIMEOUT
     assert result.trajectory is None
+
+
+# Straight-line moves (m4m_core.planning.cartesian) --------------------------------------------
+
+
+def test_rotation_vector_is_scipys_bit_for_bit() -> None:
+    rng = np.random.default_rng(21)
+    matrices = []
+    for angle in (0.0, 1e-12, 1e-7, 1e-4, 9.99e-4, 1e-3, 1.001e-3, 0.02, 0.5, 2.0, 3.1, math.pi):
+        for _ in range(40):
+            axis = rng.normal(size=3)
+            r = Rotation.from_rotvec(axis / np.linalg.norm(axis) * angle).as_matrix()
+            other = Rotation.from_rotvec(rng.normal(size=3)).as_matrix()
+            matrices += [r, other @ r @ other.T]  # the second as a product, like FK errors
+    matrices.append(matrices[7] + rng.normal(size=(3, 3)) * 1e-11)  # not quite orthonormal
+    for matrix in matrices:
+        expected = Rotation.from_matrix(matrix).as_rotvec()
+        np.testing.assert_array_equal(rotation_vector(matrix), expected)
+    with pytest.raises(ValueError, match='determinant'):
+        rotation_vector(np.diag([1.0, 1.0, -1.0]))
+
+
+class _FkAndJacobianOnly:
+    """The arm's kinematics without `pose_and_jacobian`."""
+
+    def __init__(self) -> None:
+        self.arm = default_arm()
+
+    def fk(self, q: np.ndarray, frame: str) -> np.ndarray:
+        return self.arm.fk(q, frame)
+
+    def jacobian(self, q: np.ndarray, frame: str) -> np.ndarray:
+        return self.arm.jacobian(q, frame)
+
+
+def test_straight_line_is_the_same_from_pose_and_jacobian_as_from_fk_and_jacobian() -> None:
+    arm, space = default_arm(), JointSpace.pr2_right_arm()
+    assert isinstance(arm, PoseJacobianKinematics)
+    assert not isinstance(_FkAndJacobianOnly(), PoseJacobianKinematics)
+    start = np.array([-0.6, 0.3, -1.2, -1.3, 0.4, -0.6, 0.2])
+    target = arm.fk(start, GRASP_FRAME)
+    target[:3, 3] += (-0.08, 0.03, 0.05)
+    one_pass = straight_line(arm, start, target, GRASP_FRAME, space)
+    two_calls = straight_line(_FkAndJacobianOnly(), start, target, GRASP_FRAME, space)
+    assert one_pass.reached and len(one_pass.states) > 5
+    np.testing.assert_array_equal(one_pass.states, two_calls.states)
+    np.testing.assert_allclose(arm.fk(one_pass.states[-1], GRASP_FRAME), target, atol=2e-3)
