@@ -12,6 +12,19 @@ trajectory that does not start where the arm is counts as a violation.
 
 Candidate pushes (`Validator.simulate_push`, reference `SimPushesDefault`) restore a state saved
 once after the world was built, so each call is cheap and bit-for-bit reproducible.
+
+Push validation replays the committed pushes before every candidate (and the final plan once
+more), so a run from the scene's poses keeps a snapshot of the world after each of its pushes
+while nothing has been violated: a later run whose steps begin with the same pushes, from the
+same arm start, resumes from the longest such prefix instead of simulating it again. A snapshot
+is the world's motion state (`SimWorld.motion_state`: every pose and velocity) plus what the run
+knew at that point (simulated steps, the arm motors' targets). Resuming restores the state saved
+after building the world, which drops PyBullet's contact caches (`SimWorld.restore_state`), then
+the motion state and the motors. So that a resumed run is bit-for-bit the run from scratch,
+every run resumes like that after each push step but the last, whether or not it keeps or uses
+a snapshot: from there on both execute the same PyBullet calls. (PyBullet's own saved states
+cannot serve: restoring one written after contacts were computed depends on history,
+`SimWorld.save_state`.)
 """
 
 from __future__ import annotations
@@ -19,7 +32,9 @@ from __future__ import annotations
 import enum
 import json
 import math
+import struct
 import time
+from collections import OrderedDict
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -45,6 +60,7 @@ from m4m_core.sim.world import (
     MAX_SOLVER_RESIDUAL_THRESHOLD,
     STEPS_PER_SECOND,
     TIME_STEP,
+    MotionState,
     SimWorld,
 )
 
@@ -171,9 +187,10 @@ class SimulationReport:
         final_poses: every non-shelf object's pose at the end, by object id.
         retrieval_attempted: the sequence ended with a retrieve step.
         retrieved: the OoI was grasped and carried out of the shelf without any violation.
-        simulated_time: simulated seconds.
+        simulated_time: simulated seconds (a prefix resumed from a snapshot included).
         wall_time: seconds of wall-clock time the simulation took.
-        steps_executed: physics steps simulated.
+        steps_executed: physics steps of the sequence (a prefix resumed from a snapshot
+            included, so the same whether or not the run resumed).
         stopped_early: the run stopped at the first violation (remaining steps not simulated).
     """
 
@@ -351,6 +368,8 @@ class _Run:
         self.stopped = False
         self.grasped = False
         self.attachment: int | None = None
+        self.arm_hold: tuple[float, ...] = ()
+        """Targets of the arm's position motors during the last settle, radians."""
 
     @property
     def time(self) -> float:
@@ -408,7 +427,7 @@ class _Run:
                 self._grasp(index)
             if self.stopped:
                 return
-        world.hold_arm()
+        self.arm_hold = world.hold_arm()
         if retrieving:
             self.checker.configure(
                 step_index=index, exempt=ooi, flag_other_robot_contacts=self.grasped
@@ -442,18 +461,61 @@ class _Run:
         self.attachment = world.attach(ooi.id)
 
 
+DEFAULT_MAX_SNAPSHOTS = 8
+"""Snapshots a `Validator` keeps by default. Push validation and the final simulation resume
+from the one after the last committed push; the others are kept after candidates' replays (one
+of which becomes the next committed push)."""
+
+
+@dataclass(frozen=True, slots=True)
+class _Snapshot:
+    """The world after a violation-free prefix of push steps of a run from the scene's poses.
+
+    Attributes:
+        state: every pose and velocity.
+        steps: physics steps simulated up to here.
+        arm_hold: targets of the arm's position motors (`_Run.arm_hold`), radians.
+        poses: every non-shelf object's pose, by object id.
+    """
+
+    state: MotionState
+    steps: int
+    arm_hold: tuple[float, ...]
+    poses: Mapping[int, Pose] = field(hash=False)
+
+
+def _floats(values: Sequence[float]) -> bytes:
+    """The exact bits of floats (``0.0`` and ``-0.0`` differ, unlike for ``==``)."""
+    return struct.pack(f'<{len(values)}d', *values)
+
+
+def _step_key(step: PlanStep) -> bytes:
+    """Everything of a step that its simulation depends on, exactly."""
+    trajectory = step.trajectory
+    head = f'{step.kind.value} {step.object_id} {step.grasp_index} {trajectory.joint_names}'
+    values = [v for point in trajectory.points for v in (point.time_from_start, *point.positions)]
+    return head.encode() + b'|' + _floats(values)
+
+
 class Validator:
     """A PyBullet validator of plans and candidate pushes for one scene.
 
     The world (scene objects and the PR2) is built once; every run restores the state saved
-    right after building, so runs are independent and bit-for-bit reproducible. Not
-    thread-safe: use one validator per thread or process.
+    right after building, or a snapshot taken by an earlier run after the same first pushes
+    (module docstring), so runs are independent and bit-for-bit reproducible. Not thread-safe:
+    use one validator per thread or process.
 
     Args:
         scene: the scene; its object poses are the spawn poses tilt is measured from.
         constraints: the interaction-constraint thresholds.
         execution: how trajectories are executed.
         robot_urdf: the PR2 description (default: the project's ``urdf/pr2.urdf``).
+        max_snapshots: snapshots kept, >= 0, least recently used dropped first (about 25 kB
+            each for a level-3 scene). 0 keeps none: every run simulates from the start, with
+            the same results.
+
+    Raises:
+        ValueError: ``max_snapshots`` is negative.
     """
 
     def __init__(
@@ -463,7 +525,11 @@ class Validator:
         constraints: ConstraintOptions | None = None,
         execution: ExecutionOptions | None = None,
         robot_urdf: str | Path | None = None,
+        max_snapshots: int = DEFAULT_MAX_SNAPSHOTS,
     ) -> None:
+        if max_snapshots < 0:
+            msg = f'max_snapshots must be >= 0, got {max_snapshots}'
+            raise ValueError(msg)
         self.scene = scene
         self.constraints = constraints or ConstraintOptions()
         self.execution = execution or ExecutionOptions()
@@ -478,9 +544,29 @@ class Validator:
         self._initial_state = self.world.save_state()
         spawn = {o.id: o.pose.orientation for o in scene.objects if o.kind is not ObjectKind.SHELF}
         self._checker = ConstraintChecker(self.world, self.constraints, spawn)
+        self._max_snapshots = max_snapshots
+        self._snapshots: OrderedDict[tuple[bytes, ...], _Snapshot] = OrderedDict()
+        self._resumed = 0
+        self._physics_steps = 0
+
+    @property
+    def resumed_runs(self) -> int:
+        """Runs so far that resumed from a snapshot instead of simulating their first steps."""
+        return self._resumed
+
+    @property
+    def physics_steps(self) -> int:
+        """Physics steps simulated so far by this validator (resumed prefixes not counted)."""
+        return self._physics_steps
+
+    @property
+    def snapshot_count(self) -> int:
+        """Snapshots currently kept (at most ``max_snapshots``)."""
+        return len(self._snapshots)
 
     def close(self) -> None:
-        """Release the PyBullet client."""
+        """Release the PyBullet client and the snapshots."""
+        self._snapshots.clear()
         self.world.close()
 
     def __enter__(self) -> Validator:
@@ -510,34 +596,59 @@ class Validator:
                 trajectory must begin there. Default: the first trajectory's first waypoint.
             stop_at_first: stop at the first violation instead of reporting all.
 
+        Without ``poses``, the run resumes from the snapshot of the longest prefix of its steps
+        kept by an earlier run from the same ``arm_start`` (module docstring) and keeps a
+        snapshot after each of its pushes while nothing has been violated; the report is the
+        same as from scratch, `SimulationReport.wall_time` aside.
+
         Raises:
             PlanError: a push step names an object that is not a movable object of the scene.
         """
         self._check_steps(steps)
         started = time.perf_counter()
         world = self.world
-        world.restore_state(self._initial_state)
-        if poses:
-            world.set_object_poses(poses)
-        self._checker.reset()
         run = _Run(world, self._checker, self.execution, stop_at_first=stop_at_first)
+        keys: tuple[bytes, ...] | None = None
+        if not poses and self._max_snapshots > 0:
+            start = b'-' if arm_start is None else _floats([float(v) for v in arm_start])
+            keys = (start, *(_step_key(step) for step in steps))
+        first, snapshot = self._longest_prefix(keys)
+        if snapshot is None:
+            world.restore_state(self._initial_state)
+            if poses:
+                world.set_object_poses(poses)
+        else:
+            self._resumed += 1
+            run.steps, run.arm_hold = snapshot.steps, snapshot.arm_hold
+        resumed_steps = run.steps
+        self._checker.reset()
         fingers = self.execution.push_finger_position
         if steps and steps[0].kind is StepKind.RETRIEVE:
             fingers = 0.0
         try:
-            if arm_start is not None:
+            if snapshot is not None:
+                if first < len(steps):
+                    self._resume(snapshot.state, run)
+            elif arm_start is not None:
                 world.reset_arm(arm_start, fingers=fingers)
             elif steps:
                 world.reset_arm(steps[0].trajectory.arm_positions(0), fingers=fingers)
-            for index, step in enumerate(steps):
+            for index in range(first, len(steps)):
+                step = steps[index]
                 if arm_start is not None or index > 0:
                     run.check_start(index, step.trajectory)
                 if not run.stopped:
                     run.execute(index, step)
                 if run.stopped:
                     break
-            final = world.object_poses()
+                if step.kind is StepKind.PUSH:
+                    self._after_push(run, keys[: index + 2] if keys else None, index, steps)
+            if snapshot is not None and first == len(steps):
+                final = dict(snapshot.poses)
+            else:
+                final = world.object_poses()
         finally:
+            self._physics_steps += run.steps - resumed_steps
             if run.attachment is not None:
                 world.detach(run.attachment)
         attempted = bool(steps) and steps[-1].kind is StepKind.RETRIEVE
@@ -558,6 +669,66 @@ class Validator:
             steps_executed=run.steps,
             stopped_early=run.stopped,
         )
+
+    def _longest_prefix(self, keys: tuple[bytes, ...] | None) -> tuple[int, _Snapshot | None]:
+        """The longest prefix of steps with a snapshot: (its length, the snapshot) or (0, None).
+
+        Args:
+            keys: the start key, then one key per step (None: the run keeps no snapshots).
+        """
+        if keys is None:
+            return 0, None
+        for length in range(len(keys) - 1, 0, -1):
+            prefix = keys[: length + 1]
+            snapshot = self._snapshots.get(prefix)
+            if snapshot is not None:
+                self._snapshots.move_to_end(prefix)
+                return length, snapshot
+        return 0, None
+
+    def _after_push(
+        self,
+        run: _Run,
+        prefix: tuple[bytes, ...] | None,
+        index: int,
+        steps: Sequence[PlanStep],
+    ) -> None:
+        """Keep a snapshot after push ``index`` and, unless it is the last step, resume from it.
+
+        Resuming from the world just saved is what a later run resuming from this snapshot
+        does, so both continue identically (module docstring).
+
+        Args:
+            run: the run, just after the push and its settle.
+            prefix: the keys of the run's start and steps up to ``index``, or None if the run
+                keeps no snapshots.
+            index: the push's index in ``steps``.
+            steps: the run's steps.
+        """
+        key = None if run.violations or run.grasped else prefix
+        last = index == len(steps) - 1
+        if last and key is None:
+            return
+        state = self.world.motion_state()
+        if key is not None:
+            poses = self.world.object_poses()
+            self._snapshots[key] = _Snapshot(state, run.steps, run.arm_hold, poses)
+            while len(self._snapshots) > self._max_snapshots:
+                self._snapshots.popitem(last=False)
+        if not last:
+            self._resume(state, run)
+
+    def _resume(self, state: MotionState, run: _Run) -> None:
+        """Continue from the motion state after a push, with no contacts cached.
+
+        The world's built state is restored first (dropping the contacts), then the motion
+        state, then the motors as they were during the push's settle (no state holds those).
+        """
+        world, options = self.world, self.execution
+        world.restore_state(self._initial_state)
+        world.set_motion_state(state)
+        world.hold_fingers(options.push_finger_position, max_force=options.finger_max_force)
+        world.hold_arm(run.arm_hold)
 
     def simulate_push(
         self,

@@ -31,7 +31,7 @@ from pathlib import Path
 import pybullet
 from pybullet_utils.bullet_client import BulletClient
 
-from m4m_core.geometry import Pose
+from m4m_core.geometry import Pose, Quaternion, Vector3
 from m4m_core.robot.pr2 import (
     ARM_JOINTS,
     GRASP_FRAME,
@@ -112,6 +112,21 @@ class RobotIndices:
     tool_link: int
     grasp_link: int
     moving_links: tuple[int, ...]
+
+
+@dataclass(frozen=True, slots=True)
+class MotionState:
+    """Where everything that moves in a world is and how fast (`SimWorld.motion_state`).
+
+    Attributes:
+        bodies: per non-shelf body, in `SimWorld.dynamic_bodies` order: position (m),
+            orientation (x, y, z, w), linear velocity (m/s) and angular velocity (rad/s).
+        joints: per robot joint with a degree of freedom, in joint-index order: position
+            (rad or m) and velocity (rad/s or m/s).
+    """
+
+    bodies: tuple[tuple[Vector3, Quaternion, Vector3, Vector3], ...]
+    joints: tuple[tuple[float, float], ...]
 
 
 class SimWorld:
@@ -197,6 +212,18 @@ class SimWorld:
                 str(urdf), useFixedBase=True, flags=pybullet.URDF_USE_INERTIA_FROM_FILE
             )
         self.robot = self._index_robot(body)
+        self._robot_dofs = tuple(
+            index
+            for index in range(client.getNumJoints(body))
+            if client.getJointInfo(body, index)[3] > -1
+        )
+        """Indices of the robot joints with a degree of freedom, ascending."""
+        self._colliders = tuple(
+            (body, link)
+            for body in sorted((self.ground, *self.body_of.values(), body))
+            for link in range(-1, client.getNumJoints(body))
+        )
+        """Every (body, link) of the world (link -1: the base), in a fixed order."""
         self._hold_posture()
 
     # -- construction -------------------------------------------------------------------------
@@ -301,13 +328,19 @@ class SimWorld:
         pybullet.stepSimulation(physicsClientId=self.client_id)
 
     def save_state(self) -> int:
-        """Save the full physics state in memory; returns its id for `restore_state`."""
+        """Save the full physics state in memory; returns its id for `restore_state`.
+
+        Save only a world whose contacts were never computed (as right after building it):
+        ``restoreState`` writes the saved contact points into the contact manifolds that exist
+        when it is called, and which exist depends on the rollouts before. To come back to a
+        later moment, use `motion_state` and `set_motion_state` after restoring such a state.
+        """
         return int(self.client.saveState())
 
     def restore_state(self, state_id: int) -> None:
         """Restore a state saved with `save_state`, with no contact history carried over.
 
-        ``restoreState`` does not restore PyBullet's contact manifolds: contacts cached at the
+        ``restoreState`` does not replace PyBullet's contact manifolds: contacts cached at the
         end of the previous rollout (with their warm-starting impulses) would survive into the
         next one and make it depend on history. So every object is first moved far apart and
         the arm to its home configuration, and one collision pass drops all those contacts.
@@ -316,6 +349,10 @@ class SimWorld:
         they have rested. That collision pass is then a physics step taken with sleeping
         disabled, which wakes every object and zeroes its rest timer (the step's motion is
         undone by ``restoreState``).
+
+        Finally the collision bookkeeping of every collider is rebuilt, in one fixed order
+        (`_renew_colliders`): which objects earlier rollouts teleported the arm next to would
+        otherwise change the physics.
         """
         cid = self.client_id
         for i, body in enumerate(sorted(self.object_of)):
@@ -335,6 +372,55 @@ class SimWorld:
         else:
             pybullet.performCollisionDetection(physicsClientId=cid)
         self.client.restoreState(stateId=state_id)
+        self._renew_colliders()
+
+    def _renew_colliders(self) -> None:
+        """Set every collider's collision filter with itself, in `_colliders` order.
+
+        Setting a collision filter pair (as `reset_arm` does when it switches the arm's
+        collisions with nearby objects off and on) changes PyBullet's collision bookkeeping of
+        both colliders, and nothing restores it. Measured here on replays of planned pushes
+        (scenes 100000 and 300001): after the arm had once been reset next to one particular
+        object, a later rollout from a restored state no longer gave the same poses as in a
+        fresh world, and 300001's retrieval ended 1 mm on the other side of the retrieval line.
+        Setting each collider's (meaningless: a collider never collides with itself) filter
+        does that to every collider, in one fixed order, so that rollouts no longer depend on
+        which objects earlier ones brought the arm next to. About 4 ms for 60 colliders.
+        """
+        cid = self.client_id
+        for body, link in self._colliders:
+            pybullet.setCollisionFilterPair(body, body, link, link, 1, physicsClientId=cid)
+
+    def motion_state(self) -> MotionState:
+        """The poses and velocities of every non-shelf object and every robot joint."""
+        cid, robot = self.client_id, self.robot.body
+        bodies = tuple(
+            (
+                *pybullet.getBasePositionAndOrientation(body, physicsClientId=cid),
+                *pybullet.getBaseVelocity(body, physicsClientId=cid),
+            )
+            for body in self.dynamic_bodies
+        )
+        states = pybullet.getJointStates(robot, self._robot_dofs, physicsClientId=cid)
+        return MotionState(bodies, tuple((s[0], s[1]) for s in states))
+
+    def set_motion_state(self, state: MotionState) -> None:
+        """Put every non-shelf object and robot joint where `motion_state` found them.
+
+        Contacts, motors and attachments are left as they are: after `restore_state` of a
+        freshly built world's state, the world is the same whatever ran before (and without
+        the contacts cached at the moment the motion state was taken).
+        """
+        cid, robot = self.client_id, self.robot.body
+        for body, (position, orientation, linear, angular) in zip(
+            self.dynamic_bodies, state.bodies, strict=True
+        ):
+            pybullet.resetBasePositionAndOrientation(
+                body, position, orientation, physicsClientId=cid
+            )
+            pybullet.resetBaseVelocity(body, linear, angular, physicsClientId=cid)
+        for index, (angle, rate) in zip(self._robot_dofs, state.joints, strict=True):
+            pybullet.resetJointState(robot, index, angle, rate, physicsClientId=cid)
 
     def _set_sleeping(self, activation_state: int) -> None:
         for body in self.dynamic_bodies:
@@ -419,9 +505,19 @@ class SimWorld:
             for link in self.robot.moving_links:
                 self.client.setCollisionFilterPair(self.robot.body, body, link, -1, int(enabled))
 
-    def hold_arm(self) -> None:
-        """Hold the arm where it is: zero velocity target, then position motors at its state."""
+    def hold_arm(self, positions: Sequence[float] | None = None) -> tuple[float, ...]:
+        """Hold the arm: zero velocity target, then position motors at ``positions``.
+
+        Args:
+            positions: the motors' targets in `ARM_JOINTS` order, radians (default: the arm's
+                current state). Restoring a saved state leaves the motors as they are: to
+                resume from it, hold the arm at the targets it had when the state was saved.
+
+        Returns:
+            the targets.
+        """
         client, robot = self.client, self.robot
+        targets = self.arm_positions() if positions is None else tuple(positions)
         client.setJointMotorControlArray(
             robot.body,
             robot.arm_joints,
@@ -432,8 +528,9 @@ class SimWorld:
             robot.body,
             robot.arm_joints,
             pybullet.POSITION_CONTROL,
-            targetPositions=list(self.arm_positions()),
+            targetPositions=list(targets),
         )
+        return targets
 
     def drive_arm(self, velocities: Sequence[float], *, max_force: float) -> None:
         """Velocity motors on the arm joints.
