@@ -117,7 +117,7 @@ class GraspOptions:
 
 
 @runtime_checkable
-class BatchIKSolver(Protocol):
+class BatchIKSolver(IKSolver, Protocol):
     """An `IKSolver` port that also solves several targets in one call.
 
     `sample_grasps` hands it the height samples of a yaw together: the first alone (a grasp
@@ -128,17 +128,6 @@ class BatchIKSolver(Protocol):
     CPU time of solving one target at a time; runs of 1, 2, 4, 8, ... or 1, 4, 16 samples were
     slower).
     """
-
-    def solutions(
-        self,
-        target: Pose,
-        frame: str,
-        rng: np.random.Generator,
-        seed_q: FloatArray | None,
-        max_solutions: int,
-    ) -> Sequence[FloatArray]:
-        """As `IKSolver.solutions`."""
-        ...
 
     def solutions_many(
         self,
