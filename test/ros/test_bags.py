@@ -149,6 +149,12 @@ class _Listener:
         for _ in range(20):
             self.executor.spin_once(timeout_sec=0.02)
 
+    def spin_until(self, topic: str, timeout: float = 15.0) -> None:
+        """Spin until a message on ``topic`` arrived (discovery can take seconds)."""
+        deadline = time.monotonic() + timeout
+        while not self.received[topic] and time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.02)
+
     def close(self) -> None:
         self.executor.shutdown()
         self.node.destroy_node()
@@ -167,6 +173,7 @@ def test_replay_into_scene_ingestion_gives_the_reference_scene(
         player = _start([*play, '--delay', '0.3'], ros_env, tmp_path / 'play.log')
         listener.spin_while(player)
         _finish(player, tmp_path / 'play.log')
+        listener.spin_until('/scene_ingestion/scene')  # latched: it comes once matched
     finally:
         _stop(ingestion, tmp_path / 'ingestion.log')
         scenes = [m for _, m in listener.received['/scene_ingestion/scene']]
