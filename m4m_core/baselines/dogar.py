@@ -31,7 +31,6 @@ Lengths in metres, angles in radians, times in seconds.
 
 from __future__ import annotations
 
-import enum
 import math
 import time
 from collections.abc import Iterator, Sequence
@@ -42,6 +41,7 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from m4m_core.baselines.status import RETRIEVAL_FAILURES, BaselineStatus
 from m4m_core.bench.algorithms import AlgorithmRun
 from m4m_core.collision.arm import ArmCollisionOptions, ArmSphereModel
 from m4m_core.deadline import Deadline
@@ -71,23 +71,6 @@ from m4m_core.sim.validator import SimulationReport
 
 JointArray = NDArray[np.float64]
 XY = tuple[float, float]
-
-
-class DogarStatus(enum.IntEnum):
-    """Why `plan_dogar` ended."""
-
-    SUCCESS = 0
-    """A plan that replays in simulation was found."""
-    TIMEOUT = 1
-    """The budget ran out first."""
-    NO_GRASP = 2
-    """π̂ found no usable grasp."""
-    NO_RETRIEVAL_PATH = 3
-    """π̂ found grasps but no collision-free motion."""
-    INVALID_INPUT = 4
-    """The retrieval planner rejected the request (e.g. a start state in collision)."""
-    FAILED = 5
-    """The search ended without a plan for another reason (named in the message)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -190,7 +173,7 @@ class DogarResult:
         seed: the seed used.
     """
 
-    status: DogarStatus
+    status: BaselineStatus
     message: str
     plan: Plan
     planning_time: float
@@ -203,7 +186,7 @@ class DogarResult:
     @property
     def succeeded(self) -> bool:
         """True if the plan retrieves the OoI."""
-        return self.status is DogarStatus.SUCCESS
+        return self.status is BaselineStatus.SUCCESS
 
 
 class SimulationBudget:
@@ -373,7 +356,7 @@ class _Search:
         return report
 
     def result(
-        self, status: DogarStatus, message: str, steps: Sequence[PlanStep] = ()
+        self, status: BaselineStatus, message: str, steps: Sequence[PlanStep] = ()
     ) -> DogarResult:
         plan = Plan(scene=self.scene.name, steps=tuple(steps), seed=self.seed, algorithm='dogar')
         pushes = sum(1 for s in steps if s.kind is StepKind.PUSH)
@@ -392,7 +375,7 @@ class _Search:
     def timeout(self, stage: str) -> DogarResult:
         detail = f'; last failure: {self.last_failure}' if self.last_failure else ''
         message = f'time budget of {self.deadline.budget:g} s ran out in stage {stage}{detail}'
-        return self.result(DogarStatus.TIMEOUT, message)
+        return self.result(BaselineStatus.TIMEOUT, message)
 
     def try_rearrange(
         self, object_id: int, region: NGR, obstacles: frozenset[int]
@@ -465,7 +448,7 @@ class _Search:
         if report is None:
             return None
         if report.ok:
-            return self.result(DogarStatus.SUCCESS, 'retrieval found', [*pushes, retrieve])
+            return self.result(BaselineStatus.SUCCESS, 'retrieval found', [*pushes, retrieve])
         self.last_failure = _describe(report, self.scene.ooi_id, 'π̂ after the pushes')
         if not self.options.retrieval_attempts:
             return None
@@ -494,7 +477,7 @@ class _Search:
             if report is None:
                 return None
             if report.ok:
-                return self.result(DogarStatus.SUCCESS, 'retrieval found', [*pushes, final])
+                return self.result(BaselineStatus.SUCCESS, 'retrieval found', [*pushes, final])
             self.last_failure = _describe(report, self.scene.ooi_id, 'the replanned retrieval')
         return None
 
@@ -506,13 +489,6 @@ def _describe(report: SimulationReport, ooi_id: int, what: str) -> str:
         f'stage final simulation, object {ooi_id} (OoI): {what} does not replay: '
         f'{found or "the OoI was not extracted"}'
     )
-
-
-_RETRIEVAL_STATUS = {
-    PlanningStatus.NO_GRASP: DogarStatus.NO_GRASP,
-    PlanningStatus.NO_RETRIEVAL_PATH: DogarStatus.NO_RETRIEVAL_PATH,
-    PlanningStatus.INVALID_INPUT: DogarStatus.INVALID_INPUT,
-}
 
 
 def plan_dogar(
@@ -560,7 +536,7 @@ def _plan(
     if simple.status is not PlanningStatus.SUCCESS or simple.trajectory is None:
         if simple.status is PlanningStatus.TIMEOUT or search.deadline.expired:
             return search.timeout('PlanRetrieval(O_I) (π̂)')
-        status = _RETRIEVAL_STATUS.get(simple.status, DogarStatus.NO_RETRIEVAL_PATH)
+        status = RETRIEVAL_FAILURES.get(simple.status, BaselineStatus.NO_RETRIEVAL_PATH)
         message = f'stage PlanRetrieval(O_I) (π̂), object {scene.ooi_id} (OoI): {simple.message}'
         return search.result(status, message)
     base = ports.regions.retrieval_region(scene, simple)
@@ -696,7 +672,6 @@ __all__ = [
     'DogarOptions',
     'DogarPorts',
     'DogarResult',
-    'DogarStatus',
     'RobotSweep',
     'SweptVolumes',
     'closest_outside_cell',

@@ -23,7 +23,6 @@ Angles in radians, lengths in metres, times in seconds.
 
 from __future__ import annotations
 
-import enum
 import heapq
 import math
 from collections.abc import Sequence
@@ -34,6 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from m4m_core.baselines.dogar import SimulationBudget
+from m4m_core.baselines.status import RETRIEVAL_FAILURES, BaselineStatus
 from m4m_core.bench.algorithms import AlgorithmRun
 from m4m_core.deadline import Deadline
 from m4m_core.plan.model import Plan, PlanStep, StepKind
@@ -46,23 +46,6 @@ from m4m_core.scene.model import Scene
 from m4m_core.sim.validator import SimulationReport
 
 FloatArray = NDArray[np.float64]
-
-
-class SelSimStatus(enum.IntEnum):
-    """Why `plan_selsim` ended."""
-
-    SUCCESS = 0
-    """A retrieval that replays with every object was found."""
-    TIMEOUT = 1
-    """The budget ran out first."""
-    NO_GRASP = 2
-    """The planning phase found no usable grasp."""
-    NO_RETRIEVAL_PATH = 3
-    """The planning phase found grasps but no motion with the primitives."""
-    INVALID_INPUT = 4
-    """The planner rejected the request (e.g. a start state in collision)."""
-    FAILED = 5
-    """Tracking failed and no new relevant object could be named."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -321,7 +304,7 @@ class SelSimResult:
         seed: the seed used.
     """
 
-    status: SelSimStatus
+    status: BaselineStatus
     message: str
     plan: Plan
     planning_time: float
@@ -333,7 +316,7 @@ class SelSimResult:
     @property
     def succeeded(self) -> bool:
         """True if the plan retrieves the OoI."""
-        return self.status is SelSimStatus.SUCCESS
+        return self.status is BaselineStatus.SUCCESS
 
 
 def violating_objects(
@@ -357,13 +340,6 @@ def violating_objects(
         if math.dist(after.position, obj.pose.position) > displacement:
             moved.append(obj.id)
     return tuple(moved)
-
-
-_PLANNER_STATUS = {
-    PlanningStatus.NO_GRASP: SelSimStatus.NO_GRASP,
-    PlanningStatus.NO_RETRIEVAL_PATH: SelSimStatus.NO_RETRIEVAL_PATH,
-    PlanningStatus.INVALID_INPUT: SelSimStatus.INVALID_INPUT,
-}
 
 
 def plan_selsim(
@@ -418,7 +394,9 @@ def _plan(
     phases = 0
     last_failure = ''
 
-    def result(status: SelSimStatus, message: str, steps: Sequence[PlanStep] = ()) -> SelSimResult:
+    def result(
+        status: BaselineStatus, message: str, steps: Sequence[PlanStep] = ()
+    ) -> SelSimResult:
         plan = Plan(scene=scene.name, steps=tuple(steps), seed=seed, algorithm='selsim')
         return SelSimResult(
             status,
@@ -440,7 +418,7 @@ def _plan(
         if attempt.status is not PlanningStatus.SUCCESS or attempt.trajectory is None:
             if attempt.status is PlanningStatus.TIMEOUT or deadline.expired:
                 break
-            status = _PLANNER_STATUS.get(attempt.status, SelSimStatus.NO_RETRIEVAL_PATH)
+            status = RETRIEVAL_FAILURES.get(attempt.status, BaselineStatus.NO_RETRIEVAL_PATH)
             message = (
                 f'planning phase {phases}, object {scene.ooi_id} (OoI), relevant '
                 f'{sorted(relevant)}: {attempt.message}'
@@ -454,7 +432,7 @@ def _plan(
             report = ports.simulator.run([step], stop_at_first=True)
         simulation.learn(report.simulated_time, report.wall_time)
         if report.ok:
-            return result(SelSimStatus.SUCCESS, 'retrieval found', [step])
+            return result(BaselineStatus.SUCCESS, 'retrieval found', [step])
         found = '; '.join(
             f'{v.kind.name.lower()} (object {v.object_id})' for v in report.violations[:3]
         )
@@ -464,11 +442,11 @@ def _plan(
         )
         added = violating_objects(scene, report, relevant, options.displacement)
         if not added:
-            return result(SelSimStatus.FAILED, f'{last_failure}; no new relevant object')
+            return result(BaselineStatus.FAILED, f'{last_failure}; no new relevant object')
         relevant.extend(added)
     detail = f'; last failure: {last_failure}' if last_failure else ''
     return result(
-        SelSimStatus.TIMEOUT,
+        BaselineStatus.TIMEOUT,
         f'time budget of {budget:g} s ran out after {phases} planning phase(s){detail}',
     )
 
@@ -525,7 +503,6 @@ __all__ = [
     'SelSimOptions',
     'SelSimPorts',
     'SelSimResult',
-    'SelSimStatus',
     'TrackingSimulator',
     'lattice_planner',
     'plan_selsim',

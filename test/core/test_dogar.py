@@ -14,7 +14,6 @@ import pytest
 from m4m_core.baselines.dogar import (
     DogarOptions,
     DogarPorts,
-    DogarStatus,
     closest_outside_cell,
     merge_regions,
     objects_to_rearrange,
@@ -22,6 +21,7 @@ from m4m_core.baselines.dogar import (
     returning_push,
     with_obstacles,
 )
+from m4m_core.baselines.status import BaselineStatus
 from m4m_core.bench.algorithms import ALGORITHMS
 from m4m_core.geometry import Pose
 from m4m_core.plan.model import JointTrajectory, PlanStep, StepKind
@@ -295,7 +295,7 @@ def test_backward_search_orders_pushes_and_treats_rearranged_objects_as_obstacle
         ToyRetrieval(), ToyRegions(scene, first, second), planner, simulator, NeverCollides()
     )
     result = plan_dogar(scene, 30.0, 0, DogarOptions(goal_sigma=0.0), ports=ports)
-    assert result.status is DogarStatus.SUCCESS, result.message
+    assert result.status is BaselineStatus.SUCCESS, result.message
     # Search order: the object in π̂'s NGR, then the one in its push's sweep.
     assert [oid for _, oid, _ in planner.calls] == [first, second]
     first_scene, _, first_goal = planner.calls[0]
@@ -332,7 +332,7 @@ def test_no_movable_in_the_ngr_gives_just_the_retrieval(level1: Scene) -> None:
         NeverCollides(),
     )
     result = plan_dogar(scene, 10.0, 0, ports=ports)
-    assert result.status is DogarStatus.SUCCESS
+    assert result.status is BaselineStatus.SUCCESS
     assert [s.kind for s in result.plan.steps] == [StepKind.RETRIEVE]
     assert planner.calls == []
 
@@ -343,7 +343,7 @@ def test_no_movable_in_the_ngr_gives_just_the_retrieval(level1: Scene) -> None:
 def test_level0_succeeds_replays_and_is_reproducible() -> None:
     scene = load_reference_scene('000000')
     first = plan_dogar(scene, 30.0, 0)
-    assert first.status is DogarStatus.SUCCESS, first.message
+    assert first.status is BaselineStatus.SUCCESS, first.message
     assert first.pushes == 0 and first.plan.retrieval is not None
     with Validator(scene) as validator:
         assert validator.simulate_plan(first.plan).ok
@@ -356,7 +356,7 @@ def test_level1_small_budget_fails_within_the_budget(level1: Scene) -> None:
     started = time.perf_counter()
     result = plan_dogar(level1, budget, 0)
     elapsed = time.perf_counter() - started
-    assert result.status is not DogarStatus.SUCCESS
+    assert result.status is not BaselineStatus.SUCCESS
     assert result.message
     assert elapsed <= budget + 1.0
     assert result.planning_time <= budget + 1.0

@@ -16,10 +16,10 @@ from m4m_core.baselines.selsim import (
     LatticeOptions,
     PrimitiveLattice,
     SelSimPorts,
-    SelSimStatus,
     plan_selsim,
     primitives,
 )
+from m4m_core.baselines.status import BaselineStatus
 from m4m_core.bench.algorithms import ALGORITHMS
 from m4m_core.deadline import Deadline
 from m4m_core.geometry import Pose
@@ -182,7 +182,7 @@ def test_the_relevant_set_grows_with_the_violating_object(level1: Scene) -> None
     planner = ToyPlanner()
     tracker = ScriptedTracker(level1, first, second)
     result = plan_selsim(level1, 10.0, 0, ports=SelSimPorts(planner, tracker))
-    assert result.status is SelSimStatus.SUCCESS, result.message
+    assert result.status is BaselineStatus.SUCCESS, result.message
     immovables = frozenset(o.id for o in level1.immovables)
     assert planner.obstacles == [
         immovables,
@@ -198,7 +198,7 @@ def test_tracking_that_names_no_new_object_fails_naming_the_phase(level1: Scene)
     first, second = level1.movables[0].id, level1.movables[1].id
     tracker = ScriptedTracker(level1, first, second, fail_forever=True)
     result = plan_selsim(level1, 10.0, 0, ports=SelSimPorts(ToyPlanner(), tracker))
-    assert result.status is SelSimStatus.FAILED
+    assert result.status is BaselineStatus.FAILED
     assert 'tracking phase 3' in result.message
     assert result.relevant == (first, second)
 
@@ -207,7 +207,7 @@ def test_a_planning_failure_keeps_its_status_and_names_the_ooi(level1: Scene) ->
     tracker = ScriptedTracker(level1, 0, 0)
     planner = ToyPlanner(PlanningStatus.NO_GRASP)
     result = plan_selsim(level1, 10.0, 0, ports=SelSimPorts(planner, tracker))
-    assert result.status is SelSimStatus.NO_GRASP
+    assert result.status is BaselineStatus.NO_GRASP
     assert f'object {level1.ooi_id} (OoI)' in result.message
     assert tracker.runs == 0
 
@@ -227,7 +227,7 @@ def test_bad_lattice_options_name_the_field(name: str, value: object) -> None:
 def test_level0_succeeds_replays_and_is_reproducible() -> None:
     scene = load_reference_scene('000000')
     first = plan_selsim(scene, 30.0, 0)
-    assert first.status is SelSimStatus.SUCCESS, first.message
+    assert first.status is BaselineStatus.SUCCESS, first.message
     assert first.relevant == () and first.phases == 1
     with Validator(scene) as validator:
         assert validator.simulate_plan(first.plan).ok
@@ -240,7 +240,7 @@ def test_level1_small_budget_ends_within_the_budget(level1: Scene) -> None:
     started = time.perf_counter()
     result = plan_selsim(level1, budget, 0)
     elapsed = time.perf_counter() - started
-    assert result.status is not SelSimStatus.SUCCESS
+    assert result.status is not BaselineStatus.SUCCESS
     assert result.message
     assert elapsed <= budget + 1.0
 
