@@ -207,6 +207,7 @@ class _Search:
             for b in ids[i + 1 :]:
                 if agent is not None and agent not in (a, b):
                     continue
+                self.deadline.check()  # a pair's check can take milliseconds on a level-3 shelf
                 conflict = self.first_conflict(a, node.paths[a], b, node.paths[b])
                 if conflict is None:
                     node.conflicts.pop((a, b), None)
