@@ -46,13 +46,14 @@ from m4m_core.sim.constraints import (
     ViolationKind,
 )
 from m4m_core.sim.validator import ExecutionOptions, distance_to_object
-from m4m_core.sim.world import STEPS_PER_SECOND, TIME_STEP, SimWorld
+from m4m_core.sim.world import RIGID_JOINTS, STEPS_PER_SECOND, TIME_STEP, SimWorld
 
 MAX_FINGER_POSITION = 0.548
 """Largest finger joint angle of the PR2 gripper (fully open), radians."""
 
 STATE_JOINTS: tuple[str, ...] = (*ARM_JOINTS, TORSO_JOINT, *GRIPPER_JOINTS)
-"""Joints reported by `LiveSim.joint_state`, in this order."""
+"""Joints reported by `LiveSim.joint_state`, in this order. The torso is simulated rigid, at its
+`RIGID_JOINTS` position."""
 
 _CONTINUOUS = np.array([limit.continuous for limit in ARM_LIMITS])
 
@@ -187,7 +188,8 @@ class LiveSim:
         index_of = {
             client.getJointInfo(body, i)[1].decode(): i for i in range(client.getNumJoints(body))
         }
-        self._state_indices = [index_of[name] for name in STATE_JOINTS]
+        self._state_indices = [index_of[name] for name in STATE_JOINTS if name != TORSO_JOINT]
+        self._torso_slot = STATE_JOINTS.index(TORSO_JOINT)
         spawn = {o.id: o.pose.orientation for o in scene.objects if o.kind is not ObjectKind.SHELF}
         self._checker = ConstraintChecker(self.world, self.constraints, spawn)
         self._steps = 0
@@ -404,11 +406,15 @@ class LiveSim:
         """Positions and velocities of `STATE_JOINTS`."""
         world = self.world
         states = world.client.getJointStates(world.robot.body, self._state_indices)
+        positions = [float(s[0]) for s in states]
+        velocities = [float(s[1]) for s in states]
+        positions.insert(self._torso_slot, RIGID_JOINTS[TORSO_JOINT])
+        velocities.insert(self._torso_slot, 0.0)
         return JointStateSample(
             time=self.time,
             names=STATE_JOINTS,
-            positions=tuple(float(s[0]) for s in states),
-            velocities=tuple(float(s[1]) for s in states),
+            positions=tuple(positions),
+            velocities=tuple(velocities),
         )
 
     def object_poses(self) -> Mapping[int, Pose]:

@@ -5,8 +5,15 @@ Reference notes §2.1-2.3 and §12.4: one ``BulletClient`` in DIRECT mode per wo
 the physics); the shelf parts static, every other object a dynamic box or cylinder with the
 scene's mass and lateral friction (spinning and rolling friction 0); the PR2
 (``urdf/pr2.urdf``, primitive collision shapes) with a fixed base at the origin, torso at 0.1 m
-and the left arm tucked. ``deterministicOverlappingPairs`` is switched on before any body
-exists, so that a rollout started from a restored state replays bit for bit.
+and the left arm tucked. The torso and the left arm (with its gripper) are loaded as fixed joints
+at those positions (`RIGID_JOINTS`), where the reference held them with joint motors: they never
+move in a plan, and a rigid joint costs the physics engine nothing (with them motorised, a step
+of a level-3 scene at rest took 0.36 ms instead of 0.26 ms). The left arm's links also collide
+with nothing. Nothing can reach them anyway (the tucked arm stays at x < 0.36 m, the shelf's
+interior begins at x = 0.48 m, and PyBullet ignores the robot's self-collisions); with their
+collision shapes, a rigid left arm made rollouts depend on the rollouts before them (two
+replays of one plan ended up to 3e-5 m apart). ``deterministicOverlappingPairs`` is switched on
+before any body exists, so that a rollout started from a restored state replays bit for bit.
 
 Two optional speed-ups change the physics and are off by default (the reference used PyBullet's
 defaults): *sleeping* lets objects that have rested for 2 s be deactivated, so their contacts
@@ -24,6 +31,7 @@ import contextlib
 import ctypes
 import os
 import sys
+import tempfile
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -43,6 +51,7 @@ from m4m_core.robot.pr2 import (
     TORSO_JOINT,
     TORSO_POSITION,
 )
+from m4m_core.robot.urdf_freeze import freeze_joints
 from m4m_core.scene.model import ObjectKind, Scene, SceneObject, Shape
 
 TIME_STEP = 1.0 / 240.0
@@ -66,6 +75,15 @@ KIND_COLOURS: Mapping[ObjectKind, Rgba] = {
 """Visual colour per object kind (immovables red, movables blue)."""
 OOI_COLOUR: Rgba = (0.95, 0.85, 0.1, 1.0)
 """Visual colour of the object of interest (yellow)."""
+LEFT_GRIPPER_JOINTS: tuple[str, ...] = tuple(
+    name.replace('r_', 'l_', 1) for name in GRIPPER_JOINTS
+)
+RIGID_JOINTS: Mapping[str, float] = {
+    TORSO_JOINT: TORSO_POSITION,
+    **dict(zip(LEFT_ARM_JOINTS, LEFT_ARM_REST, strict=True)),
+    **dict.fromkeys(LEFT_GRIPPER_JOINTS, 0.0),
+}
+"""Joints simulated as fixed, at these positions (m for the torso, rad otherwise)."""
 
 
 def default_robot_urdf() -> Path:
@@ -104,6 +122,7 @@ class RobotIndices:
         tool_link: link index of the tool frame (``r_gripper_tool_frame``).
         grasp_link: link index of the grasp frame (``r_gripper_finger_dummy_planning_link``).
         moving_links: every link whose pose depends on the right arm's joints.
+        left_arm_links: every link of the (rigid, collision-free) left arm and its gripper.
     """
 
     body: int
@@ -112,6 +131,7 @@ class RobotIndices:
     tool_link: int
     grasp_link: int
     moving_links: tuple[int, ...]
+    left_arm_links: tuple[int, ...]
 
 
 @dataclass(frozen=True, slots=True)
@@ -207,11 +227,16 @@ class SimWorld:
         if not urdf.is_file():
             msg = f'robot description {urdf} does not exist'
             raise FileNotFoundError(msg)
-        with quiet_stdout():
-            body = client.loadURDF(
-                str(urdf), useFixedBase=True, flags=pybullet.URDF_USE_INERTIA_FROM_FILE
-            )
+        rigid = freeze_joints(urdf.read_text(), RIGID_JOINTS, source=str(urdf))
+        with tempfile.TemporaryDirectory(prefix='m4m_robot_') as folder:
+            rigid_urdf = Path(folder) / urdf.name
+            rigid_urdf.write_text(rigid)
+            with quiet_stdout():
+                body = client.loadURDF(
+                    str(rigid_urdf), useFixedBase=True, flags=pybullet.URDF_USE_INERTIA_FROM_FILE
+                )
         self.robot = self._index_robot(body)
+        self._switch_off_left_arm_collisions()
         self._robot_dofs = tuple(
             index
             for index in range(client.getNumJoints(body))
@@ -224,7 +249,6 @@ class SimWorld:
             for link in range(-1, client.getNumJoints(body))
         )
         """Every (body, link) of the world (link -1: the base), in a fixed order."""
-        self._hold_posture()
 
     # -- construction -------------------------------------------------------------------------
 
@@ -284,14 +308,18 @@ class SimWorld:
         if missing:
             msg = f'the robot description lacks {missing}'
             raise ValueError(msg)
-        first = joints[ARM_JOINTS[0]]
 
-        def below_shoulder(index: int) -> bool:
-            while index >= 0:
-                if index == first:
-                    return True
-                index = parents[index]
-            return False
+        def below(first_joint: str) -> tuple[int, ...]:
+            first = joints[first_joint]
+
+            def descends(index: int) -> bool:
+                while index >= 0:
+                    if index == first:
+                        return True
+                    index = parents[index]
+                return False
+
+            return tuple(i for i in sorted(parents) if descends(i))
 
         return RobotIndices(
             body=body,
@@ -299,22 +327,14 @@ class SimWorld:
             finger_joints=tuple(joints[n] for n in GRIPPER_JOINTS),
             tool_link=links[TOOL_FRAME],
             grasp_link=links[GRASP_FRAME],
-            moving_links=tuple(i for i in sorted(parents) if below_shoulder(i)),
+            moving_links=below(ARM_JOINTS[0]),
+            left_arm_links=below(LEFT_ARM_JOINTS[0]),
         )
 
-    def _hold_posture(self) -> None:
-        """Torso at `TORSO_POSITION`, left arm tucked, both held by position motors."""
-        client, body = self.client, self.robot.body
-        held = [(self._joint_index[TORSO_JOINT], TORSO_POSITION)]
-        held += [
-            (self._joint_index[name], value)
-            for name, value in zip(LEFT_ARM_JOINTS, LEFT_ARM_REST, strict=True)
-        ]
-        for index, value in held:
-            client.resetJointState(body, index, value)
-            client.setJointMotorControl2(
-                body, index, pybullet.POSITION_CONTROL, targetPosition=value
-            )
+    def _switch_off_left_arm_collisions(self) -> None:
+        """No collisions for the left arm's links (module docstring)."""
+        for link in self.robot.left_arm_links:
+            self.client.setCollisionFilterGroupMask(self.robot.body, link, 0, 0)
 
     # -- state ----------------------------------------------------------------------------------
 

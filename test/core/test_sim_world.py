@@ -27,6 +27,7 @@ from m4m_core.scene.model import ObjectKind, Shape
 from m4m_core.sim.world import (
     DEFAULT_SOLVER_ITERATIONS,
     DEFAULT_SOLVER_RESIDUAL_THRESHOLD,
+    RIGID_JOINTS,
     TIME_STEP,
     SimWorld,
 )
@@ -136,9 +137,23 @@ def test_pr2_posture_and_tool_frame_agree_with_the_kinematics(world: SimWorld) -
         client.getJointInfo(body, i)[1].decode(): i for i in range(client.getNumJoints(body))
     }
     assert client.getBasePositionAndOrientation(body)[0] == pytest.approx((0, 0, 0))
-    assert client.getJointState(body, joints[TORSO_JOINT])[0] == pytest.approx(TORSO_POSITION)
-    left = [client.getJointState(body, joints[n])[0] for n in LEFT_ARM_JOINTS]
-    assert left == pytest.approx(LEFT_ARM_REST)
+    for name in RIGID_JOINTS:
+        assert client.getJointInfo(body, joints[name])[2] == pybullet.JOINT_FIXED, name
+    # The rigid torso and left arm sit where the kinematics puts them at their rest positions.
+    placed = default_arm().tree_transforms(
+        {TORSO_JOINT: TORSO_POSITION, **dict(zip(LEFT_ARM_JOINTS, LEFT_ARM_REST, strict=True))}
+    )
+    links = {
+        client.getJointInfo(body, i)[12].decode(): i for i in range(client.getNumJoints(body))
+    }
+    left_links = [n.replace('_joint', '_link') for n in LEFT_ARM_JOINTS]
+    left_links += ['l_gripper_l_finger_tip_link', 'l_gripper_r_finger_link']
+    for name in ('torso_lift_link', *left_links):
+        expected_link = Pose.from_matrix(placed[name])
+        actual = world.link_pose(links[name])
+        assert actual.position == pytest.approx(expected_link.position, abs=1e-5), name
+        alignment = abs(float(np.dot(actual.orientation, expected_link.orientation)))
+        assert alignment == pytest.approx(1.0, abs=1e-6), name
     q = np.array(HOME_ARM_POSITIONS) + np.linspace(-0.2, 0.2, 7)
     world.reset_arm(tuple(q), fingers=0.2)
     assert world.arm_positions() == pytest.approx(q, abs=1e-12)
@@ -194,3 +209,21 @@ def test_snapshot_shows_each_kind_in_its_colour(tmp_path: Path) -> None:
     reds = (red > 0.5) & (green < 0.2) & (blue < 0.2)
     blues = (blue > 0.5) & (red < 0.3) & (green < 0.45)
     assert yellow.sum() > 3 and reds.sum() > 3 and blues.sum() > 3
+
+
+def test_nothing_collides_with_the_left_arm_while_the_right_arm_does() -> None:
+    scene = lane_scene(box(7, ObjectKind.MOVABLE, 0.6, LANE_Y, (0.03, 0.03, 0.09), mass=0.25))
+    world = SimWorld(scene)
+    try:
+        robot = world.robot
+        world.reset_arm(HOME_ARM_POSITIONS, fingers=0.2)
+        touching = {}
+        for name, link in (('left', robot.left_arm_links[9]), ('right', robot.moving_links[9])):
+            world.set_object_poses({7: world.link_pose(link)})
+            pybullet.performCollisionDetection(physicsClientId=world.client_id)
+            points = world.client.getContactPoints(robot.body, world.body_of[7])
+            touching[name] = {p[3] for p in points}
+        assert touching['left'] == set()
+        assert touching['right']
+    finally:
+        world.close()

@@ -144,6 +144,14 @@ def test_the_final_simulation_resumes_after_the_committed_pushes(plan: Committed
     _assert_identical(report, plan.reference)
 
 
+def test_replays_of_one_plan_in_one_world_are_bit_identical(plan: CommittedPlan) -> None:
+    # Without snapshots every replay restores the built world: whatever the runs before left
+    # behind must not matter (a rigid left arm with collision shapes once made it matter).
+    with Validator(plan.scene, max_snapshots=0) as validator:
+        for _ in range(3):
+            _assert_identical(validator.run(plan.steps), plan.reference)
+
+
 def test_a_run_resumed_after_unrelated_runs_is_bit_identical_to_one_from_scratch(
     plan: CommittedPlan,
 ) -> None:

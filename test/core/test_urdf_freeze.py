@@ -1,0 +1,107 @@
+"""Freezing URDF joints: the frozen description places every link where the original did."""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+import pybullet
+import pytest
+from pybullet_utils.bullet_client import BulletClient
+
+from m4m_core.robot.urdf_freeze import freeze_joints
+from m4m_core.robot.urdf_model import UrdfError, project_urdf_path
+from m4m_core.sim.world import RIGID_JOINTS, quiet_stdout
+
+PR2 = project_urdf_path()
+
+
+def _link_poses(
+    urdf: Path, positions: dict[str, float]
+) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """World poses of every link after loading ``urdf`` in PyBullet and setting ``positions``."""
+    with quiet_stdout():
+        client = BulletClient(connection_mode=pybullet.DIRECT)
+        body = client.loadURDF(str(urdf), useFixedBase=True)
+    poses = {}
+    try:
+        count = client.getNumJoints(body)
+        index = {client.getJointInfo(body, i)[1].decode(): i for i in range(count)}
+        for name, value in positions.items():
+            client.resetJointState(body, index[name], value)
+        for i in range(count):
+            state = client.getLinkState(body, i, computeForwardKinematics=True)
+            link = client.getJointInfo(body, i)[12].decode()
+            poses[link] = (np.array(state[4]), np.array(state[5]))
+    finally:
+        client.disconnect()
+    return poses
+
+
+def test_frozen_pr2_places_every_link_like_the_original_at_those_positions(
+    tmp_path: Path,
+) -> None:
+    arm = {'r_shoulder_pan_joint': -0.4, 'r_elbow_flex_joint': -1.1, 'r_wrist_roll_joint': 2.0}
+    frozen = tmp_path / 'pr2.urdf'
+    frozen.write_text(freeze_joints(PR2.read_text(), RIGID_JOINTS, source=str(PR2)))
+    original = _link_poses(PR2, {**RIGID_JOINTS, **arm})
+    rigid = _link_poses(frozen, arm)
+    assert set(rigid) == set(original)
+    moved = 0
+    for link, (position, orientation) in original.items():
+        np.testing.assert_allclose(rigid[link][0], position, atol=1e-6, err_msg=link)
+        assert abs(float(np.dot(rigid[link][1], orientation))) == pytest.approx(1.0, abs=1e-6)
+        moved += int(np.linalg.norm(position - _link_poses(PR2, arm)[link][0]) > 1e-3)
+    assert moved > 10  # the frozen positions matter: the torso and left arm really moved
+
+
+def test_frozen_joints_lose_their_degree_of_freedom_and_others_are_kept() -> None:
+    text = freeze_joints(PR2.read_text(), {'torso_lift_joint': 0.2}, source='pr2')
+    before = {j.get('name'): j for j in ET.fromstring(PR2.read_text()).iter('joint')}
+    after = {j.get('name'): j for j in ET.fromstring(text).iter('joint')}
+    assert set(after) == set(before)
+    torso = after['torso_lift_joint']
+    assert torso.get('type') == 'fixed'
+    assert torso.find('limit') is None
+    assert torso.find('axis') is None
+    z = float(torso.find('origin').get('xyz').split()[2])  # type: ignore[union-attr]
+    z_before = float(before['torso_lift_joint'].find('origin').get('xyz').split()[2])  # type: ignore[union-attr]
+    assert z == pytest.approx(z_before + 0.2)
+    for name, joint in before.items():
+        if name != 'torso_lift_joint':
+            assert ET.tostring(after[name]) == ET.tostring(joint), name
+
+
+def test_a_revolute_joint_turns_its_origin_by_the_angle() -> None:
+    urdf = (
+        '<robot name="r"><link name="a"/><link name="b"/>'
+        '<joint name="j" type="revolute"><parent link="a"/><child link="b"/>'
+        '<origin xyz="1 0 0" rpy="0 0 0.5"/><axis xyz="0 0 1"/>'
+        '<limit lower="-3" upper="3" effort="1" velocity="1"/></joint></robot>'
+    )
+    joint = ET.fromstring(freeze_joints(urdf, {'j': 0.25}, source='toy')).find('joint')
+    assert joint is not None
+    origin = joint.find('origin')
+    assert origin is not None
+    assert [float(v) for v in origin.get('xyz', '').split()] == [1.0, 0.0, 0.0]
+    roll, pitch, yaw = (float(v) for v in origin.get('rpy', '').split())
+    assert (roll, pitch) == pytest.approx((0.0, 0.0), abs=1e-12)
+    assert yaw == pytest.approx(0.75)
+    assert math.isclose(yaw, 0.75)
+
+
+@pytest.mark.parametrize(
+    ('positions', 'reason'),
+    [
+        ({'no_such_joint': 0.0}, "no joint named ['no_such_joint']"),
+        ({'r_gripper_tool_joint': 0.0}, "joint 'r_gripper_tool_joint' is 'fixed'"),
+    ],
+)
+def test_unknown_or_fixed_joints_are_refused_by_name(
+    positions: dict[str, float], reason: str
+) -> None:
+    with pytest.raises(UrdfError, match=r'pr2\.urdf') as error:
+        freeze_joints(PR2.read_text(), positions, source=str(PR2))
+    assert reason in str(error.value)
