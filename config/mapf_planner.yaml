@@ -6,6 +6,7 @@ mapf_planner:
   ros__parameters:
     cbs.time_limit: 30.0            # s, on top of the request's budget
     cbs.max_expansions: 3000        # constraint-tree expansions (machine-independent limit)
+    cbs.max_low_level_expansions: 1000000  # low-level states, all searches of one solve
     cbs.focal_weight: 1.0           # 1: optimal CBS
     cbs.max_time_steps: 300
     cbs.constraint_kind: geometric

@@ -319,6 +319,12 @@ class _Search:
             if self.high_level_expansions >= self.options.max_expansions:
                 message = f'CBS reached its limit of {self.options.max_expansions} expansions'
                 return self.result(MapfStatus.TIMEOUT, message)
+            if self.low_level_expansions >= self.options.max_low_level_expansions:
+                message = (
+                    f'CBS reached its limit of {self.options.max_low_level_expansions} '
+                    'low-level expansions'
+                )
+                return self.result(MapfStatus.TIMEOUT, message)
             self.high_level_expansions += 1
             for new_constraints in self.split(self.choose_conflict(node)):
                 child = self.child(node, new_constraints)

@@ -45,6 +45,14 @@ class CbsOptions:
             search then ends as TIMEOUT. Unlike the time limit it does not depend on the
             machine's speed, so a search it ends ends the same way everywhere: the default stops
             well before 30 s on the 2-core dev VM (optimal CBS: about 110-300 expansions/s).
+        max_low_level_expansions: largest number of low-level states expanded over all the
+            searches of one solve (>= 1); the search then ends as TIMEOUT, checked between
+            constraint-tree expansions. Also machine-independent: a constraint tree whose
+            children are dead ends (an agent with no reachable goal explores every cell at every
+            time step) costs millions of low-level expansions for a few hundred high-level
+            ones, 35,000-170,000 a second on the 2-core dev VM. Measured on level-3 problems:
+            the successful solves used up to 0.8 million, the ones the 30 s time limit ended
+            1.1-4.9 million.
         focal_weight: high-level suboptimality bound w (>= 1). 1 is plain optimal CBS (the
             paper); w > 1 expands, among the nodes whose cost is at most w times the lowest,
             the one with the fewest conflicting agent pairs (bounded-suboptimal, as the
@@ -68,6 +76,7 @@ class CbsOptions:
 
     time_limit: float = 30.0
     max_expansions: int = 3000
+    max_low_level_expansions: int = 1_000_000
     focal_weight: float = 1.0
     max_time_steps: int = 300
     cost_scale: float = 1000.0
@@ -87,6 +96,7 @@ class CbsOptions:
 
         require(self.time_limit > 0, 'time_limit', '> 0 s')
         require(self.max_expansions >= 1, 'max_expansions', '>= 1')
+        require(self.max_low_level_expansions >= 1, 'max_low_level_expansions', '>= 1')
         require(
             math.isfinite(self.focal_weight) and self.focal_weight >= 1, 'focal_weight', '>= 1'
         )

@@ -144,6 +144,8 @@ def test_options_are_validated() -> None:
         CbsOptions(proximity_scale=0.0)
     with pytest.raises(InvalidProblemError, match='max_expansions'):
         CbsOptions(max_expansions=0)
+    with pytest.raises(InvalidProblemError, match='max_low_level_expansions'):
+        CbsOptions(max_low_level_expansions=0)
     with pytest.raises(InvalidProblemError, match='duplicate agent id 2'):
         MapfProblem.of([(2, Pose()), (2, Pose())])
 
@@ -223,6 +225,22 @@ def test_the_expansion_limit_ends_the_search_the_same_way_every_time() -> None:
         assert result.high_level_expansions == 7
         assert '7 expansions' in result.message
         assert not result.paths
+    assert runs[0].low_level_expansions == runs[1].low_level_expansions
+
+
+def test_the_low_level_limit_ends_the_search_the_same_way_every_time() -> None:
+    problem, world = toy_shelf(0)
+    unlimited = solve(problem, world, world, CbsOptions.optimal(time_limit=1e6))
+    assert unlimited.high_level_expansions >= 2
+    # Enough for the root's searches, not for every child the unlimited search needed.
+    root_only = unlimited.low_level_expansions // 2
+    options = CbsOptions.optimal(max_low_level_expansions=root_only, time_limit=1e6)
+    runs = [solve(problem, world, world, options) for _ in range(2)]
+    for result in runs:
+        assert result.status is MapfStatus.TIMEOUT
+        assert f'{root_only} low-level expansions' in result.message
+        assert result.low_level_expansions >= root_only
+        assert result.high_level_expansions < unlimited.high_level_expansions
     assert runs[0].low_level_expansions == runs[1].low_level_expansions
 
 
