@@ -25,7 +25,7 @@ from conftest_sim import (
 
 from m4m_core.cli.bench_sim_cmd import timed_trajectory, tool_line
 from m4m_core.plan.model import JointTrajectory, PlanStep, StepKind
-from m4m_core.robot.pr2 import ARM_JOINTS, HOME_ARM_POSITIONS
+from m4m_core.robot.pr2 import ARM_JOINTS, HOME_ARM_POSITIONS, TORSO_JOINT, TORSO_POSITION
 from m4m_core.scene.model import ObjectKind, Scene
 from m4m_core.sim.constraints import ViolationKind
 from m4m_core.sim.live import LiveSim, LiveSimOptions, wrapped_joint_gap
@@ -75,8 +75,13 @@ def test_follows_a_trajectory_to_its_end_within_tolerance(push_sim: LiveSim) -> 
     assert _gap(push_sim, end) < TOLERANCE
     push_sim.advance(0.5)  # held there
     assert _gap(push_sim, end) < TOLERANCE
-    arm_speed = np.abs(push_sim.joint_state().velocities[: len(ARM_JOINTS)]).max()
+    state = push_sim.joint_state()
+    arm_speed = np.abs(state.velocities[: len(ARM_JOINTS)]).max()
     assert arm_speed < 0.01
+    # The rigid torso is reported at its fixed lift, like the real robot's joint state.
+    torso = state.names.index(TORSO_JOINT)
+    assert (state.positions[torso], state.velocities[torso]) == (TORSO_POSITION, 0.0)
+    assert len(state.names) == len(state.positions) == len(state.velocities)
     assert push_sim.status().trajectories_received == 1
     push_sim.reset()
     push_sim.advance(0.5)
