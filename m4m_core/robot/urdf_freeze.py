@@ -1,9 +1,10 @@
-"""Turn chosen joints of a URDF into fixed joints at given positions.
+"""Edits of a URDF for a simulated copy: chosen joints made fixed, relative mesh paths absolute.
 
-The simulator uses this for the parts of the PR2 that never move in a plan (the torso lift and
+The simulator freezes joints for the parts of the PR2 that never move in a plan (the torso lift and
 the tucked left arm): a fixed joint has no degree of freedom, so the physics engine neither
 integrates it nor solves a motor for it. The child links keep the pose they had at the given
-position, because the joint's rotation (or translation) is folded into its ``<origin>``.
+position, because the joint's rotation (or translation) is folded into its ``<origin>``. The
+edited copy is loaded from another folder, hence `absolute_mesh_paths`.
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ from __future__ import annotations
 import math
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping
+from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
@@ -105,3 +107,18 @@ def freeze_joints(urdf_text: str, positions: Mapping[str, float], *, source: str
         msg = f'no joint named {sorted(remaining)} to freeze'
         raise UrdfError(msg, source)
     return ET.tostring(root, encoding='unicode')
+
+
+def absolute_mesh_paths(urdf_text: str, folder: Path) -> str:
+    """Return the URDF with every relative ``<mesh filename>`` resolved against ``folder``.
+
+    Absolute paths and ``package://`` or other URLs are left as they are.
+    """
+    root = ET.fromstring(urdf_text)
+    changed = False
+    for mesh in root.iter('mesh'):
+        filename = mesh.get('filename', '')
+        if filename and '://' not in filename and not Path(filename).is_absolute():
+            mesh.set('filename', str((folder / filename).resolve()))
+            changed = True
+    return ET.tostring(root, encoding='unicode') if changed else urdf_text

@@ -51,7 +51,7 @@ from m4m_core.robot.pr2 import (
     TORSO_JOINT,
     TORSO_POSITION,
 )
-from m4m_core.robot.urdf_freeze import freeze_joints
+from m4m_core.robot.urdf_freeze import absolute_mesh_paths, freeze_joints
 from m4m_core.scene.model import ObjectKind, Scene, SceneObject, Shape
 
 TIME_STEP = 1.0 / 240.0
@@ -228,6 +228,9 @@ class SimWorld:
             msg = f'robot description {urdf} does not exist'
             raise FileNotFoundError(msg)
         rigid = freeze_joints(urdf.read_text(), RIGID_JOINTS, source=str(urdf))
+        # The rigid copy is loaded from a temporary folder, so relative mesh paths of a user's
+        # description are made absolute first.
+        rigid = absolute_mesh_paths(rigid, urdf.parent)
         with tempfile.TemporaryDirectory(prefix='m4m_robot_') as folder:
             rigid_urdf = Path(folder) / urdf.name
             rigid_urdf.write_text(rigid)

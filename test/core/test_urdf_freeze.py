@@ -9,11 +9,12 @@ from pathlib import Path
 import numpy as np
 import pybullet
 import pytest
+from conftest_sim import lane_scene
 from pybullet_utils.bullet_client import BulletClient
 
-from m4m_core.robot.urdf_freeze import freeze_joints
+from m4m_core.robot.urdf_freeze import absolute_mesh_paths, freeze_joints
 from m4m_core.robot.urdf_model import UrdfError, project_urdf_path
-from m4m_core.sim.world import RIGID_JOINTS, quiet_stdout
+from m4m_core.sim.world import RIGID_JOINTS, SimWorld, quiet_stdout
 
 PR2 = project_urdf_path()
 
@@ -105,3 +106,51 @@ def test_unknown_or_fixed_joints_are_refused_by_name(
     with pytest.raises(UrdfError, match=r'pr2\.urdf') as error:
         freeze_joints(PR2.read_text(), positions, source=str(PR2))
     assert reason in str(error.value)
+
+
+def test_relative_mesh_paths_become_absolute_and_others_are_kept(tmp_path: Path) -> None:
+    urdf = (
+        '<robot name="r"><link name="a"><collision><geometry>'
+        '<mesh filename="meshes/a.obj"/></geometry></collision>'
+        '<visual><geometry><mesh filename="package://pr2/b.dae"/></geometry></visual>'
+        '<collision><geometry><mesh filename="/abs/c.stl"/></geometry></collision></link></robot>'
+    )
+    meshes = [
+        m.get('filename') for m in ET.fromstring(absolute_mesh_paths(urdf, tmp_path)).iter('mesh')
+    ]
+    assert meshes == [
+        str(tmp_path.resolve() / 'meshes' / 'a.obj'),
+        'package://pr2/b.dae',
+        '/abs/c.stl',
+    ]
+    assert absolute_mesh_paths(PR2.read_text(), tmp_path) == PR2.read_text()  # primitives only
+
+
+def test_the_simulator_loads_a_description_with_relative_mesh_paths(tmp_path: Path) -> None:
+    (tmp_path / 'meshes').mkdir()
+    corners = [(x, y, z) for z in (-0.02, 0.02) for y in (-0.02, 0.02) for x in (-0.02, 0.02)]
+    faces = ('1 2 4 3', '5 6 8 7', '1 2 6 5', '2 4 8 6', '4 3 7 8', '3 1 5 7')
+    lines = [f'v {x} {y} {z}' for x, y, z in corners] + [f'f {f}' for f in faces]
+    (tmp_path / 'meshes' / 'cube.obj').write_text('\n'.join(lines) + '\n')
+    root = ET.fromstring(PR2.read_text())
+    palm = next(link for link in root.iter('link') if link.get('name') == 'r_gripper_palm_link')
+    geometry = palm.find('collision/geometry')
+    assert geometry is not None
+    for child in list(geometry):
+        geometry.remove(child)
+    ET.SubElement(geometry, 'mesh', filename='meshes/cube.obj')
+    description = tmp_path / 'pr2.urdf'
+    description.write_text(ET.tostring(root, encoding='unicode'))
+    world = SimWorld(lane_scene(), robot_urdf=description)
+    try:
+        count = world.client.getNumJoints(world.robot.body)
+        links = {
+            world.client.getJointInfo(world.robot.body, i)[12].decode(): i for i in range(count)
+        }
+        (shape,) = world.client.getCollisionShapeData(
+            world.robot.body, links['r_gripper_palm_link']
+        )
+        assert shape[2] == pybullet.GEOM_MESH
+        assert Path(shape[4].decode()) == (tmp_path / 'meshes' / 'cube.obj').resolve()
+    finally:
+        world.close()
