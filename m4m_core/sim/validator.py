@@ -82,7 +82,10 @@ class ExecutionOptions:
         grasp_tolerance: the grasp succeeds if the grasp frame is within this distance of the
             OoI's surface (or inside it) after closing, metres, >= 0; default 0.03.
         continuity_tolerance: largest per-joint gap between the arm's state and the first
-            waypoint of a trajectory, radians, >= 0; default 2°.
+            waypoint of a trajectory, radians, >= 0; default 2°. A run whose last step is a
+            push without other violations also checks the settled arm against that push's
+            last waypoint, where the plan's next trajectory will start
+            (DISCONTINUOUS_TRAJECTORY).
         retrieval_clearance: the OoI counts as retrieved when its centre ends at least this far
             in front of the shelf opening (x < 0.48 m - clearance), metres, >= 0; default 0.05.
         min_push_displacement: a candidate push is valid only if the pushed object's centre
@@ -392,16 +395,21 @@ class _Run:
                     return
 
     def check_start(self, index: int, trajectory: JointTrajectory) -> None:
-        gap = _joint_gap(trajectory.arm_positions(0), self.world.arm_positions())
+        found = self.gap_violation(index, trajectory.arm_positions(0), 'first waypoint is')
+        if found is not None:
+            self.add([found])
+
+    def gap_violation(self, index: int, waypoint: Sequence[float], what: str) -> Violation | None:
+        """DISCONTINUOUS_TRAJECTORY if the arm is off ``waypoint`` by more than the tolerance."""
+        gap = _joint_gap(waypoint, self.world.arm_positions())
         worst = int(np.argmax(np.abs(gap)))
-        if abs(gap[worst]) > self.options.continuity_tolerance:
-            text = (
-                f'first waypoint is {math.degrees(abs(gap[worst])):.2f} deg from the arm state '
-                f'at joint {ARM_JOINTS[worst]}'
-            )
-            self.add(
-                [Violation(ViolationKind.DISCONTINUOUS_TRAJECTORY, None, self.time, index, text)]
-            )
+        if abs(gap[worst]) <= self.options.continuity_tolerance:
+            return None
+        text = (
+            f'{what} {math.degrees(abs(gap[worst])):.2f} deg from the arm state at joint '
+            f'{ARM_JOINTS[worst]}'
+        )
+        return Violation(ViolationKind.DISCONTINUOUS_TRAJECTORY, None, self.time, index, text)
 
     def execute(self, index: int, step: PlanStep) -> None:
         world, options = self.world, self.options
@@ -476,12 +484,15 @@ class _Snapshot:
         steps: physics steps simulated up to here.
         arm_hold: targets of the arm's position motors (`_Run.arm_hold`), radians.
         poses: every non-shelf object's pose, by object id.
+        off_plan: the violation a run ending with this push reports because the settled arm
+            is away from the push's last waypoint (`Validator.run`), or None.
     """
 
     state: MotionState
     steps: int
     arm_hold: tuple[float, ...]
     poses: Mapping[int, Pose] = field(hash=False)
+    off_plan: Violation | None = None
 
 
 def _floats(values: Sequence[float]) -> bytes:
@@ -645,6 +656,8 @@ class Validator:
                     self._after_push(run, keys[: index + 2] if keys else None, index, steps)
             if snapshot is not None and first == len(steps):
                 final = dict(snapshot.poses)
+                if snapshot.off_plan is not None:
+                    run.add([snapshot.off_plan])
             else:
                 final = world.object_poses()
         finally:
@@ -705,14 +718,25 @@ class Validator:
             index: the push's index in ``steps``.
             steps: the run's steps.
         """
-        key = None if run.violations or run.grasped else prefix
         last = index == len(steps) - 1
+        off_plan = None
+        if not any(v.step_index == index for v in run.violations):
+            # (After any other violation of the push, the arm's end is no news.)
+            off_plan = run.gap_violation(
+                index,
+                steps[index].trajectory.arm_positions(-1),
+                'after the settle, the last waypoint is',
+            )
+        clean = not run.violations and not run.grasped
+        if last and off_plan is not None:
+            run.add([off_plan])
+        key = prefix if clean else None
         if last and key is None:
             return
         state = self.world.motion_state()
         if key is not None:
             poses = self.world.object_poses()
-            self._snapshots[key] = _Snapshot(state, run.steps, run.arm_hold, poses)
+            self._snapshots[key] = _Snapshot(state, run.steps, run.arm_hold, poses, off_plan)
             while len(self._snapshots) > self._max_snapshots:
                 self._snapshots.popitem(last=False)
         if not last:

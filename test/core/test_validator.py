@@ -30,7 +30,7 @@ from conftest_sim import (
 from m4m_core.cli.bench_sim_cmd import timed_trajectory, tool_line
 from m4m_core.geometry import tilt_angle
 from m4m_core.plan.model import JointTrajectory, PlanError, PlanStep, StepKind
-from m4m_core.robot.pr2 import HOME_ARM_POSITIONS
+from m4m_core.robot.pr2 import ARM_LIMITS, HOME_ARM_POSITIONS
 from m4m_core.scene.library import load_reference_scene
 from m4m_core.scene.model import ObjectKind, Scene, SceneObject
 from m4m_core.sim.constraints import (
@@ -200,6 +200,30 @@ def test_a_jump_between_trajectories_is_a_discontinuity(free_lane: Validator) ->
     outcome = free_lane.simulate_push({}, HOME_ARM_POSITIONS, trajectory, FAR)
     assert outcome.status is PushStatus.VIOLATION
     assert outcome.violations[0].kind is ViolationKind.DISCONTINUOUS_TRAJECTORY
+
+
+def test_a_last_push_that_leaves_the_arm_off_its_end_is_a_discontinuity() -> None:
+    # The shoulder pan's last waypoint lies 0.2 rad past its hard limit (turning away from the
+    # shelf): the joint limit holds the settled arm back, so a plan continuing from that
+    # waypoint would start off the arm.
+    beyond = (ARM_LIMITS[0].lower - 0.2, *HOME_ARM_POSITIONS[1:])
+    blocked = timed_trajectory([HOME_ARM_POSITIONS, beyond], [1.0])
+    steps = [_push(still(HOME_ARM_POSITIONS, 0.5)), _push(blocked)]
+    reports = []
+    with Validator(lane_scene(_far_box())) as validator:
+        for _ in range(2):  # the second run resumes from the snapshot after both pushes
+            reports.append(validator.run(steps))
+        assert validator.resumed_runs == 1
+        assert validator.run(steps[:1]).ok  # a push that ends where it should
+    with Validator(lane_scene(_far_box()), max_snapshots=0) as fresh:
+        reports.append(fresh.run(steps))
+    for report in reports:
+        assert [(v.kind, v.step_index) for v in report.violations] == [
+            (ViolationKind.DISCONTINUOUS_TRAJECTORY, 1)
+        ]
+        assert 'after the settle' in report.violations[0].detail
+        assert 'r_shoulder_pan_joint' in report.violations[0].detail
+    assert reports[0].violations == reports[1].violations == reports[2].violations
 
 
 def _retrieval(ooi_x: float) -> JointTrajectory:
