@@ -32,6 +32,11 @@ GRIPPER_JOINTS: tuple[str, ...] = (
 )
 """Finger joints of the right gripper, each driven separately in simulation."""
 
+LEFT_GRIPPER_JOINTS: tuple[str, ...] = tuple(
+    name.replace('r_', 'l_', 1) for name in GRIPPER_JOINTS
+)
+"""Finger joints of the left gripper (closed, never driven)."""
+
 TORSO_JOINT = 'torso_lift_joint'
 TORSO_POSITION = 0.1
 """Torso lift used for every plan, in metres (reference ``problem.yaml``)."""

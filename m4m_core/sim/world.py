@@ -47,6 +47,7 @@ from m4m_core.robot.pr2 import (
     HOME_ARM_POSITIONS,
     LEFT_ARM_JOINTS,
     LEFT_ARM_REST,
+    LEFT_GRIPPER_JOINTS,
     TOOL_FRAME,
     TORSO_JOINT,
     TORSO_POSITION,
@@ -75,9 +76,6 @@ KIND_COLOURS: Mapping[ObjectKind, Rgba] = {
 """Visual colour per object kind (immovables red, movables blue)."""
 OOI_COLOUR: Rgba = (0.95, 0.85, 0.1, 1.0)
 """Visual colour of the object of interest (yellow)."""
-LEFT_GRIPPER_JOINTS: tuple[str, ...] = tuple(
-    name.replace('r_', 'l_', 1) for name in GRIPPER_JOINTS
-)
 RIGID_JOINTS: Mapping[str, float] = {
     TORSO_JOINT: TORSO_POSITION,
     **dict(zip(LEFT_ARM_JOINTS, LEFT_ARM_REST, strict=True)),
