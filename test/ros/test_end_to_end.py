@@ -47,6 +47,8 @@ TIMEOUT = 30.0
 SCENE = '000010'
 SEED = 3
 BUDGET = 60.0
+REAL_TIME_FACTOR = 5.0
+"""sim_pr2's simulated seconds per wall second."""
 
 
 def write_database(scene: Scene, path: Path) -> None:
@@ -149,8 +151,20 @@ def suite(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Path, Clie
         start_node('sim_validator', tmp, DOMAIN_ID, name='sim_validator_0'),
         start_node('sim_validator', tmp, DOMAIN_ID, name='sim_validator_1'),
         start_node('planner', tmp, DOMAIN_ID),
-        start_node('executor', tmp, DOMAIN_ID, '-p', 'use_sim_time:=true'),
-        start_node('sim_pr2', tmp, DOMAIN_ID, '-p', 'real_time_factor:=5.0'),
+        # The executor times a trajectory from its own reading of /clock, and sim_pr2 starts
+        # it on receipt. At 5x real time, the PR2's 0.6 s goal-time tolerance would leave only
+        # 0.12 s of wall time for that latency. One CI run under load exceeded that, so the
+        # tolerance is scaled to keep the PR2's 0.6 s of wall time.
+        start_node(
+            'executor',
+            tmp,
+            DOMAIN_ID,
+            '-p',
+            'use_sim_time:=true',
+            '-p',
+            f'goal_time_tolerance:={0.6 * REAL_TIME_FACTOR}',
+        ),
+        start_node('sim_pr2', tmp, DOMAIN_ID, '-p', f'real_time_factor:={REAL_TIME_FACTOR}'),
     ]
     client = Client()
     try:
