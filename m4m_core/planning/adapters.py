@@ -100,9 +100,12 @@ class ArmCollisionWorld:
             msg = f'finger_angle must be in [0, 0.548] rad, got {self.finger_angle}'
             raise ValueError(msg)
 
-    def with_finger_angle(self, angle: float) -> ArmCollisionWorld:
-        """The same world with the fingers opened to `angle` rad (its own, empty cache)."""
-        return replace(self, finger_angle=angle)
+    def with_finger_angle(self, angle: float, padding: float) -> ArmCollisionWorld:
+        """This world with the fingers opened to `angle` rad and `padding` m of clearance.
+
+        The copy has its own, empty cache.
+        """
+        return replace(self, finger_angle=angle, padding=padding)
 
     def checker(
         self, scene: Scene, obstacle_ids: frozenset[int], attached: Attachment | None

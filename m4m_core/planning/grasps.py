@@ -18,9 +18,10 @@ published pre-grasp).
 With a `GripperOpening`, a grasp also needs an **opening state** on the straight move in
 (`GraspCandidate.open_index`): the state closest to the grasp where the closed gripper (and
 every state before it) and the open gripper are clear of the OoI and the obstacles, and from
-which the open gripper's single joint-space segment to the grasp state is free of the
-obstacles. The executor opens the gripper there and moves in open: a closed gripper moved all
-the way in would shove the OoI, since the grasp frame ends past its centre.
+which the open gripper's single joint-space segment to the grasp state is free of both. The
+executor opens the gripper there and moves in open: a closed gripper moved all the way in
+would shove the OoI, since the grasp frame ends past its centre. With a `GraspDepth` the grasp
+frame goes only as deep as the open gripper stays off the OoI.
 
 The tests of a grasp solution run cheapest first, each only once the earlier ones passed, so that
 a rejected solution costs as little as possible while every yielded grasp is the same: the
@@ -45,6 +46,7 @@ from numpy.typing import NDArray
 from m4m_core.deadline import Deadline
 from m4m_core.geometry import Pose
 from m4m_core.planning.cartesian import CartesianOptions, straight_line
+from m4m_core.planning.grasp_depth import GraspDepth
 from m4m_core.planning.joint_planner import JointSpace
 from m4m_core.planning.ports import ArmCollisionChecker, ArmKinematics, BoolArray, IKSolver
 from m4m_core.robot.pr2 import GRASP_FRAME
@@ -61,7 +63,13 @@ class GraspOptions:
     Attributes:
         height_range: grasp-frame height above the shelf floor (0.77 m), (low, high) in metres
             (reference U[0.025, 0.075]).
-        beyond_centre: grasp-frame offset past the OoI centre along the approach yaw, metres.
+        beyond_centre: grasp-frame offset past the OoI centre along the approach yaw, metres;
+            with a `GraspDepth`, the deepest offset (less where the gripper would touch the
+            OoI).
+        gripper_clearance: with a `GraspDepth`, the distance kept between the gripper and the
+            OoI at the grasp, metres (>= 0).
+        max_standoff: with a `GraspDepth`, how far in front of the OoI's near side the grasp
+            frame may stop, metres (>= 0; the validator's grasp tolerance is 0.03).
         height_samples: grasp heights tried (reference 20; >= 1).
         ik_solutions: IK solutions requested per height (reference: 5 seeds; >= 1).
         lift_height: wanted lift of the grasped object, metres (reference 0.075; > 0).
@@ -80,6 +88,8 @@ class GraspOptions:
 
     height_range: tuple[float, float] = (0.07, 0.10)
     beyond_centre: float = 0.025
+    gripper_clearance: float = 0.005
+    max_standoff: float = 0.02
     height_samples: int = 20
     ik_solutions: int = 10
     lift_height: float = 0.075
@@ -110,6 +120,9 @@ class GraspOptions:
             raise ValueError(msg)
         if not all(abs(d) <= math.pi / 2 for d in self.yaw_offsets):
             msg = f'yaw_offsets must be within ±π/2 rad, got {self.yaw_offsets}'
+            raise ValueError(msg)
+        if not min(self.gripper_clearance, self.max_standoff) >= 0:
+            msg = 'gripper_clearance and max_standoff must be >= 0 (metres)'
             raise ValueError(msg)
         if self.top_clearance < 0 or self.pregrasp_distance_range[0] <= 0:
             msg = 'top_clearance must be >= 0 and pre-grasp distances > 0 (metres)'
@@ -197,15 +210,15 @@ class GripperOpening:
 
     Attributes:
         closed_with_ooi: fingers closed, against the obstacles and the OoI.
-        open_with_ooi: fingers open, against the obstacles and the OoI.
-        open_without_ooi: fingers open, against the obstacles only.
+        open_with_ooi: fingers open, against the obstacles and the OoI: the open gripper
+            touches neither on its way to the grasp state, nor there (a gripper that meets
+            the OoI on the way in shoves it, `m4m_core.planning.grasp_depth`).
         collision_step: largest joint change between checked states of the open segment, rad
             (> 0).
     """
 
     closed_with_ooi: ArmCollisionChecker
     open_with_ooi: ArmCollisionChecker
-    open_without_ooi: ArmCollisionChecker
     collision_step: float = math.radians(1.0)
 
     def __post_init__(self) -> None:
@@ -221,7 +234,7 @@ class GripperOpening:
         opening state; `sample_grasps` applies it to the IK solutions, before any straight move
         is computed.
         """
-        return ~np.asarray(self.open_without_ooi.in_collision(q_grasp), dtype=bool)
+        return ~np.asarray(self.open_with_ooi.in_collision(q_grasp), dtype=bool)
 
     def opening_index(self, move_in: FloatArray, space: JointSpace) -> int | None:
         """Index of the opening state of a (N, 7) move in (pre-grasp first), or None."""
@@ -232,7 +245,7 @@ class GripperOpening:
         clear = ~self.open_with_ooi.in_collision(move_in[:reach])
         for k in np.flatnonzero(clear)[::-1].tolist():
             segment = space.interpolate(move_in[k], move_in[-1], self.collision_step)
-            if not self.open_without_ooi.in_collision(segment).any():
+            if not self.open_with_ooi.in_collision(segment).any():
                 return int(k)
         return None
 
@@ -311,7 +324,8 @@ class GraspMemo:
         self.seed = seed
         self.pool_factor = pool_factor
         self.max_entries = max_entries
-        self._heights: dict[tuple[object, ...], _HeightSample] = {}
+        self._heights: dict[tuple[object, ...], _HeightSample | None] = {}
+        """Height samples by key; None for one without a grasp pose (`_height_geometry`)."""
         self._moves: dict[tuple[object, ...], FloatArray | None] = {}
 
     def _room(self) -> None:
@@ -328,13 +342,17 @@ class GraspMemo:
         offset_index: int,
         height_indices: Sequence[int],
         lift: float,
+        depth: GraspDepth | None = None,
     ) -> list[tuple[tuple[object, ...], _HeightSample]]:
         """The (key, kinematics) of some height samples of one yaw, computed on first use.
+
+        `depth` sets how far past the OoI centre each grasp goes (`GraspOptions.beyond_centre`
+        without it).
 
         The missing ones are solved together if `ik` is a `BatchIKSolver`.
         """
         keys = [
-            (scene.ooi, scene.pregrasp, options, offset_index, height, lift)
+            (scene.ooi, scene.pregrasp, options, offset_index, height, lift, depth)
             for height in height_indices
         ]
         missing = [
@@ -346,21 +364,33 @@ class GraspMemo:
             self._room()
             rngs = [np.random.default_rng([self.seed, offset_index, k]) for _, k in missing]
             yaw_offset = options.yaw_offsets[offset_index]
-            geometry = [_height_geometry(scene, options, rng, yaw_offset, lift) for rng in rngs]
-            targets = [poses[0] for _, poses in geometry]
+            drawn = [
+                _height_geometry(scene, options, rng, yaw_offset, lift, depth) for rng in rngs
+            ]
+            posed = [(k, g) for k, g in enumerate(drawn) if g is not None]
+            targets = [poses[0] for _, (_, poses) in posed]
+            solve_rngs = [rngs[k] for k, _ in posed]
             if isinstance(ik, BatchIKSolver):
-                found = ik.solutions_many(targets, GRASP_FRAME, rngs, options.ik_solutions)
+                solved = ik.solutions_many(targets, GRASP_FRAME, solve_rngs, options.ik_solutions)
             else:
-                found = [
+                solved = [
                     ik.solutions(target, GRASP_FRAME, rng, None, options.ik_solutions)
-                    for target, rng in zip(targets, rngs, strict=True)
+                    for target, rng in zip(targets, solve_rngs, strict=True)
                 ]
-            for (key, _), (yaw, poses), solutions in zip(missing, geometry, found, strict=True):
-                within = [np.asarray(q, dtype=np.float64) for q in solutions]
+            found: dict[int, Sequence[FloatArray]] = {
+                k: sols for (k, _), sols in zip(posed, solved, strict=True)
+            }
+            for k, ((key, _), geometry) in enumerate(zip(missing, drawn, strict=True)):
+                if geometry is None:
+                    self._heights[key] = None
+                    continue
+                yaw, poses = geometry
+                within = [np.asarray(q, dtype=np.float64) for q in found[k]]
                 self._heights[key] = _HeightSample(
                     yaw, poses, tuple(q for q in within if space.within_limits(q))
                 )
-        return [(key, self._heights[key]) for key in keys]
+        stored = [(key, self._heights[key]) for key in keys]
+        return [(key, sample) for key, sample in stored if sample is not None]
 
     def move(
         self,
@@ -404,6 +434,7 @@ def sample_grasps(
     space: JointSpace | None = None,
     opening: GripperOpening | None = None,
     memo: GraspMemo | None = None,
+    depth: GraspDepth | None = None,
 ) -> Iterator[GraspCandidate]:
     """Yield feasible grasps of ``scene.ooi``, lazily, in sampling order.
 
@@ -421,6 +452,8 @@ def sample_grasps(
         opening: if given, each grasp also needs an opening state (module docstring).
         memo: reuse the grasp kinematics of earlier calls (the samples then come from the
             memo's seed); must be used with one kinematics and IK.
+        depth: keeps the gripper off the OoI on the way in (`GraspDepth`); without it the
+            grasp frame goes `GraspOptions.beyond_centre` past the centre (the reference).
 
     With a memo, each yaw's height samples are a run of the memo's pool starting at one drawn
     from `rng` (`GraspMemo`), so calls still try different grasps (a retrieval replanned after
@@ -444,7 +477,7 @@ def sample_grasps(
             if deadline.expired:
                 return
             for key, sample in memo.height_samples(
-                scene, ik, options, space, offset_index, run, lift
+                scene, ik, options, space, offset_index, run, lift, depth
             ):
                 yield from _grasps_of(sample, key, memo, tests, deadline)
 
@@ -477,12 +510,28 @@ def _height_geometry(
     rng: np.random.Generator,
     yaw_offset: float,
     lift: float,
-) -> tuple[float, tuple[Pose, Pose, Pose]]:
-    """(yaw, (grasp, pre-grasp, lifted poses)) of one height sample, drawn from `rng`."""
+    depth: GraspDepth | None,
+) -> tuple[float, tuple[Pose, Pose, Pose]] | None:
+    """(yaw, (grasp, pre-grasp, lifted poses)) of one height sample, drawn from `rng`.
+
+    With `depth`, the grasp frame goes only as deep as the gripper stays off the OoI, and the
+    sample has no grasp (None) where even the shallowest grasp touches it.
+    """
     cx, cy, _ = scene.ooi.pose.position
     yaw, (gx, gy) = approach_geometry(scene, options, rng, yaw_offset)
     z = FLOOR_TOP_Z + float(rng.uniform(*options.height_range))
-    ahead = options.beyond_centre
+    ahead: float | None = options.beyond_centre
+    if depth is not None:
+        ahead = depth.offset(
+            scene.ooi,
+            yaw,
+            z,
+            options.beyond_centre,
+            options.gripper_clearance,
+            options.max_standoff,
+        )
+    if ahead is None:
+        return None
     grasp = Pose.from_xyz_rpy(cx + ahead * math.cos(yaw), cy + ahead * math.sin(yaw), z, 0, 0, yaw)
     pregrasp = grasp.with_position(gx, gy, z)
     lifted = grasp.with_position(grasp.position[0], grasp.position[1], z + lift)

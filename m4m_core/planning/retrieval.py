@@ -54,6 +54,7 @@ from m4m_core.deadline import Deadline
 from m4m_core.geometry import Pose
 from m4m_core.plan.model import JointTrajectory
 from m4m_core.planning.cartesian import CartesianOptions, straight_line
+from m4m_core.planning.grasp_depth import GraspDepth, GripperGeometry
 from m4m_core.planning.grasps import (
     GraspCandidate,
     GraspMemo,
@@ -97,7 +98,9 @@ class RetrievalOptions:
             search time (2 s); an iteration limit keeps the result a function of the scene and
             the seed only.
         home_iterations: RRT-Connect iterations of each return-home search (>= 1; the
-            reference limited it to 4 s).
+            reference limited it to 4 s). A tall held box leaves few free states (level-0
+            problem 000033: a 31 cm box, about 6 mm of room above and below it in the shelf),
+            and 600 iterations found no path with any of its 20 grasps; 1200 find one.
         reuse_grasps: compute the grasp kinematics (IK solutions and straight moves) of an OoI
             placement once per planner and reuse them in later calls, from a generator seeded
             by `grasp_seed` (`m4m_core.planning.grasps.GraspMemo`); the collision tests still
@@ -112,11 +115,21 @@ class RetrievalOptions:
             opens, so the default is 0).
         finger_opening: finger angle the executor opens the gripper to, rad, in (0, 0.548]
             (the validator: 0.5 rad/s for 1 s).
+        open_finger_padding: clearance required of the open gripper (its opening state and
+            its move in to the grasp), metres, in [0, 0.2]. The finger boxes already cover the
+            finger meshes' extents (reference notes §9.3), and the fingers are open only for
+            the grasp; with the motions' 5 mm (`ArmCollisionWorld.padding`) level-0 problem
+            000087 has no grasp.
         retreat_clearance: the held object's front-most point must end this far in front of
             the shelf's open face (x < 0.48 m - clearance), metres (>= 0).
+        extraction_clearance: the held object's centre must end this far in front of the
+            shelf's open face, metres (>= 0): the validator's ``retrieval_clearance`` (5 cm)
+            plus 1 cm for how the held object settles.
         staging_clearance: the approach's staging state has the grasp frame this far in
             front of the shelf's open face, metres (>= 0).
-        return_home: after the retreat, plan back to `home`.
+        return_home: after the retreat, plan back to `home`, where the held object is free
+            and out of the shelf (as after the retreat); elsewhere the retrieval ends where
+            the retreat does.
         home: the home arm state in rad (reference ``problem.yaml``).
     """
 
@@ -126,12 +139,14 @@ class RetrievalOptions:
     timing: TimingOptions = field(default_factory=TimingOptions)
     max_grasps: int = 20
     approach_iterations: int = 300
-    home_iterations: int = 600
+    home_iterations: int = 1200
     reuse_grasps: bool = False
     grasp_seed: int = 0
     ooi_exempt_radius: float = 0.0
     finger_opening: float = 0.5
+    open_finger_padding: float = 0.0
     retreat_clearance: float = 0.03
+    extraction_clearance: float = 0.06
     staging_clearance: float = 0.08
     return_home: bool = True
     home: tuple[float, ...] = HOME_ARM_POSITIONS
@@ -149,8 +164,12 @@ class RetrievalOptions:
         if self.grasp_seed < 0:
             msg = f'grasp_seed must be >= 0, got {self.grasp_seed}'
             raise ValueError(msg)
-        if min(self.ooi_exempt_radius, self.retreat_clearance, self.staging_clearance) < 0:
-            msg = 'ooi_exempt_radius (rad), retreat and staging clearances (m) must be >= 0'
+        clearances = (self.retreat_clearance, self.extraction_clearance, self.staging_clearance)
+        if min(self.ooi_exempt_radius, *clearances) < 0:
+            msg = 'ooi_exempt_radius (rad) and the clearances (m) must be >= 0'
+            raise ValueError(msg)
+        if not 0.0 <= self.open_finger_padding <= 0.2:
+            msg = f'open_finger_padding must be in [0, 0.2] m, got {self.open_finger_padding}'
             raise ValueError(msg)
         if not 0 < self.finger_opening <= 0.548:
             msg = f'finger_opening must be in (0, 0.548] rad, got {self.finger_opening}'
@@ -212,8 +231,8 @@ class FingerAwareCollisionWorld(Protocol):
         """As `CollisionWorld.checker`."""
         ...
 
-    def with_finger_angle(self, angle: float) -> CollisionWorld:
-        """The same world with the fingers opened to `angle` rad (0 = closed)."""
+    def with_finger_angle(self, angle: float, padding: float) -> CollisionWorld:
+        """This world with the fingers opened to `angle` rad (0 = closed), `padding` m clear."""
         ...
 
 
@@ -266,7 +285,8 @@ class RetrievalPlannerImpl:
         options: planner options.
         space: joint limits (default the PR2 right arm's soft limits).
         open_collision: builds the checkers with the fingers open (`finger_opening`); default
-            ``collision.with_finger_angle(options.finger_opening)`` if `collision` is a
+            ``collision.with_finger_angle(options.finger_opening, options.open_finger_padding)``
+            if `collision` is a
             `FingerAwareCollisionWorld`, else `collision` itself.
     """
 
@@ -285,7 +305,9 @@ class RetrievalPlannerImpl:
         self.options = options if options is not None else RetrievalOptions()
         if open_collision is None:
             open_collision = (
-                collision.with_finger_angle(self.options.finger_opening)
+                collision.with_finger_angle(
+                    self.options.finger_opening, self.options.open_finger_padding
+                )
                 if isinstance(collision, FingerAwareCollisionWorld)
                 else collision
             )
@@ -293,6 +315,12 @@ class RetrievalPlannerImpl:
         self.space = space if space is not None else JointSpace.pr2_right_arm()
         self.joint_planner = JointPlanner(self.space, self.options.joint_planner)
         self.grasp_memo = GraspMemo(self.options.grasp_seed) if self.options.reuse_grasps else None
+        self.grasp_depth = (
+            GraspDepth.from_robot(kinematics, self.options.finger_opening)
+            if isinstance(kinematics, GripperGeometry)
+            else None
+        )
+        """Keeps the gripper off the OoI on the way in; None for kinematics without geometry."""
 
     def plan_retrieval(
         self,
@@ -344,7 +372,6 @@ class RetrievalPlannerImpl:
         opening = GripperOpening(
             with_ooi,
             self.open_collision.checker(scene, obstacles | {scene.ooi_id}, None),
-            self.open_collision.checker(scene, obstacles, None),
             self.options.joint_planner.collision_step,
         )
         grasps = sample_grasps(
@@ -358,6 +385,7 @@ class RetrievalPlannerImpl:
             self.space,
             opening,
             self.grasp_memo,
+            self.grasp_depth,
         )
         for grasp in grasps:
             if tried >= self.options.max_grasps:
@@ -426,24 +454,25 @@ class RetrievalPlannerImpl:
         if carry.in_collision(lifted[None, :])[0]:
             hit = sorted(carry.colliding_objects(lifted))
             return _Failure('lift', f'the lifted object collides with {hit}')
-        retreat = self._retreat(scene, grasp, carry)
+        home = np.asarray(options.home)
+        ends_home = (
+            options.return_home
+            and self._extracted(scene, home, held_at)
+            and not carry.in_collision(home[None, :])[0]
+        )
+        retreat = self._retreat(scene, grasp, carry, held_at, finish_at_home=ends_home)
         if isinstance(retreat, _Failure):
             return retreat
         move_in = np.asarray(grasp.approach)
         closed = [approach, move_in[1 : grasp.open_index + 1]]
         carried = [move_in[-1:], np.asarray(grasp.lift)[1:], retreat[1:]]
-        if options.return_home:
-            home = self.joint_planner.plan(
-                retreat[-1],
-                np.asarray(options.home),
-                carry,
-                deadline,
-                rng,
-                options.home_iterations,
+        if ends_home:
+            to_home = self.joint_planner.plan(
+                retreat[-1], home, carry, deadline, rng, options.home_iterations
             )
-            if home.status is not PlanningStatus.SUCCESS:
-                return _Failure('return home with the object', home.message)
-            carried.append(home.as_array()[1:])
+            if to_home.status is not PlanningStatus.SUCCESS:
+                return _Failure('return home with the object', to_home.message)
+            carried.append(to_home.as_array()[1:])
         waypoints = self.space.unwrap(np.vstack(closed + carried))
         split = sum(len(p) for p in closed)
         return self._timed(waypoints[:split], waypoints[split:])
@@ -523,13 +552,42 @@ class RetrievalPlannerImpl:
                 return path.states
         return None
 
+    def _extracted(self, scene: Scene, q: FloatArray, held_at: Pose) -> bool:
+        """Is the OoI held at `held_at` (grasp frame) out of the shelf at arm state `q`?
+
+        Out means all of it in front of the shelf's open face, and its centre
+        `RetrievalOptions.extraction_clearance` in front of it.
+        """
+        pose = Pose.from_matrix(self.kinematics.fk(q, GRASP_FRAME) @ held_at.matrix())
+        front = float(scene.ooi.moved_to(pose).world_aabb()[1][0])
+        centre = pose.position[0]
+        return (
+            front <= SHELF_FRONT_X and centre <= SHELF_FRONT_X - self.options.extraction_clearance
+        )
+
     def _retreat(
-        self, scene: Scene, grasp: GraspCandidate, carry: ArmCollisionChecker
+        self,
+        scene: Scene,
+        grasp: GraspCandidate,
+        carry: ArmCollisionChecker,
+        held_at: Pose,
+        *,
+        finish_at_home: bool,
     ) -> FloatArray | _Failure:
-        """Straight carried retreat out of the shelf: toward -x, else back along the approach."""
+        """Straight carried retreat out of the shelf: toward -x, else back along the approach.
+
+        It goes until the object's front-most point is `RetrievalOptions.retreat_clearance`
+        and its centre `RetrievalOptions.extraction_clearance` in front of the shelf's open
+        face. A retreat cut short by the arm's reach is accepted where it has already
+        extracted the object (`_extracted`), or with `finish_at_home`, where the search to home
+        finishes it.
+        """
+        options = self.options
         lift_pose = grasp.lift_pose.matrix()
-        lifted_front = float(scene.ooi.world_aabb()[1][0])
-        needed = lifted_front - (SHELF_FRONT_X - self.options.retreat_clearance)
+        needed = max(
+            float(scene.ooi.world_aabb()[1][0]) - (SHELF_FRONT_X - options.retreat_clearance),
+            scene.ooi.pose.position[0] - (SHELF_FRONT_X - options.extraction_clearance),
+        )
         q_lift = grasp.q_lift
         if needed <= 0:
             return q_lift[None, :]
@@ -545,10 +603,13 @@ class RetrievalPlannerImpl:
             path = straight_line(
                 self.kinematics, q_lift, target, GRASP_FRAME, self.space, self.options.cartesian
             )
-            if not path.reached and not (self.options.return_home and len(path.states) > 1):
+            short = not path.reached
+            if short and not (
+                len(path.states) > 1
+                and (finish_at_home or self._extracted(scene, path.states[-1], held_at))
+            ):
                 detail = path.message
                 continue
-            # A retreat cut short by the arm's reach is finished by the search to home.
             hits = np.flatnonzero(carry.in_collision(path.states[1:]))
             if hits.size:
                 blocking = sorted(carry.colliding_objects(path.states[1 + int(hits[0])]))

@@ -47,6 +47,10 @@ TOOL_FRAME = 'r_gripper_tool_frame'
 GRASP_FRAME = 'r_gripper_finger_dummy_planning_link'
 """Grasp (planning) frame, 0.20 m ahead of the wrist roll joint; the retrieval's end effector."""
 
+PALM_LINK = 'r_gripper_palm_link'
+"""The gripper's palm; it and the links after it in the arm's chain make up the gripper."""
+FINGERTIP_LINKS: tuple[str, ...] = ('r_gripper_l_finger_tip_link', 'r_gripper_r_finger_tip_link')
+
 HOME_ARM_POSITIONS: tuple[float, ...] = (
     -1.68651,
     -0.184315,

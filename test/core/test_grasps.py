@@ -146,19 +146,19 @@ def move_in(count: int = 11) -> np.ndarray:
 def test_gripper_opens_at_the_last_state_clear_of_the_ooi_with_a_free_segment() -> None:
     space = JointSpace.pr2_right_arm()
     states = move_in()
-    # The closed gripper meets the OoI from q0 = 0.65 on; opened, from 0.55 on.
-    opening = GripperOpening(_Band((0.65, 9.0)), _Band((0.55, 9.0)), _Band())
-    assert opening.opening_index(states, space) == 5  # q0 = 0.5
-    # Without the open-gripper contact, the last state before the closed contact is chosen.
-    closer = GripperOpening(_Band((0.65, 9.0)), _Band(), _Band())
-    assert closer.opening_index(states, space) == 6
-    # A neighbour the open gripper would hit on its way in leaves no opening state.
-    crossing = GripperOpening(_Band((0.65, 9.0)), _Band((0.55, 9.0)), _Band((0.52, 0.54)))
+    # The closed gripper meets the OoI from q0 = 0.65 on: it opens at the state before.
+    opening = GripperOpening(_Band((0.65, 9.0)), _Band())
+    assert opening.opening_index(states, space) == 6  # q0 = 0.6
+    # Where the open gripper is blocked at that state, every earlier state's way in crosses it.
+    blocked_there = GripperOpening(_Band((0.65, 9.0)), _Band((0.58, 0.62)))
+    assert blocked_there.opening_index(states, space) is None
+    # Something the open gripper would hit on its way in leaves no opening state.
+    crossing = GripperOpening(_Band((0.65, 9.0)), _Band((0.82, 0.84)))
     assert crossing.opening_index(states, space) is None
     # A closed-gripper contact early on the move in leaves only the states before it.
-    early = GripperOpening(_Band((0.15, 0.25), (0.65, 9.0)), _Band((0.55, 9.0)), _Band())
+    early = GripperOpening(_Band((0.15, 0.25), (0.65, 9.0)), _Band())
     assert early.opening_index(states, space) == 1
-    touching = GripperOpening(_Band((0.0, 9.0)), _Band(), _Band())
+    touching = GripperOpening(_Band((0.0, 9.0)), _Band())
     assert touching.opening_index(states, space) is None
 
 
@@ -280,7 +280,7 @@ def _sample_with(opening: GripperOpening, memo: GraspMemo) -> list[GraspCandidat
 def test_an_open_gripper_that_collides_at_the_grasp_state_costs_no_straight_move() -> None:
     # Every open segment ends at the grasp state: the solution is dropped before its moves.
     memo = _MoveLog()
-    opening = GripperOpening(_Band(), _Band(), _Everything())
+    opening = GripperOpening(_Band(), _Everything())
     assert _sample_with(opening, memo) == []
     assert memo.lifts == []
 
@@ -288,11 +288,11 @@ def test_an_open_gripper_that_collides_at_the_grasp_state_costs_no_straight_move
 def test_the_lift_is_computed_only_for_a_move_in_with_an_opening_state() -> None:
     # The closed gripper touches the OoI all along the move in: no opening state, no lift.
     memo = _MoveLog()
-    assert _sample_with(GripperOpening(_Everything(), _Band(), _Band()), memo) == []
+    assert _sample_with(GripperOpening(_Everything(), _Band()), memo) == []
     assert memo.lifts and not any(memo.lifts)
     # With every test passing, each grasp had both moves computed, the move in first.
     memo = _MoveLog()
-    grasps = _sample_with(GripperOpening(_Band(), _Band(), _Band()), memo)
+    grasps = _sample_with(GripperOpening(_Band(), _Band()), memo)
     assert grasps
     assert memo.lifts[:2] == [False, True]
     assert memo.lifts.count(True) == len(grasps)

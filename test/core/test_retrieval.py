@@ -12,16 +12,18 @@ from scipy.spatial.transform import Rotation
 from m4m_core.collision.arm import ArmCollisionOptions, AttachedObject, ExactArmChecker
 from m4m_core.deadline import Deadline
 from m4m_core.geometry import Pose
+from m4m_core.plan.model import Plan, PlanStep, StepKind
 from m4m_core.planning.adapters import ArmCollisionWorld, NumericIK
 from m4m_core.planning.cartesian import PoseJacobianKinematics, rotation_vector, straight_line
 from m4m_core.planning.joint_planner import JointSpace
-from m4m_core.planning.retrieval import RetrievalPlannerImpl, RetrievalResult
+from m4m_core.planning.retrieval import RetrievalOptions, RetrievalPlannerImpl, RetrievalResult
 from m4m_core.planning.status import PlanningStatus
 from m4m_core.planning.trajectory import TimingOptions
 from m4m_core.robot.kinematics import default_arm
 from m4m_core.robot.pr2 import ARM_JOINTS, ARM_LIMITS, GRASP_FRAME, HOME_ARM_POSITIONS
 from m4m_core.scene.library import load_reference_scene
 from m4m_core.scene.model import Scene
+from m4m_core.sim.validator import Validator, distance_to_object
 
 HOME = np.array(HOME_ARM_POSITIONS)
 SCENES = ('000002', '000010', '000021')
@@ -85,12 +87,16 @@ def test_gripper_opens_clear_of_the_ooi_and_closes_at_the_grasp(results, scene_i
     kin = default_arm()
     at_grasp = kin.fk(q[g + 1], GRASP_FRAME)
     centre = np.asarray(scene.ooi.pose.position)
-    # Grasp frame 2.5 cm past the OoI centre, inside the object's footprint.
-    assert np.linalg.norm(at_grasp[:2, 3] - centre[:2]) == pytest.approx(0.025, abs=3e-3)
+    # Grasp frame on the approach line through the OoI centre, at most 2.5 cm past it, and
+    # within the validator's grasp tolerance (3 cm) of the object.
+    yaw_axis = at_grasp[:3, 0]
+    offset = at_grasp[:3, 3] - centre
+    assert np.dot(offset, yaw_axis) <= 0.025 + 1e-3
+    assert abs(np.cross(yaw_axis, offset)[2]) < 3e-3
+    assert distance_to_object(at_grasp[:3, 3].tolist(), scene.ooi, scene.ooi.pose) <= 0.03
     assert scene.ooi.world_aabb()[0][2] < at_grasp[2, 3] < scene.ooi.world_aabb()[1][2]
     # The opening state lies on the move in, before the grasp, same height and orientation.
     at_open = kin.fk(q[g], GRASP_FRAME)
-    yaw_axis = at_grasp[:3, 0]
     back = at_grasp[:3, 3] - at_open[:3, 3]
     assert np.dot(back, yaw_axis) > 0.01
     assert np.linalg.norm(np.cross(back, yaw_axis)) < 3e-3
@@ -101,8 +107,8 @@ def test_gripper_opens_clear_of_the_ooi_and_closes_at_the_grasp(results, scene_i
     opened = ExactArmChecker(scene, ArmCollisionOptions(object_ids=everything, finger_angle=OPEN))
     assert not closed.in_collision(q[g][None])[0]
     assert not opened.in_collision(q[g][None])[0]
-    # Closed at the grasp state, the fingers would be inside the OoI: it must open first.
-    assert scene.ooi.id in closed.colliding_objects(q[g + 1])
+    # Open at the grasp state, the gripper does not touch the OoI either (it would shove it).
+    assert not opened.in_collision(q[g + 1][None])[0]
 
 
 @pytest.mark.parametrize('scene_id', SCENES)
@@ -120,8 +126,10 @@ def test_trajectory_is_free_under_the_exact_checker(results, scene_id: str) -> N
     # Up to the opening state the closed gripper touches nothing, not even the OoI.
     before = ExactArmChecker(scene, ArmCollisionOptions(object_ids=others | {scene.ooi_id}))
     assert not before.in_collision(states[segment < g]).any()
-    # The open gripper moves in to the grasp without touching the other objects.
-    moving_in = ExactArmChecker(scene, ArmCollisionOptions(object_ids=others, finger_angle=OPEN))
+    # The open gripper moves in to the grasp without touching anything, the OoI included.
+    moving_in = ExactArmChecker(
+        scene, ArmCollisionOptions(object_ids=others | {scene.ooi_id}, finger_angle=OPEN)
+    )
     assert not moving_in.in_collision(states[segment == g]).any()
     held_at = Pose.from_matrix(
         np.linalg.inv(default_arm().fk(q[g + 1], GRASP_FRAME)) @ scene.ooi.pose.matrix()
@@ -218,3 +226,57 @@ def test_straight_line_is_the_same_from_pose_and_jacobian_as_from_fk_and_jacobia
     assert one_pass.reached and len(one_pass.states) > 5
     np.testing.assert_array_equal(one_pass.states, two_calls.states)
     np.testing.assert_allclose(arm.fk(one_pass.states[-1], GRASP_FRAME), target, atol=2e-3)
+
+
+@pytest.mark.parametrize(
+    'scene_id',
+    [
+        '000052',  # a box deeper than the palm leaves room for: the grasp stops short of it
+        '000082',  # a box wider than the open fingertips: they close in front of it
+        '000032',  # held in front of the fingertips, the box is still in the shelf at home
+    ],
+)
+def test_retrieval_replays_in_simulation_and_brings_the_ooi_out(scene_id: str) -> None:
+    # Each of these moved the OoI while the gripper moved in or closed, when the grasp frame
+    # always went 2.5 cm past the centre; the held object then ended in the shelf.
+    scene = load_reference_scene(scene_id)
+    result = retrieve(scene)
+    assert result.status is PlanningStatus.SUCCESS, result.message
+    assert result.trajectory is not None
+    assert result.grasp_index is not None
+    step = PlanStep(StepKind.RETRIEVE, result.trajectory, grasp_index=result.grasp_index)
+    with Validator(scene) as validator:
+        report = validator.simulate_plan(Plan(scene=scene_id, steps=(step,)))
+    assert report.violations == ()
+    assert report.retrieved
+    moved = np.subtract(report.final_poses[scene.ooi_id].position, scene.ooi.pose.position)
+    assert moved[0] < -0.1
+
+
+def test_a_retrieval_ends_where_the_object_is_out_when_home_would_leave_it_in() -> None:
+    scene = load_reference_scene('000032')
+    result = retrieve(scene)
+    assert result.status is PlanningStatus.SUCCESS, result.message
+    q = positions(result)
+    end = JointSpace.pr2_right_arm().difference(q[-1], HOME)
+    assert np.abs(end).max() > 0.05
+    held_at = np.linalg.inv(default_arm().fk(q[result.attach_index], GRASP_FRAME))
+    at_end = default_arm().fk(q[-1], GRASP_FRAME) @ held_at @ scene.ooi.pose.matrix()
+    assert at_end[0, 3] <= 0.48 - RetrievalOptions().extraction_clearance + 1e-9
+
+
+def test_the_open_gripper_needs_no_padding_beyond_its_finger_boxes() -> None:
+    # 000087: the open fingers pass the OoI's neighbours with less than 5 mm to spare.
+    scene = load_reference_scene('000087')
+    assert retrieve(scene).status is PlanningStatus.SUCCESS
+    padded = RetrievalPlannerImpl(
+        default_arm(),
+        NumericIK(),
+        ArmCollisionWorld(),
+        RetrievalOptions(open_finger_padding=0.005),
+    )
+    obstacles = frozenset(o.id for o in scene.immovables)
+    result = padded.plan_retrieval(
+        scene, obstacles, HOME, Deadline(30.0), np.random.default_rng(0)
+    )
+    assert result.status is PlanningStatus.NO_GRASP

@@ -1,0 +1,223 @@
+"""How far past the OoI's centre the grasp frame goes (extends reference notes §3.4).
+
+The reference puts the grasp frame (0.20 m ahead of the wrist) 2.5 cm past the OoI centre along
+the approach, whatever the object's size. With the PR2's gripper that is often inside the
+object: the palm's front face is 7.5 cm behind the grasp frame, and the open fingertips leave an
+8.4 cm gap (the URDF's finger boxes, which are the finger meshes' bounding boxes). In
+simulation a gripper that meets the OoI on its way in shoves it. On the level-0 problems the
+palm or the fingertips met the OoI in 8 of 100 planned retrievals and moved it by up to 8.6 cm,
+so the held object ended away from where the planner carried it, and 6 of those retrievals
+left it in the shelf.
+
+`GraspDepth.offset` places the grasp frame instead:
+
+- If the OoI fits between the open fingertips (its half-width across the approach plus the
+  clearance is at most half the tips' gap), as deep as `GraspOptions.beyond_centre` allows with
+  the open gripper (palm, fingers and tips) the clearance away from the OoI. The closing
+  fingers then squeeze it from the sides.
+- Otherwise the fingers cannot surround it, and closing them would push it away, so the
+  grasp frame stops where the *closed* gripper is the clearance away from the OoI. The
+  validator, like the reference (notes §2.3), then holds the object with a fixed constraint
+  at its pose relative to the gripper, and the grasp frame is within its grasp tolerance of
+  the object's surface.
+
+The gripper's shape in the grasp frame is taken once from the robot description (palm,
+fingers and fingertips at the executor's opening and closed), and the depth is found by
+bisection with exact primitive distances (python-fcl), about 0.3 ms per grasp pose.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import fcl
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from m4m_core.collision.primitives import fcl_geometry, fcl_transform_from_matrix, object_geometry
+from m4m_core.geometry import Pose, rotation_matrix
+from m4m_core.robot.kinematics import LinkPrimitive
+from m4m_core.robot.pr2 import FINGERTIP_LINKS, GRASP_FRAME, HOME_ARM_POSITIONS, PALM_LINK
+from m4m_core.scene.model import SceneObject, Shape
+
+FloatArray = NDArray[np.float64]
+
+_BISECTION_TOLERANCE = 0.001
+"""Width in metres of the depth interval at which the bisection stops (the clear end is used)."""
+_DISTANCE_REQUEST = fcl.DistanceRequest()
+
+
+@runtime_checkable
+class GripperGeometry(Protocol):
+    """What `GraspDepth.from_robot` reads: the robot's link primitives and their poses."""
+
+    @property
+    def links(self) -> tuple[str, ...]:
+        """Links that move with the arm, base to tip."""
+        ...
+
+    def collision_primitives(self) -> tuple[LinkPrimitive, ...]:
+        """Every collision primitive, in link frames."""
+        ...
+
+    def link_transforms(
+        self,
+        q: ArrayLike,
+        torso: float = ...,
+        finger_angle: float = ...,
+        links: tuple[str, ...] | None = ...,
+    ) -> dict[str, FloatArray]:
+        """Base-frame poses of links that move with the arm."""
+        ...
+
+    def fk(self, q: ArrayLike, frame: str = ..., torso: float = ...) -> FloatArray:
+        """Base-frame pose of a frame."""
+        ...
+
+
+@dataclass(frozen=True, slots=True)
+class _Part:
+    """One collision primitive of the gripper, posed (4x4) in the grasp frame."""
+
+    link: str
+    half_extents: FloatArray
+    in_grasp_frame: FloatArray
+    geometry: fcl.CollisionGeometry
+
+    @classmethod
+    def of(cls, primitive: LinkPrimitive, in_grasp_frame: FloatArray) -> _Part:
+        if primitive.kind == 'box':
+            shape, half = Shape.BOX, np.asarray(primitive.size, dtype=np.float64) / 2.0
+        elif primitive.kind == 'cylinder':
+            shape, (radius, length) = Shape.CYLINDER, primitive.size
+            half = np.array([radius, radius, length / 2.0])
+        else:
+            msg = f'{primitive.link}: {primitive.kind} primitives are not supported in the gripper'
+            raise ValueError(msg)
+        return cls(primitive.link, half, in_grasp_frame, fcl_geometry(shape, tuple(half)))
+
+    def inner_half_gap(self) -> float:
+        """Smallest |y| of the primitive's bounding corners in the grasp frame, metres."""
+        half = self.half_extents
+        signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)])
+        corners = self.in_grasp_frame[:3, :3] @ (signs * half).T + self.in_grasp_frame[:3, 3:]
+        return float(np.min(np.abs(corners[1])))
+
+
+def support(obj: SceneObject, direction: Sequence[float]) -> float:
+    """Half-extent in metres of `obj` along the unit vector `direction` (world frame)."""
+    local = rotation_matrix(obj.pose.orientation).T @ np.asarray(direction, dtype=np.float64)
+    half = np.asarray(obj.half_extents, dtype=np.float64)
+    if obj.shape is Shape.BOX:
+        return float(np.abs(local) @ half)
+    axial = min(1.0, abs(float(local[2])))
+    return float(half[0] * math.sqrt(1.0 - axial * axial) + half[2] * axial)
+
+
+class GraspDepth:
+    """Grasp-frame offsets past the OoI centre that keep the gripper off the OoI (module doc).
+
+    Args:
+        open_parts: the gripper's primitives with the fingers at the executor's opening.
+        closed_parts: the same with the fingers closed.
+        tip_half_gap: half the gap between the open fingertips' inner faces, metres.
+    """
+
+    def __init__(
+        self, open_parts: Sequence[_Part], closed_parts: Sequence[_Part], tip_half_gap: float
+    ) -> None:
+        self._open = tuple(open_parts)
+        self._closed = tuple(closed_parts)
+        self.tip_half_gap = tip_half_gap
+
+    @classmethod
+    def from_robot(cls, robot: GripperGeometry, finger_opening: float) -> GraspDepth:
+        """The gripper of `robot`: the primitives of `PALM_LINK` and the links after it.
+
+        Args:
+            robot: kinematics with collision primitives (`m4m_core.robot.kinematics`).
+            finger_opening: finger angle of the open gripper, rad.
+        """
+        chain = robot.links
+        gripper = set(chain[chain.index(PALM_LINK) :])
+        parts = [p for p in robot.collision_primitives() if p.moves_with_arm and p.link in gripper]
+        links = tuple(dict.fromkeys(p.link for p in parts))
+        q = np.asarray(HOME_ARM_POSITIONS)
+        to_grasp = np.linalg.inv(robot.fk(q, GRASP_FRAME))
+
+        def posed(angle: float) -> list[_Part]:
+            frames = robot.link_transforms(q, finger_angle=angle, links=links)
+            return [_Part.of(p, to_grasp @ frames[p.link] @ p.origin) for p in parts]
+
+        open_parts = posed(finger_opening)
+        tips = [part for part in open_parts if part.link in FINGERTIP_LINKS]
+        return cls(open_parts, posed(0.0), min(part.inner_half_gap() for part in tips))
+
+    def offset(
+        self,
+        ooi: SceneObject,
+        yaw: float,
+        z: float,
+        deepest: float,
+        clearance: float,
+        reach: float,
+    ) -> float | None:
+        """Grasp-frame offset past the OoI centre along `yaw`, metres, or None.
+
+        Args:
+            ooi: the object of interest.
+            yaw: approach yaw, rad.
+            z: grasp-frame height, metres.
+            deepest: the offset wanted when nothing is in the way, metres.
+            clearance: distance kept between the gripper and the OoI, metres (>= 0).
+            reach: how far in front of the OoI's near side the grasp frame may stop, metres.
+
+        Returns:
+            The deepest offset at most `deepest` with the gripper clear (module docstring), or
+            None if even `reach` in front of the near side it is not clear.
+        """
+        forward = (math.cos(yaw), math.sin(yaw), 0.0)
+        across = (-math.sin(yaw), math.cos(yaw), 0.0)
+        encloses = support(ooi, across) + clearance <= self.tip_half_gap
+        parts = self._open if encloses else self._closed
+        shallowest = -(support(ooi, forward) + reach)
+        if not self._clear(parts, ooi, yaw, z, shallowest, clearance):
+            return None
+        if self._clear(parts, ooi, yaw, z, deepest, clearance):
+            return deepest
+        clear, blocked = shallowest, deepest
+        while blocked - clear > _BISECTION_TOLERANCE:
+            middle = (clear + blocked) / 2.0
+            if self._clear(parts, ooi, yaw, z, middle, clearance):
+                clear = middle
+            else:
+                blocked = middle
+        return clear
+
+    def _clear(
+        self,
+        parts: Sequence[_Part],
+        ooi: SceneObject,
+        yaw: float,
+        z: float,
+        offset: float,
+        clearance: float,
+    ) -> bool:
+        cx, cy, _ = ooi.pose.position
+        grasp = Pose.from_xyz_rpy(
+            cx + offset * math.cos(yaw), cy + offset * math.sin(yaw), z, 0.0, 0.0, yaw
+        ).matrix()
+        target = fcl.CollisionObject(
+            object_geometry(ooi), fcl_transform_from_matrix(ooi.pose.matrix())
+        )
+        for part in parts:
+            placed = fcl.CollisionObject(
+                part.geometry, fcl_transform_from_matrix(grasp @ part.in_grasp_frame)
+            )
+            distance = fcl.distance(placed, target, _DISTANCE_REQUEST, fcl.DistanceResult())
+            if distance < clearance or (clearance == 0.0 and distance <= 0.0):
+                return False
+        return True

@@ -1,0 +1,102 @@
+"""GraspDepth: grasp offsets keeping the gripper off the OoI, checked with the arm checker."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from m4m_core.collision.arm import ArmCollisionOptions, ExactArmChecker
+from m4m_core.geometry import Pose
+from m4m_core.planning.adapters import NumericIK
+from m4m_core.planning.grasp_depth import GraspDepth, support
+from m4m_core.robot.kinematics import default_arm
+from m4m_core.robot.pr2 import GRASP_FRAME
+from m4m_core.scene.library import load_reference_scene
+from m4m_core.scene.model import Scene, SceneObject, Shape
+from m4m_core.scene.shelf import FLOOR_TOP_Z
+
+OPEN = 0.5
+"""Finger angle of the open gripper (the validator's), rad."""
+CLEARANCE = 0.005
+GRASP_Z = FLOOR_TOP_Z + 0.085
+
+
+@pytest.fixture(scope='module')
+def depth() -> GraspDepth:
+    return GraspDepth.from_robot(default_arm(), OPEN)
+
+
+def approach_yaw(scene: Scene) -> float:
+    assert scene.pregrasp is not None
+    (cx, cy, _), (gx, gy, _) = scene.ooi.pose.position, scene.pregrasp.position
+    return math.atan2(cy - gy, cx - gx)
+
+
+def ooi_scene(scene: Scene, ooi: SceneObject) -> Scene:
+    return scene.with_objects([ooi if o.id == ooi.id else o for o in scene.objects])
+
+
+def grasp_state(ooi: SceneObject, yaw: float, offset: float) -> np.ndarray:
+    cx, cy, _ = ooi.pose.position
+    pose = Pose.from_xyz_rpy(
+        cx + offset * math.cos(yaw), cy + offset * math.sin(yaw), GRASP_Z, 0.0, 0.0, yaw
+    )
+    found = NumericIK().solutions(pose, GRASP_FRAME, np.random.default_rng(0), None, 1)
+    assert found, f'no IK solution for the grasp pose at offset {offset:.3f} m'
+    return np.asarray(found[0])
+
+
+def touches_ooi(scene: Scene, q: np.ndarray, finger_angle: float, padding: float) -> bool:
+    only_ooi = ArmCollisionOptions(
+        object_ids=frozenset({scene.ooi_id}),
+        padding=padding,
+        virtual_table=False,
+        self_collision=False,
+        finger_angle=finger_angle,
+    )
+    return bool(ExactArmChecker(scene, only_ooi).in_collision(q[None, :])[0])
+
+
+def test_the_open_fingertips_leave_the_gap_of_the_urdf_boxes(depth: GraspDepth) -> None:
+    # The fingertip boxes are the meshes' bounding boxes (reference notes §9.3): at 0.5 rad
+    # their inner faces are about 8.4 cm apart.
+    assert 0.038 < depth.tip_half_gap < 0.046
+
+
+@pytest.mark.parametrize('scene_id', ['000000', '000032', '000052', '000063', '000082', '000088'])
+def test_the_gripper_at_the_offset_is_clear_of_the_ooi_and_no_deeper_grasp_is(
+    depth: GraspDepth, scene_id: str
+) -> None:
+    scene = load_reference_scene(scene_id)
+    ooi, yaw = scene.ooi, approach_yaw(scene)
+    offset = depth.offset(ooi, yaw, GRASP_Z, 0.025, CLEARANCE, 0.02)
+    assert offset is not None
+    across = support(ooi, (-math.sin(yaw), math.cos(yaw), 0.0))
+    encloses = across + CLEARANCE <= depth.tip_half_gap
+    # The fingers close around an object that fits between them; otherwise they close in
+    # front of it, and neither the open nor the closed gripper touches it.
+    angle = OPEN if encloses else 0.0
+    assert not touches_ooi(scene, grasp_state(ooi, yaw, offset), angle, CLEARANCE - 1e-3)
+    if not encloses:
+        assert not touches_ooi(scene, grasp_state(ooi, yaw, offset), OPEN, CLEARANCE - 1e-3)
+    if offset < 0.025:
+        deeper = grasp_state(ooi, yaw, offset + 0.003)
+        assert touches_ooi(scene, deeper, angle, CLEARANCE)
+
+
+def test_a_slim_object_is_grasped_as_deep_as_wanted(depth: GraspDepth) -> None:
+    scene = load_reference_scene('000000')
+    slim = dataclasses.replace(scene.ooi, shape=Shape.CYLINDER, half_extents=(0.02, 0.02, 0.07))
+    assert depth.offset(slim, approach_yaw(scene), GRASP_Z, 0.025, CLEARANCE, 0.02) == 0.025
+
+
+def test_no_offset_when_even_the_shallowest_grasp_touches(depth: GraspDepth) -> None:
+    scene = load_reference_scene('000082')
+    yaw = approach_yaw(scene)
+    # Too wide to enclose, and no stand-off allowed in front of it: the closed fingertips
+    # reach to within 1 mm of the grasp frame, inside the clearance.
+    assert depth.offset(scene.ooi, yaw, GRASP_Z, 0.025, CLEARANCE, 0.0) is None
+    assert depth.offset(scene.ooi, yaw, GRASP_Z, 0.025, CLEARANCE, 0.02) is not None
