@@ -8,6 +8,8 @@ arm_planner:
     push.push_height: 0.03          # m above the shelf floor
     push.standoff: 0.05             # m before the object
     push.samples: 1
+    push.start_clearance: 0.01      # m: push starts nearer an object are redrawn (reference 1 cm)
+    push.start_draws: 20            # draws per sample until a push start is clear
     push.approach_speed_fraction: 0.3  # of the velocity limits; push and retreat use 0.1
     ngr.resolution: 0.01            # m (reference: 1 cm voxels)
     ngr.bounds_min: [0.25, -1.0, 0.70]

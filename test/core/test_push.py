@@ -24,6 +24,7 @@ from m4m_core.planning.push import (
     PushPorts,
     aabb_exit_point,
     plan_push,
+    point_clearance,
     sample_push_points,
     shortcut_path,
 )
@@ -404,6 +405,8 @@ def test_an_expired_deadline_stops_sampling() -> None:
         ('sigma', -0.01),
         ('push_height', 0.0),
         ('samples', 0),
+        ('start_draws', 0),
+        ('start_clearance', -0.01),
         ('tool_pitches', ()),
         ('standoff', math.nan),
         ('approach_speed_fraction', 0.0),
@@ -427,3 +430,68 @@ def test_push_starts_too_far_from_the_preferred_orientation_are_refused() -> Non
     assert plan_push(
         scene, 10, path, HOME, ports(), level, np.random.default_rng(0), Deadline(10)
     ).found
+
+
+def test_point_clearance_is_the_signed_distance_to_the_nearest_object() -> None:
+    scene = toy_scene()  # movable 10: a 8 cm box centred at (0.75, -0.5), 16 cm tall
+    z = FLOOR_TOP_Z + 0.08
+    assert point_clearance(scene, (0.75, -0.5 - 0.04 - 0.03, z)) == pytest.approx(0.03)
+    assert point_clearance(scene, (0.75, -0.5 - 0.03, z)) == pytest.approx(-0.01)
+
+
+class CountingIK(PointIK):
+    """`PointIK` that counts its calls."""
+
+    def __init__(self) -> None:
+        self.calls = 0
+
+    def solutions(
+        self,
+        target: Pose,
+        frame: str,
+        rng: np.random.Generator,
+        seed_q: NDArray[np.float64] | None,
+        max_solutions: int,
+    ) -> list[NDArray[np.float64]]:
+        self.calls += 1
+        return super().solutions(target, frame, rng, seed_q, max_solutions)
+
+
+def test_a_push_start_inside_another_object_is_refused_before_any_ik() -> None:
+    # Pushing object 10 toward +y puts the start 5 cm behind its -y face, at y = -0.59 m: 5 mm
+    # from object 11's face.
+    scene = toy_scene(box(11, ObjectKind.MOVABLE, 0.75, -0.625, half=0.03))
+    path = straight_path((0.75, -0.5), (0.75, -0.3))
+    ik = CountingIK()
+    counted = replace(ports(), ik=ik)
+    exact = replace(TOY_OPTIONS, sigma=0.0, shortcut=False)
+    result = plan_push(
+        scene, 10, path, HOME, counted, exact, np.random.default_rng(0), Deadline(10)
+    )
+    assert result.failures == (PushFailure.START_BLOCKED,)
+    assert ik.calls == 0
+    # Without the clearance the same start goes on to IK.
+    unchecked = replace(exact, start_clearance=0.0)
+    result = plan_push(
+        scene, 10, path, HOME, counted, unchecked, np.random.default_rng(0), Deadline(10)
+    )
+    assert PushFailure.START_BLOCKED not in result.failures
+    assert ik.calls > 0
+
+
+def test_noisy_push_starts_are_redrawn_until_clear() -> None:
+    # A neighbour next to the nominal start: some draws land near it, and are drawn again.
+    scene = toy_scene(box(11, ObjectKind.MOVABLE, 0.80, -0.61, half=0.03))
+    path = straight_path((0.75, -0.5), (0.75, -0.3))
+    options = replace(TOY_OPTIONS, shortcut=False)
+    found = 0
+    for seed in range(10):
+        result = plan_push(
+            scene, 10, path, HOME, ports(), options, np.random.default_rng(seed), Deadline(10)
+        )
+        if result.found:
+            assert result.candidate is not None
+            start = result.candidate.push_points[0]
+            assert point_clearance(scene, start) >= options.start_clearance
+            found += 1
+    assert found > 0
