@@ -65,7 +65,13 @@ def _inside(obj: SceneObject, point: NDArray[np.float64], margin: float) -> bool
 
 
 class PointIK:
-    """Full-pose IK that never finds a solution: starts come from position-only solving."""
+    """Full-pose IK that never finds a solution: starts come from position-only solving.
+
+    It counts its calls.
+    """
+
+    def __init__(self) -> None:
+        self.calls = 0
 
     def solutions(
         self,
@@ -76,6 +82,7 @@ class PointIK:
         max_solutions: int,
     ) -> list[NDArray[np.float64]]:
         assert frame == TOOL_FRAME
+        self.calls += 1
         return []
 
 
@@ -439,30 +446,12 @@ def test_point_clearance_is_the_signed_distance_to_the_nearest_object() -> None:
     assert point_clearance(scene, (0.75, -0.5 - 0.03, z)) == pytest.approx(-0.01)
 
 
-class CountingIK(PointIK):
-    """`PointIK` that counts its calls."""
-
-    def __init__(self) -> None:
-        self.calls = 0
-
-    def solutions(
-        self,
-        target: Pose,
-        frame: str,
-        rng: np.random.Generator,
-        seed_q: NDArray[np.float64] | None,
-        max_solutions: int,
-    ) -> list[NDArray[np.float64]]:
-        self.calls += 1
-        return super().solutions(target, frame, rng, seed_q, max_solutions)
-
-
 def test_a_push_start_inside_another_object_is_refused_before_any_ik() -> None:
     # Pushing object 10 toward +y puts the start 5 cm behind its -y face, at y = -0.59 m: 5 mm
     # from object 11's face.
     scene = toy_scene(box(11, ObjectKind.MOVABLE, 0.75, -0.625, half=0.03))
     path = straight_path((0.75, -0.5), (0.75, -0.3))
-    ik = CountingIK()
+    ik = PointIK()
     counted = replace(ports(), ik=ik)
     exact = replace(TOY_OPTIONS, sigma=0.0, shortcut=False)
     result = plan_push(
