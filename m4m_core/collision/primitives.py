@@ -94,6 +94,15 @@ def cylinder_signed_distance(
     return np.asarray(outside + inside, dtype=np.float64)
 
 
+def point_signed_distance(point: Sequence[float], obj: SceneObject, pose: Pose) -> float:
+    """Signed distance in metres from a point to a box or cylinder at `pose` (< 0 inside)."""
+    local = pose.rotation().T @ (np.asarray(point, dtype=np.float64) - np.asarray(pose.position))
+    half = np.asarray(obj.half_extents, dtype=np.float64)
+    if obj.shape is Shape.BOX:
+        return float(box_signed_distance(local, half))
+    return float(cylinder_signed_distance(local, half[0], half[2]))
+
+
 def _local_points(points: FloatArray, rotations: FloatArray, centres: FloatArray) -> FloatArray:
     """Points expressed in frames: ``R^T (p - c)``, broadcasting over leading axes."""
     diff = points - centres

@@ -45,7 +45,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from m4m_core.collision.objects import ObjectCollisionChecker
-from m4m_core.collision.primitives import box_signed_distance, cylinder_signed_distance
+from m4m_core.collision.primitives import point_signed_distance
 from m4m_core.deadline import Deadline
 from m4m_core.geometry import Pose, quaternion_from_rpy, rotation_matrix
 from m4m_core.plan.model import JointTrajectory
@@ -60,7 +60,7 @@ from m4m_core.planning.ports import (
 from m4m_core.planning.status import PlanningStatus
 from m4m_core.planning.trajectory import TimingOptions, profile
 from m4m_core.robot.pr2 import TOOL_FRAME
-from m4m_core.scene.model import Scene, Shape
+from m4m_core.scene.model import Scene
 from m4m_core.scene.shelf import FLOOR_TOP_Z
 
 JointArray = NDArray[np.float64]
@@ -502,18 +502,7 @@ def sample_push_points(
 
 def point_clearance(scene: Scene, point: Sequence[float]) -> float:
     """Signed distance in metres from `point` to the nearest object or shelf part of `scene`."""
-    p = np.asarray(point, dtype=np.float64)
-    nearest = math.inf
-    for obj in scene.objects:
-        local = rotation_matrix(obj.pose.orientation).T @ (p - np.asarray(obj.pose.position))
-        half = np.asarray(obj.half_extents)
-        distance = (
-            box_signed_distance(local, half)
-            if obj.shape is Shape.BOX
-            else cylinder_signed_distance(local, half[0], half[2])
-        )
-        nearest = min(nearest, float(distance))
-    return nearest
+    return min(point_signed_distance(point, obj, obj.pose) for obj in scene.objects)
 
 
 def _clear_push_points(

@@ -42,10 +42,11 @@ from typing import Protocol
 
 import numpy as np
 
+from m4m_core.collision.primitives import point_signed_distance
 from m4m_core.geometry import Pose
 from m4m_core.plan.model import JointTrajectory, Plan, PlanError, PlanStep, StepKind
 from m4m_core.robot.pr2 import ARM_JOINTS, ARM_LIMITS, HOME_ARM_POSITIONS
-from m4m_core.scene.model import ObjectKind, Scene, SceneObject, Shape
+from m4m_core.scene.model import ObjectKind, Scene, SceneObject
 from m4m_core.scene.shelf import INTERIOR_MIN
 from m4m_core.sim.constraints import (
     ConstraintChecker,
@@ -342,13 +343,7 @@ def _joint_gap(to: Sequence[float], frm: Sequence[float]) -> np.ndarray:
 
 def distance_to_object(point: Sequence[float], obj: SceneObject, pose: Pose) -> float:
     """Distance from a point to a box or cylinder at a pose (0 inside), metres."""
-    local = pose.rotation().T @ (np.asarray(point) - np.asarray(pose.position))
-    half = np.asarray(obj.half_extents)
-    if obj.shape is Shape.BOX:
-        return float(np.linalg.norm(np.maximum(np.abs(local) - half, 0.0)))
-    radial = max(math.hypot(local[0], local[1]) - half[0], 0.0)
-    axial = max(abs(local[2]) - half[2], 0.0)
-    return math.hypot(radial, axial)
+    return max(point_signed_distance(point, obj, pose), 0.0)
 
 
 class _Run:
