@@ -183,7 +183,12 @@ class _Body:
     skip_id: int | None
 
 
-def _half_extents(primitive: LinkPrimitive) -> tuple[Shape, tuple[float, float, float]]:
+def primitive_shape(primitive: LinkPrimitive) -> tuple[Shape, tuple[float, float, float]]:
+    """(shape, half extents in metres as for `SceneObject`) of a robot link's primitive.
+
+    Raises:
+        ValueError: a sphere primitive (the arm checkers use boxes and cylinders only).
+    """
     if primitive.kind == 'box':
         x, y, z = primitive.size
         return Shape.BOX, (x / 2.0, y / 2.0, z / 2.0)
@@ -240,7 +245,7 @@ class _ArmWorld:
             placed = kinematics.tree_transforms({TORSO_JOINT: options.torso})
             for p in primitives:
                 if not p.moves_with_arm:
-                    shape, half = _half_extents(p)
+                    shape, half = primitive_shape(p)
                     members.append((ROBOT_BODY_ID, shape, placed[p.link] @ p.origin, half))
         self.obstacles = PrimitiveSet.from_primitives(members)
         self.is_robot_body = self.obstacles.ids == ROBOT_BODY_ID
@@ -253,7 +258,7 @@ class _ArmWorld:
         bodies = []
         for p in primitives:
             if p.moves_with_arm:
-                shape, half = _half_extents(p)
+                shape, half = primitive_shape(p)
                 bodies.append(_Body(p.link, shape, p.origin, half, p.link in checked, None))
         if attached is not None:
             bodies.append(

@@ -37,7 +37,9 @@ import fcl
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from m4m_core.collision.primitives import fcl_geometry, fcl_transform_from_matrix, object_geometry
+from m4m_core.collision.arm import primitive_shape
+from m4m_core.collision.objects import object_geometry_cached
+from m4m_core.collision.primitives import fcl_geometry, fcl_transform_from_matrix
 from m4m_core.geometry import Pose, rotation_matrix
 from m4m_core.robot.kinematics import LinkPrimitive
 from m4m_core.robot.pr2 import FINGERTIP_LINKS, GRASP_FRAME, HOME_ARM_POSITIONS, PALM_LINK
@@ -89,15 +91,8 @@ class _Part:
 
     @classmethod
     def of(cls, primitive: LinkPrimitive, in_grasp_frame: FloatArray) -> _Part:
-        if primitive.kind == 'box':
-            shape, half = Shape.BOX, np.asarray(primitive.size, dtype=np.float64) / 2.0
-        elif primitive.kind == 'cylinder':
-            shape, (radius, length) = Shape.CYLINDER, primitive.size
-            half = np.array([radius, radius, length / 2.0])
-        else:
-            msg = f'{primitive.link}: {primitive.kind} primitives are not supported in the gripper'
-            raise ValueError(msg)
-        return cls(primitive.link, half, in_grasp_frame, fcl_geometry(shape, tuple(half)))
+        shape, half = primitive_shape(primitive)
+        return cls(primitive.link, np.asarray(half), in_grasp_frame, fcl_geometry(shape, half))
 
     def inner_half_gap(self) -> float:
         """Smallest |y| of the primitive's bounding corners in the grasp frame, metres."""
@@ -184,14 +179,21 @@ class GraspDepth:
         encloses = support(ooi, across) + clearance <= self.tip_half_gap
         parts = self._open if encloses else self._closed
         shallowest = -(support(ooi, forward) + reach)
-        if not self._clear(parts, ooi, yaw, z, shallowest, clearance):
+        target = fcl.CollisionObject(
+            object_geometry_cached(ooi), fcl_transform_from_matrix(ooi.pose.matrix())
+        )
+
+        def clear_at(offset: float) -> bool:
+            return self._clear(parts, target, ooi, yaw, z, offset, clearance)
+
+        if not clear_at(shallowest):
             return None
-        if self._clear(parts, ooi, yaw, z, deepest, clearance):
+        if clear_at(deepest):
             return deepest
         clear, blocked = shallowest, deepest
         while blocked - clear > _BISECTION_TOLERANCE:
             middle = (clear + blocked) / 2.0
-            if self._clear(parts, ooi, yaw, z, middle, clearance):
+            if clear_at(middle):
                 clear = middle
             else:
                 blocked = middle
@@ -200,19 +202,18 @@ class GraspDepth:
     def _clear(
         self,
         parts: Sequence[_Part],
+        target: fcl.CollisionObject,
         ooi: SceneObject,
         yaw: float,
         z: float,
         offset: float,
         clearance: float,
     ) -> bool:
+        """Are `parts`, with the grasp frame `offset` m past the centre of `ooi`, clear of it?"""
         cx, cy, _ = ooi.pose.position
         grasp = Pose.from_xyz_rpy(
             cx + offset * math.cos(yaw), cy + offset * math.sin(yaw), z, 0.0, 0.0, yaw
         ).matrix()
-        target = fcl.CollisionObject(
-            object_geometry(ooi), fcl_transform_from_matrix(ooi.pose.matrix())
-        )
         for part in parts:
             placed = fcl.CollisionObject(
                 part.geometry, fcl_transform_from_matrix(grasp @ part.in_grasp_frame)
