@@ -21,6 +21,11 @@ left it in the shelf.
   at its pose relative to the gripper, and the grasp frame is within its grasp tolerance of
   the object's surface.
 
+- Where the gripper is clear of the immovables and the shelf at the shallowest offset, the
+  grasp frame also stops before the gripper comes within the clearance of them (level-0
+  problem 000087: the open fingers, 4 cm past the centre, met the OoI's neighbours at every
+  yaw). Movables are not considered: the NGR of π̂ (immovables only) makes room for them.
+
 The gripper's shape in the grasp frame is taken once from the robot description (palm,
 fingers and fingertips at the executor's opening and closed), and the depth is found by
 bisection with exact primitive distances (python-fcl), about 0.3 ms per grasp pose.
@@ -159,6 +164,7 @@ class GraspDepth:
         deepest: float,
         clearance: float,
         reach: float,
+        static: Sequence[SceneObject] = (),
     ) -> float | None:
         """Grasp-frame offset past the OoI centre along `yaw`, metres, or None.
 
@@ -169,25 +175,35 @@ class GraspDepth:
             deepest: the offset wanted when nothing is in the way, metres.
             clearance: distance kept between the gripper and the OoI, metres (>= 0).
             reach: how far in front of the OoI's near side the grasp frame may stop, metres.
+            static: obstacles that never move (immovables, shelf parts): where the gripper is
+                `clearance` away from them at the shallowest offset, it also stops before it
+                comes closer to them.
 
         Returns:
             The deepest offset at most `deepest` with the gripper clear (module docstring), or
-            None if even `reach` in front of the near side it is not clear.
+            None if even `reach` in front of the near side it is not clear of the OoI.
         """
         forward = (math.cos(yaw), math.sin(yaw), 0.0)
         across = (-math.sin(yaw), math.cos(yaw), 0.0)
         encloses = support(ooi, across) + clearance <= self.tip_half_gap
         parts = self._open if encloses else self._closed
         shallowest = -(support(ooi, forward) + reach)
-        target = fcl.CollisionObject(
-            object_geometry_cached(ooi), fcl_transform_from_matrix(ooi.pose.matrix())
-        )
+        cx, cy, _ = ooi.pose.position
+        near = [o for o in static if _footprint_gap(o, cx, cy) < _STATIC_RANGE]
+        target = [_placed(ooi, ooi.pose.matrix())]
+        around = [_placed(o, o.pose.matrix()) for o in near]
 
-        def clear_at(offset: float) -> bool:
+        def clear_of_ooi(offset: float) -> bool:
             return self._clear(parts, target, ooi, yaw, z, offset, clearance)
 
-        if not clear_at(shallowest):
+        def clear_of_all(offset: float) -> bool:
+            return clear_of_ooi(offset) and self._clear(
+                parts, around, ooi, yaw, z, offset, clearance
+            )
+
+        if not clear_of_ooi(shallowest):
             return None
+        clear_at = clear_of_all if around and clear_of_all(shallowest) else clear_of_ooi
         if clear_at(deepest):
             return deepest
         clear, blocked = shallowest, deepest
@@ -202,14 +218,14 @@ class GraspDepth:
     def _clear(
         self,
         parts: Sequence[_Part],
-        target: fcl.CollisionObject,
+        targets: Sequence[fcl.CollisionObject],
         ooi: SceneObject,
         yaw: float,
         z: float,
         offset: float,
         clearance: float,
     ) -> bool:
-        """Are `parts`, with the grasp frame `offset` m past the centre of `ooi`, clear of it?"""
+        """Are `parts`, the grasp frame `offset` m past the centre of `ooi`, clear of `targets`?"""
         cx, cy, _ = ooi.pose.position
         grasp = Pose.from_xyz_rpy(
             cx + offset * math.cos(yaw), cy + offset * math.sin(yaw), z, 0.0, 0.0, yaw
@@ -218,7 +234,25 @@ class GraspDepth:
             placed = fcl.CollisionObject(
                 part.geometry, fcl_transform_from_matrix(grasp @ part.in_grasp_frame)
             )
-            distance = fcl.distance(placed, target, _DISTANCE_REQUEST, fcl.DistanceResult())
-            if distance < clearance or (clearance == 0.0 and distance <= 0.0):
-                return False
+            for target in targets:
+                distance = fcl.distance(placed, target, _DISTANCE_REQUEST, fcl.DistanceResult())
+                if distance < clearance or (clearance == 0.0 and distance <= 0.0):
+                    return False
         return True
+
+
+_STATIC_RANGE = 0.25
+"""Static obstacles whose footprint is farther than this from the OoI centre, metres, cannot
+reach the gripper at a grasp (palm to fingertips is about 17 cm) and are not tested."""
+
+
+def _footprint_gap(obj: SceneObject, x: float, y: float) -> float:
+    """Distance in metres from (x, y) to the xy footprint of `obj`'s bounding box."""
+    lower, upper = obj.world_aabb()
+    dx = max(float(lower[0]) - x, 0.0, x - float(upper[0]))
+    dy = max(float(lower[1]) - y, 0.0, y - float(upper[1]))
+    return math.hypot(dx, dy)
+
+
+def _placed(obj: SceneObject, pose: FloatArray) -> fcl.CollisionObject:
+    return fcl.CollisionObject(object_geometry_cached(obj), fcl_transform_from_matrix(pose))

@@ -65,7 +65,12 @@ class GraspOptions:
             (reference U[0.025, 0.075]).
         beyond_centre: grasp-frame offset past the OoI centre along the approach yaw, metres;
             with a `GraspDepth`, the deepest offset (less where the gripper would touch the
-            OoI).
+            OoI). The reference used 2.5 cm, but the fingertip boxes' centres are 2.9 cm
+            (closed) to 4.3 cm (open) behind the grasp frame, so at 2.5 cm the closing tips
+            meet a cylinder ahead of its axis and squeeze it forward before the validator
+            holds it: on the first 40 level-0 problems by a median 1.1 cm (at most 4 cm; 4.8
+            cm on level-1 problem 100011, whose carried OoI then knocked a neighbour off the
+            shelf); at 4 cm by a median 0.5 cm (at most 2 cm).
         gripper_clearance: with a `GraspDepth`, the distance kept between the gripper and the
             OoI at the grasp, metres (>= 0).
         max_standoff: with a `GraspDepth`, how far in front of the OoI's near side the grasp
@@ -87,7 +92,7 @@ class GraspOptions:
     """
 
     height_range: tuple[float, float] = (0.07, 0.10)
-    beyond_centre: float = 0.025
+    beyond_centre: float = 0.04
     gripper_clearance: float = 0.005
     max_standoff: float = 0.02
     height_samples: int = 20
@@ -352,7 +357,16 @@ class GraspMemo:
         The missing ones are solved together if `ik` is a `BatchIKSolver`.
         """
         keys = [
-            (scene.ooi, scene.pregrasp, options, offset_index, height, lift, depth)
+            (
+                scene.ooi,
+                scene.immovables,
+                scene.pregrasp,
+                options,
+                offset_index,
+                height,
+                lift,
+                depth,
+            )
             for height in height_indices
         ]
         missing = [
@@ -522,6 +536,7 @@ def _height_geometry(
     z = FLOOR_TOP_Z + float(rng.uniform(*options.height_range))
     ahead: float | None = options.beyond_centre
     if depth is not None:
+        static = [o for o in (*scene.shelf_parts, *scene.immovables) if o.id != scene.ooi_id]
         ahead = depth.offset(
             scene.ooi,
             yaw,
@@ -529,6 +544,7 @@ def _height_geometry(
             options.beyond_centre,
             options.gripper_clearance,
             options.max_standoff,
+            static,
         )
     if ahead is None:
         return None

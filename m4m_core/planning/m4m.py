@@ -625,6 +625,7 @@ def _m4m_loop(run: _Run, goal_region: GoalRegion, every_id: frozenset[int]) -> M
     clear_rounds = 0
     mapf: MapfResult | None = None
     forbidden: dict[int, list[float]] = {}
+    answers: dict[_Restriction, MapfResult] = {}
     failed_rounds = 0
     while not run.deadline.expired:
         run.counts['iterations'] += 1
@@ -635,7 +636,7 @@ def _m4m_loop(run: _Run, goal_region: GoalRegion, every_id: frozenset[int]) -> M
             if run.deadline.expired or run.out_of_time:
                 break
         if replan or mapf is None:
-            mapf = _cbs_without(run, goal_region, forbidden)
+            mapf = _cbs_without(run, goal_region, forbidden, answers)
             if not mapf:
                 return _mapf_failure(run, mapf)
             replan = False
@@ -660,6 +661,7 @@ def _m4m_loop(run: _Run, goal_region: GoalRegion, every_id: frozenset[int]) -> M
             break
         if replan:
             forbidden.clear()
+            answers.clear()
             failed_rounds = 0
             continue
         failed_rounds += 1
@@ -674,19 +676,42 @@ def _m4m_loop(run: _Run, goal_region: GoalRegion, every_id: frozenset[int]) -> M
     return run.timeout('M4M loop')
 
 
+_Restriction = tuple[tuple[int, tuple[float, ...]], ...]
+"""Forbidden push directions in a canonical form: (agent id, headings), by agent id."""
+
+
 def _cbs_without(
-    run: _Run, goal_region: GoalRegion, forbidden: dict[int, list[float]]
+    run: _Run,
+    goal_region: GoalRegion,
+    forbidden: dict[int, list[float]],
+    answers: dict[_Restriction, MapfResult],
 ) -> MapfResult:
-    """CBS with the ``forbidden`` push directions; without them if that finds no solution."""
-    if forbidden:
-        restricted = ForbiddenDirections(
-            goal_region, run.scene, forbidden, run.options.forbidden_half_angle
-        )
-        mapf = run.cbs(restricted)
-        if mapf or run.deadline.expired:
-            return mapf
+    """CBS with the ``forbidden`` push directions; without them if that finds no solution.
+
+    CBS is deterministic, so its answers for the current scene (``answers``, keyed by the
+    restriction, ``()`` for none; the loop empties it when a push is committed) are reused
+    rather than recomputed. (Measured on level-3 problem 300017: the same restricted CBS call,
+    ending at the low-level work limit after about 7 s, was made 8 times in one 120 s run.)
+    """
+    restriction = tuple(sorted((agent, tuple(h)) for agent, h in forbidden.items()))
+    if restriction:
+        if restriction not in answers:
+            restricted = ForbiddenDirections(
+                goal_region, run.scene, forbidden, run.options.forbidden_half_angle
+            )
+            result = run.cbs(restricted)
+            if run.deadline.expired:
+                return result
+            answers[restriction] = result
+        if answers[restriction]:
+            return answers[restriction]
         forbidden.clear()
-    return run.cbs(goal_region)
+    if () not in answers:
+        result = run.cbs(goal_region)
+        if run.deadline.expired:
+            return result
+        answers[()] = result
+    return answers[()]
 
 
 def _m4m_hat_loop(run: _Run, goal_region: GoalRegion, every_id: frozenset[int]) -> M4MResult:
@@ -914,6 +939,7 @@ def default_push_ports(ik_restarts: int = PUSH_IK_RESTARTS) -> PushPorts:
         ArmCollisionWorld(finger_angle=ExecutionOptions().push_finger_position),
         FclObjectCollision(),
         JointPlanner(JointSpace.pr2_right_arm()),
+        closed_world=ArmCollisionWorld(),
     )
 
 

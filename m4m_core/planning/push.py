@@ -113,6 +113,12 @@ class PushPorts:
         joint_planner: the approach planner.
         space: the joint limits the push configurations must respect.
         timing: how the joint waypoints are timed (default 10 % of the velocity limits).
+        closed_world: the arm checkers with the fingers closed, as the retrieval planner models
+            them (None: not checked). The push ends back at its start configuration, and the
+            next step, often the retrieval, starts there and closes the fingers; so the push
+            start must be clear with closed fingers too. (Level-2 problem 200003: after the
+            third push the closed fingertips were within the 5 mm padding of the shelf floor,
+            the final retrievals all refused their start state, and the run failed.)
     """
 
     kinematics: ArmKinematics
@@ -122,6 +128,7 @@ class PushPorts:
     joint_planner: JointPathPlanner
     space: JointSpace = field(default_factory=JointSpace.pr2_right_arm)
     timing: TimingOptions = field(default_factory=TimingOptions)
+    closed_world: CollisionWorld | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -584,7 +591,11 @@ def _sample_push(
     first_dir = _unit(corners[0], corners[1])
     yaw = math.atan2(first_dir[1], first_dir[0])
     world = ports.collision_world
-    all_objects = world.checker(scene, frozenset(o.id for o in scene.objects), None)
+    every_id = frozenset(o.id for o in scene.objects)
+    all_objects = world.checker(scene, every_id, None)
+    closed = (
+        None if ports.closed_world is None else ports.closed_world.checker(scene, every_id, None)
+    )
     immovable = world.checker(scene, frozenset(o.id for o in scene.immovables), None)
     q_now = np.asarray(q_start, dtype=np.float64)
     starts: list[JointArray] = []
@@ -597,7 +608,12 @@ def _sample_push(
         ports, np.asarray(points[0]), preferred, q_now, options, rng
     )
     failure = PushFailure.START_IK
-    free = [q for q in starts if not bool(all_objects.in_collision(q[None, :])[0])]
+    free = [
+        q
+        for q in starts
+        if not bool(all_objects.in_collision(q[None, :])[0])
+        and not (closed is not None and bool(closed.in_collision(q[None, :])[0]))
+    ]
     for q_push0 in free[: options.start_candidates]:
         push = _follow_segments(points, q_push0, immovable, ports, options)
         if push is None:

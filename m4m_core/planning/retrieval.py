@@ -11,7 +11,7 @@ and the arm's current state, the planner (reference notes §3.4-3.5, §11.1, §1
    (reference notes §2.3) keeps the fingers closed until `grasp_index`, opens them there,
    moves along that one segment and closes them on the OoI at ``grasp_index + 1``, the grasp
    state; a closed gripper moved all the way in would shove the OoI (the grasp frame ends
-   2.5 cm past its centre);
+   past its centre);
 2. plans the **approach** from the current state to the pre-grasp joint state with RRT-Connect
    (`m4m_core.planning.joint_planner`); the OoI is an obstacle except within
    `ooi_exempt_radius` (joint space) of the pre-grasp (0 by default: the executor counts any

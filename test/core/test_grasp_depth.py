@@ -100,3 +100,42 @@ def test_no_offset_when_even_the_shallowest_grasp_touches(depth: GraspDepth) -> 
     # reach to within 1 mm of the grasp frame, inside the clearance.
     assert depth.offset(scene.ooi, yaw, GRASP_Z, 0.025, CLEARANCE, 0.0) is None
     assert depth.offset(scene.ooi, yaw, GRASP_Z, 0.025, CLEARANCE, 0.02) is not None
+
+
+def touches(
+    scene: Scene, ids: frozenset[int], q: np.ndarray, angle: float, padding: float
+) -> bool:
+    options = ArmCollisionOptions(
+        object_ids=ids,
+        padding=padding,
+        virtual_table=False,
+        self_collision=False,
+        finger_angle=angle,
+    )
+    return bool(ExactArmChecker(scene, options).in_collision(q[None, :])[0])
+
+
+def test_the_grasp_stops_before_the_gripper_meets_a_static_obstacle(depth: GraspDepth) -> None:
+    # A slim OoI (2 cm radius), wanted 4 cm deep, with an immovable box 1 cm behind it: the
+    # fingertips' front ends, 1.4 cm behind the grasp frame, would come within 4 mm of it.
+    scene = load_reference_scene('000000')
+    slim = dataclasses.replace(scene.ooi, shape=Shape.CYLINDER, half_extents=(0.02, 0.02, 0.07))
+    yaw = approach_yaw(scene)
+    cx, cy, cz = slim.pose.position
+    behind = 0.02 + 0.01 + 0.02  # OoI radius, a 1 cm gap, the box's half depth
+    wall = dataclasses.replace(
+        scene[7] if scene[7].id != scene.ooi_id else scene[8],
+        shape=Shape.BOX,
+        half_extents=(0.02, 0.06, 0.07),
+        pose=Pose.from_xyz_rpy(
+            cx + behind * math.cos(yaw), cy + behind * math.sin(yaw), cz, 0.0, 0.0, yaw
+        ),
+    )
+    near = ooi_scene(ooi_scene(scene, slim), wall)
+    assert depth.offset(slim, yaw, GRASP_Z, 0.04, CLEARANCE, 0.02) == 0.04
+    offset = depth.offset(slim, yaw, GRASP_Z, 0.04, CLEARANCE, 0.02, [wall])
+    assert offset is not None and 0.0 < offset < 0.04
+    q = grasp_state(slim, yaw, offset)
+    assert not touches(near, frozenset({wall.id}), q, OPEN, CLEARANCE - 1e-3)
+    deeper = grasp_state(slim, yaw, offset + 0.003)
+    assert touches(near, frozenset({wall.id}), deeper, OPEN, CLEARANCE)

@@ -37,6 +37,7 @@ from m4m_core.planning.m4m import (
     plan_scene,
 )
 from m4m_core.planning.push import PushCandidate, PushFailure, PushPlanResult
+from m4m_core.planning.push_room import ForbiddenDirections
 from m4m_core.planning.push_validation import PushValidation, ValidationResult
 from m4m_core.planning.status import PlanningStatus
 from m4m_core.robot.pr2 import HOME_ARM_POSITIONS
@@ -375,6 +376,33 @@ def test_without_replanning_the_loop_keeps_the_goal_no_push_reaches() -> None:
     assert 'no collision-free IK' in result.message
 
 
+class NoSolutionWhenRestricted(SidewaysMapf):
+    """`SidewaysMapf` that finds no solution once any push direction is forbidden."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.restricted_calls = 0
+
+    def solve(self, scene: Scene, goal_region: GoalRegion, deadline: Deadline) -> MapfResult:
+        if isinstance(goal_region, ForbiddenDirections):
+            self.restricted_calls += 1
+            return MapfResult(MapfStatus.TIMEOUT, 'toy: work limit', failed_agent=11)
+        return super().solve(scene, goal_region, deadline)
+
+
+def test_cbs_is_not_asked_the_same_question_twice_for_one_scene() -> None:
+    mapf, planner = NoSolutionWhenRestricted(), ToyPushPlanner(fail_for=frozenset({11}))
+    ports, _ = toy_ports(mapf=mapf, push_planner=planner)
+    options = M4MOptions(budget=0.3, seed=0, replan_after=2)
+    result = plan_m4m(toy_scene((11, 0.75, -0.5)), ports, options)
+    assert result.status is PlanningStatus.TIMEOUT
+    rounds = len(planner.calls)
+    assert rounds >= 6  # several times replan_after failed rounds
+    # One answer per question: the plain CBS once, the restricted one once (no solution).
+    assert (len(mapf.goals), mapf.restricted_calls) == (1, 1)
+    assert result.stats.cbs_calls == 2
+
+
 @pytest.mark.parametrize(('unlucky', 'succeeds'), [(2, True), (3, False)])
 def test_an_unblocked_retrieval_that_fails_is_retried_a_bounded_number_of_rounds(
     unlucky: int, succeeds: bool
@@ -387,7 +415,7 @@ def test_an_unblocked_retrieval_that_fails_is_retried_a_bounded_number_of_rounds
     assert result.succeeded is succeeds
     assert result.stats.pushes_committed == 0
     assert len(retrieval.calls) == 1 + min(unlucky + 1, 3)  # π̂, then 1 + 2 rounds at most
-    assert parts['mapf'].calls == min(unlucky, 3)  # type: ignore[attr-defined]
+    assert parts['mapf'].calls == 1  # type: ignore[attr-defined]  # same scene, same answer
     if not succeeds:
         assert result.status is PlanningStatus.NO_RETRIEVAL_PATH
         assert 'CBS moves no object' in result.message and 'unlucky' in result.message

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pytest
@@ -109,27 +109,33 @@ TOY_SPACE = JointSpace(
 
 
 class PointChecker:
-    """The arm is a sphere of radius TOOL_RADIUS at the tool; objects are their AABBs."""
+    """The arm is a sphere of `radius` (m) at the tool; objects are their AABBs."""
 
-    def __init__(self, scene: Scene, obstacle_ids: frozenset[int]) -> None:
+    def __init__(
+        self, scene: Scene, obstacle_ids: frozenset[int], radius: float = TOOL_RADIUS
+    ) -> None:
         self.objects = [scene[i] for i in sorted(obstacle_ids)]
         self.objects += [o for o in scene.shelf_parts if o.id not in obstacle_ids]
+        self.radius = radius
 
     def in_collision(self, q_batch: NDArray[np.float64]) -> NDArray[np.bool_]:
         return np.array(
-            [any(_inside(o, q[:3], TOOL_RADIUS) for o in self.objects) for q in q_batch],
+            [any(_inside(o, q[:3], self.radius) for o in self.objects) for q in q_batch],
             dtype=bool,
         )
 
     def colliding_objects(self, q: NDArray[np.float64]) -> frozenset[int]:
-        return frozenset(o.id for o in self.objects if _inside(o, q[:3], TOOL_RADIUS))
+        return frozenset(o.id for o in self.objects if _inside(o, q[:3], self.radius))
 
 
+@dataclass(frozen=True)
 class PointWorld:
+    radius: float = TOOL_RADIUS
+
     def checker(
         self, scene: Scene, obstacle_ids: frozenset[int], attached: object
     ) -> PointChecker:
-        return PointChecker(scene, obstacle_ids)
+        return PointChecker(scene, obstacle_ids, self.radius)
 
 
 class FootprintCollision:
@@ -298,6 +304,22 @@ def test_plan_push_approaches_pushes_through_the_object_and_retreats() -> None:
     assert cand.goal_xy == pytest.approx((0.75, -0.3))
     times = [p.time_from_start for p in cand.trajectory.points]
     assert times[0] == 0.0 and len(times) >= len(cand.waypoints)
+
+
+def test_the_push_start_must_be_clear_with_the_fingers_closed_too() -> None:
+    # The toy's closed 'fingers' reach 3.5 cm below the tool: at the push height (3 cm above
+    # the floor) they touch the floor, so no push start is acceptable.
+    scene = toy_scene()
+    path = straight_path((0.75, -0.5), (0.75, -0.3))
+    closed = replace(ports(), closed_world=PointWorld(radius=0.035))
+    result = plan_push(
+        scene, 10, path, HOME, closed, TOY_OPTIONS, np.random.default_rng(0), Deadline(10)
+    )
+    assert not result.found
+    assert set(result.failures) == {PushFailure.START_IK}
+    assert plan_push(
+        scene, 10, path, HOME, ports(), TOY_OPTIONS, np.random.default_rng(0), Deadline(10)
+    ).found
 
 
 def test_the_approach_is_timed_faster_than_the_push_and_the_retreat() -> None:

@@ -87,11 +87,11 @@ def test_gripper_opens_clear_of_the_ooi_and_closes_at_the_grasp(results, scene_i
     kin = default_arm()
     at_grasp = kin.fk(q[g + 1], GRASP_FRAME)
     centre = np.asarray(scene.ooi.pose.position)
-    # Grasp frame on the approach line through the OoI centre, at most 2.5 cm past it, and
-    # within the validator's grasp tolerance (3 cm) of the object.
+    # Grasp frame on the approach line through the OoI centre, at most `beyond_centre` past
+    # it, and within the validator's grasp tolerance (3 cm) of the object.
     yaw_axis = at_grasp[:3, 0]
     offset = at_grasp[:3, 3] - centre
-    assert np.dot(offset, yaw_axis) <= 0.025 + 1e-3
+    assert np.dot(offset, yaw_axis) <= RetrievalOptions().grasp.beyond_centre + 1e-3
     assert abs(np.cross(yaw_axis, offset)[2]) < 3e-3
     assert distance_to_object(at_grasp[:3, 3].tolist(), scene.ooi, scene.ooi.pose) <= 0.03
     assert scene.ooi.world_aabb()[0][2] < at_grasp[2, 3] < scene.ooi.world_aabb()[1][2]
@@ -253,6 +253,27 @@ def test_retrieval_replays_in_simulation_and_brings_the_ooi_out(scene_id: str) -
     assert moved[0] < -0.1
 
 
+@pytest.mark.parametrize('scene_id', ['000002', '000005'])
+def test_the_closing_fingers_leave_the_ooi_where_the_plan_carries_it(scene_id: str) -> None:
+    # Cylinders the closing fingertips squeezed forward by 3.6 and 4.0 cm before the
+    # validator's grasp held them, when the grasp frame went 2.5 cm past the centre: they
+    # ended 4.0 and 4.6 cm from where the plan carried them (1.4 and 1.5 cm now, most of it
+    # the arm's tracking error under the load).
+    scene = load_reference_scene(scene_id)
+    result = retrieve(scene)
+    assert result.trajectory is not None and result.grasp_index is not None
+    step = PlanStep(StepKind.RETRIEVE, result.trajectory, grasp_index=result.grasp_index)
+    with Validator(scene) as validator:
+        report = validator.simulate_plan(Plan(scene=scene_id, steps=(step,)))
+    assert report.retrieved, report.violations
+    q = positions(result)
+    arm = default_arm()
+    held_at = np.linalg.inv(arm.fk(q[result.attach_index], GRASP_FRAME)) @ scene.ooi.pose.matrix()
+    planned = (arm.fk(q[-1], GRASP_FRAME) @ held_at)[:3, 3]
+    simulated = np.asarray(report.final_poses[scene.ooi_id].position)
+    assert np.linalg.norm(simulated - planned) < 0.02
+
+
 def test_a_retrieval_ends_where_the_object_is_out_when_home_would_leave_it_in() -> None:
     scene = load_reference_scene('000032')
     result = retrieve(scene)
@@ -265,18 +286,15 @@ def test_a_retrieval_ends_where_the_object_is_out_when_home_would_leave_it_in() 
     assert at_end[0, 3] <= 0.48 - RetrievalOptions().extraction_clearance + 1e-9
 
 
-def test_the_open_gripper_needs_no_padding_beyond_its_finger_boxes() -> None:
-    # 000087: the open fingers pass the OoI's neighbours with less than 5 mm to spare.
+def test_the_grasp_stops_before_the_open_gripper_meets_the_ooi_s_neighbours() -> None:
+    # 000087: the open fingers pass immovables beside and behind the OoI. Taken to its full
+    # depth the grasp had no collision-free solution at any yaw (NO_GRASP).
     scene = load_reference_scene('000087')
-    assert retrieve(scene).status is PlanningStatus.SUCCESS
-    padded = RetrievalPlannerImpl(
-        default_arm(),
-        NumericIK(),
-        ArmCollisionWorld(),
-        RetrievalOptions(open_finger_padding=0.005),
+    result = retrieve(scene)
+    assert result.status is PlanningStatus.SUCCESS, result.message
+    q = positions(result)
+    neighbours = frozenset(o.id for o in scene.immovables) - {scene.ooi_id}
+    opened = ExactArmChecker(
+        scene, ArmCollisionOptions(object_ids=neighbours, padding=0.004, finger_angle=OPEN)
     )
-    obstacles = frozenset(o.id for o in scene.immovables)
-    result = padded.plan_retrieval(
-        scene, obstacles, HOME, Deadline(30.0), np.random.default_rng(0)
-    )
-    assert result.status is PlanningStatus.NO_GRASP
+    assert not opened.in_collision(q[result.grasp_index + 1][None])[0]
