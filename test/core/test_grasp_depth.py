@@ -49,15 +49,22 @@ def grasp_state(ooi: SceneObject, yaw: float, offset: float) -> np.ndarray:
     return np.asarray(found[0])
 
 
-def touches_ooi(scene: Scene, q: np.ndarray, finger_angle: float, padding: float) -> bool:
-    only_ooi = ArmCollisionOptions(
-        object_ids=frozenset({scene.ooi_id}),
+def touches(
+    scene: Scene, ids: frozenset[int], q: np.ndarray, angle: float, padding: float
+) -> bool:
+    """Does the arm at `q`, fingers at `angle` rad, come within `padding` m of objects `ids`?"""
+    options = ArmCollisionOptions(
+        object_ids=ids,
         padding=padding,
         virtual_table=False,
         self_collision=False,
-        finger_angle=finger_angle,
+        finger_angle=angle,
     )
-    return bool(ExactArmChecker(scene, only_ooi).in_collision(q[None, :])[0])
+    return bool(ExactArmChecker(scene, options).in_collision(q[None, :])[0])
+
+
+def touches_ooi(scene: Scene, q: np.ndarray, finger_angle: float, padding: float) -> bool:
+    return touches(scene, frozenset({scene.ooi_id}), q, finger_angle, padding)
 
 
 def test_the_open_fingertips_leave_the_gap_of_the_urdf_boxes(depth: GraspDepth) -> None:
@@ -100,19 +107,6 @@ def test_no_offset_when_even_the_shallowest_grasp_touches(depth: GraspDepth) -> 
     # reach to within 1 mm of the grasp frame, inside the clearance.
     assert depth.offset(scene.ooi, yaw, GRASP_Z, 0.025, CLEARANCE, 0.0) is None
     assert depth.offset(scene.ooi, yaw, GRASP_Z, 0.025, CLEARANCE, 0.02) is not None
-
-
-def touches(
-    scene: Scene, ids: frozenset[int], q: np.ndarray, angle: float, padding: float
-) -> bool:
-    options = ArmCollisionOptions(
-        object_ids=ids,
-        padding=padding,
-        virtual_table=False,
-        self_collision=False,
-        finger_angle=angle,
-    )
-    return bool(ExactArmChecker(scene, options).in_collision(q[None, :])[0])
 
 
 def test_the_grasp_stops_before_the_gripper_meets_a_static_obstacle(depth: GraspDepth) -> None:
