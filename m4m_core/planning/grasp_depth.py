@@ -191,19 +191,19 @@ class GraspDepth:
         cx, cy, _ = ooi.pose.position
         near = [o for o in static if _footprint_gap(o, cx, cy) < _STATIC_RANGE]
         target = [_placed(ooi, ooi.pose.matrix())]
-        around = [_placed(o, o.pose.matrix()) for o in near]
+        every = target + [_placed(o, o.pose.matrix()) for o in near]
 
-        def clear_of_ooi(offset: float) -> bool:
-            return self._clear(parts, target, ooi, yaw, z, offset, clearance)
+        def clear_of(targets: Sequence[fcl.CollisionObject], offset: float) -> bool:
+            return self._clear(parts, targets, ooi, yaw, z, offset, clearance)
 
-        def clear_of_all(offset: float) -> bool:
-            return clear_of_ooi(offset) and self._clear(
-                parts, around, ooi, yaw, z, offset, clearance
-            )
-
-        if not clear_of_ooi(shallowest):
+        if not clear_of(target, shallowest):
             return None
-        clear_at = clear_of_all if around and clear_of_all(shallowest) else clear_of_ooi
+        if len(every) > 1 and clear_of(every, shallowest):
+            target = every
+
+        def clear_at(offset: float) -> bool:
+            return clear_of(target, offset)
+
         if clear_at(deepest):
             return deepest
         clear, blocked = shallowest, deepest

@@ -693,25 +693,25 @@ def _cbs_without(
     rather than recomputed. (Measured on level-3 problem 300017: the same restricted CBS call,
     ending at the low-level work limit after about 7 s, was made 8 times in one 120 s run.)
     """
+
+    def answer(restriction: _Restriction, region: GoalRegion) -> MapfResult:
+        if restriction in answers:
+            return answers[restriction]
+        result = run.cbs(region)
+        if not run.deadline.expired:  # a search the deadline cut short is no answer
+            answers[restriction] = result
+        return result
+
     restriction = tuple(sorted((agent, tuple(h)) for agent, h in forbidden.items()))
     if restriction:
-        if restriction not in answers:
-            restricted = ForbiddenDirections(
-                goal_region, run.scene, forbidden, run.options.forbidden_half_angle
-            )
-            result = run.cbs(restricted)
-            if run.deadline.expired:
-                return result
-            answers[restriction] = result
-        if answers[restriction]:
-            return answers[restriction]
+        restricted = ForbiddenDirections(
+            goal_region, run.scene, forbidden, run.options.forbidden_half_angle
+        )
+        mapf = answer(restriction, restricted)
+        if mapf or run.deadline.expired:
+            return mapf
         forbidden.clear()
-    if () not in answers:
-        result = run.cbs(goal_region)
-        if run.deadline.expired:
-            return result
-        answers[()] = result
-    return answers[()]
+    return answer((), goal_region)
 
 
 def _m4m_hat_loop(run: _Run, goal_region: GoalRegion, every_id: frozenset[int]) -> M4MResult:

@@ -608,12 +608,7 @@ def _sample_push(
         ports, np.asarray(points[0]), preferred, q_now, options, rng
     )
     failure = PushFailure.START_IK
-    free = [
-        q
-        for q in starts
-        if not bool(all_objects.in_collision(q[None, :])[0])
-        and not (closed is not None and bool(closed.in_collision(q[None, :])[0]))
-    ]
+    free = _free_starts(starts, all_objects, closed)
     for q_push0 in free[: options.start_candidates]:
         push = _follow_segments(points, q_push0, immovable, ports, options)
         if push is None:
@@ -649,6 +644,21 @@ def _sample_push(
             goal_xy=corners[-1],
         )
     return failure
+
+
+def _free_starts(
+    starts: Sequence[JointArray],
+    checker: ArmCollisionChecker,
+    closed: ArmCollisionChecker | None,
+) -> list[JointArray]:
+    """The `starts` free under `checker` (and `closed`, if given), in order; one batch each."""
+    if not starts:
+        return []
+    batch = np.stack(starts)
+    free = ~np.asarray(checker.in_collision(batch), dtype=bool)
+    if closed is not None and free.any():
+        free[free] = ~np.asarray(closed.in_collision(batch[free]), dtype=bool)
+    return [starts[i] for i in np.flatnonzero(free).tolist()]
 
 
 def _touches(scene: Scene, object_id: int, push: JointArray, world: CollisionWorld) -> bool:
