@@ -27,12 +27,20 @@ import pybullet
 from m4m_core.geometry import Quaternion, rotation_matrix
 from m4m_core.scene.model import ObjectKind
 from m4m_core.scene.shelf import FLOOR_TOP_Z
-from m4m_core.sim.world import SimWorld
+from m4m_core.sim.world import TIME_STEP, SimWorld
 
 _ANY_BODY = -1
 _ANY_LINK = -2
 """``getContactPoints`` filter values meaning any body / any link (positional arguments are
 parsed faster than keywords in the per-step queries)."""
+
+
+_ACOS_ROUNDING = 1e-6
+"""Radians taken off an object's room to tilt when it is measured (``acos`` near 1 is accurate
+to about 1e-8 rad)."""
+_STEP_ROUNDING = 1e-9
+"""Metres and radians taken off an object's rooms to fall and to tilt at each step, for the
+rounding of the summed bounds."""
 
 
 class ViolationKind(enum.IntEnum):
@@ -169,6 +177,11 @@ class ConstraintChecker:
         self._immovable_bodies: frozenset[int] = frozenset()
         self._immovable_order: tuple[int, ...] = ()
         self._checked: tuple[tuple[int, int, float, float, float], ...] = ()
+        # Per checked object, lower bounds on how far its centre can still drop (m) and how
+        # much more it can tilt (rad) before a threshold; its pose is read once one is used up.
+        self._fall_room: list[float] = []
+        self._tilt_room: list[float] = []
+        self._clock = (-1, -1)
         self._flag_other_contacts = False
         # (body, body) -> the two in the order of their PyBullet contact pair, which Bullet
         # keeps for the life of the world.
@@ -206,6 +219,9 @@ class ConstraintChecker:
         self._checked = tuple(
             (oid, body_of[oid], *self._spawn_z[oid]) for oid in self._objects if oid != exempt
         )
+        self._fall_room = [0.0] * len(self._checked)
+        self._tilt_room = [0.0] * len(self._checked)
+        self._clock = (-1, -1)  # read every pose at the next check
 
     def check(self, time: float) -> list[Violation]:
         """Violations in the world's current state not yet reported for this step.
@@ -227,24 +243,50 @@ class ConstraintChecker:
             found.append(Violation(kind, oid, time, self._step_index, text))
 
     def _check_objects(self, time: float, found: list[Violation]) -> None:
-        # The hot loop of a simulation: two queries per object, plain float arithmetic, and
-        # nothing else unless a threshold is crossed.
-        cid, options = self._world.client_id, self._options
+        """Speed, tilt and fall checks of every object but the exempt one.
+
+        The hot loop of a simulation: plain float arithmetic, one velocity query per object, and
+        a pose query only when the object may have crossed the tilt or fall threshold. PyBullet
+        moves a body by exactly its velocity after the step times the step (``p += v dt``;
+        measured: within 6e-17 m), and turns it by at most its angular speed times the step, so
+        from the last pose read, the summed ``v_z dt`` bounds the drop and the summed
+        ``|ω| dt`` the added tilt. The pose is read, and the thresholds tested on it, when one
+        of those rooms is used up; the violations found are those of reading it every step.
+        The bounds hold only from one step to the next: after anything else (a first check, a
+        teleport, several steps between checks) every pose is read.
+        """
+        world, options = self._world, self._options
+        cid = world.client_id
+        clock = (world.teleports, world.steps_taken)
+        known = clock == (self._clock[0], self._clock[1] + 1)
+        self._clock = clock
         velocity_of = pybullet.getBaseVelocity
         pose_of = pybullet.getBasePositionAndOrientation
         max_v2 = options.max_linear_speed**2 if options.check_linear_speed else math.inf
         max_w = options.max_angular_speed if options.check_angular_speed else math.inf
         fall_z = options.fall_height
+        max_tilt = options.max_tilt
         cos_limit = self._cos_tilt
-        for oid, body, sx, sy, sz in self._checked:
-            (vx, vy, vz), (wx, wy, _) = velocity_of(body, cid)
+        fall_room, tilt_room = self._fall_room, self._tilt_room
+        dt = TIME_STEP
+        sqrt = math.sqrt
+        for index, (oid, body, sx, sy, sz) in enumerate(self._checked):
+            (vx, vy, vz), (wx, wy, wz) = velocity_of(body, cid)
             v2 = vx * vx + vy * vy + vz * vz
             if v2 > max_v2:
-                text = f'linear speed {math.sqrt(v2):.3f} m/s > {options.max_linear_speed}'
+                text = f'linear speed {sqrt(v2):.3f} m/s > {options.max_linear_speed}'
                 self._report(found, ViolationKind.SPEED, oid, time, text)
             if wx > max_w or wx < -max_w or wy > max_w or wy < -max_w:
                 text = f'angular speed (x, y) ({wx:.3f}, {wy:.3f}) rad/s > {max_w}'
                 self._report(found, ViolationKind.ANGULAR_SPEED, oid, time, text)
+            if known:
+                drop_room = fall_room[index] + vz * dt - _STEP_ROUNDING
+                turn_room = tilt_room[index] - sqrt(wx * wx + wy * wy + wz * wz) * dt
+                turn_room -= _STEP_ROUNDING
+                if drop_room > 0.0 and turn_room > 0.0:
+                    fall_room[index] = drop_room
+                    tilt_room[index] = turn_room
+                    continue
             (_, _, pz), (x, y, z, w) = pose_of(body, cid)
             if pz < fall_z:
                 text = f'centre at z {pz:.3f} m < {fall_z:.3f} m'
@@ -252,11 +294,16 @@ class ConstraintChecker:
             # Current body z axis (third column of the rotation matrix) against the spawn one.
             cos_tilt = 2 * (x * z + y * w) * sx + 2 * (y * z - x * w) * sy
             cos_tilt += (1 - 2 * (x * x + y * y)) * sz
+            angle = math.acos(max(-1.0, min(1.0, cos_tilt)))
             if cos_tilt < cos_limit:
-                angle = math.degrees(math.acos(max(-1.0, min(1.0, cos_tilt))))
-                limit = math.degrees(options.max_tilt)
-                text = f'tilted {angle:.1f} deg from its spawn orientation (> {limit:.1f} deg)'
+                limit = math.degrees(max_tilt)
+                text = (
+                    f'tilted {math.degrees(angle):.1f} deg from its spawn orientation '
+                    f'(> {limit:.1f} deg)'
+                )
                 self._report(found, ViolationKind.TILT, oid, time, text)
+            fall_room[index] = pz - fall_z
+            tilt_room[index] = max_tilt - angle - _ACOS_ROUNDING
 
     def _check_contacts(self, time: float, found: list[Violation]) -> None:
         """Robot and immovable contacts, from per-body contact queries.

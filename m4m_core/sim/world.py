@@ -8,12 +8,16 @@ scene's mass and lateral friction (spinning and rolling friction 0); the PR2
 and the left arm tucked. The torso and the left arm (with its gripper) are loaded as fixed joints
 at those positions (`RIGID_JOINTS`), where the reference held them with joint motors: they never
 move in a plan, and a rigid joint costs the physics engine nothing (with them motorised, a step
-of a level-3 scene at rest took 0.36 ms instead of 0.26 ms). The left arm's links also collide
-with nothing. Nothing can reach them anyway (the tucked arm stays at x < 0.36 m, the shelf's
-interior begins at x = 0.48 m, and PyBullet ignores the robot's self-collisions); with their
+of a level-3 scene at rest took 0.36 ms instead of 0.26 ms). The rigid left arm is then folded
+into the torso (`fold_fixed_subtree`): its links are gone, their visuals stay, and it collides
+with nothing. Nothing can reach it anyway (the tucked arm stays at x < 0.36 m, the shelf's
+interior begins at x = 0.48 m, and PyBullet ignores the robot's self-collisions); with its
 collision shapes, a rigid left arm made rollouts depend on the rollouts before them (two
-replays of one plan ended up to 3e-5 m apart). ``deterministicOverlappingPairs`` is switched on
-before any body exists, so that a rollout started from a restored state replays bit for bit.
+replays of one plan ended up to 3e-5 m apart), and its 16 links, even without collisions,
+made a step of a level-3 scene at rest about 8 % slower. The ground is the reference's
+``plane.urdf`` collision box (`GROUND_HALF_EXTENTS`, `GROUND_FRICTION`).
+``deterministicOverlappingPairs`` is switched on before any body exists, so that a rollout
+started from a restored state replays bit for bit.
 
 Two optional speed-ups change the physics and are off by default (the reference used PyBullet's
 defaults): *sleeping* lets objects that have rested for 2 s be deactivated, so their contacts
@@ -52,7 +56,7 @@ from m4m_core.robot.pr2 import (
     TORSO_JOINT,
     TORSO_POSITION,
 )
-from m4m_core.robot.urdf_freeze import absolute_mesh_paths, freeze_joints
+from m4m_core.robot.urdf_freeze import absolute_mesh_paths, fold_fixed_subtree, freeze_joints
 from m4m_core.scene.model import ObjectKind, Scene, SceneObject, Shape
 
 TIME_STEP = 1.0 / 240.0
@@ -66,6 +70,11 @@ MAX_SOLVER_ITERATIONS = 1000
 DEFAULT_SOLVER_RESIDUAL_THRESHOLD = 1e-7
 """Residual below which the constraint solver stops iterating: PyBullet's default."""
 MAX_SOLVER_RESIDUAL_THRESHOLD = 1.0
+
+GROUND_HALF_EXTENTS = (100.0, 100.0, 5.0)
+"""Half-sizes of the ground box (reference ``plane.urdf``), metres; its top is at z = 0."""
+GROUND_FRICTION = 1.0
+"""Lateral friction of the ground (reference ``plane.urdf``)."""
 
 Rgba = tuple[float, float, float, float]
 KIND_COLOURS: Mapping[ObjectKind, Rgba] = {
@@ -120,7 +129,6 @@ class RobotIndices:
         tool_link: link index of the tool frame (``r_gripper_tool_frame``).
         grasp_link: link index of the grasp frame (``r_gripper_finger_dummy_planning_link``).
         moving_links: every link whose pose depends on the right arm's joints.
-        left_arm_links: every link of the (rigid, collision-free) left arm and its gripper.
     """
 
     body: int
@@ -129,7 +137,6 @@ class RobotIndices:
     tool_link: int
     grasp_link: int
     moving_links: tuple[int, ...]
-    left_arm_links: tuple[int, ...]
 
 
 @dataclass(frozen=True, slots=True)
@@ -219,6 +226,11 @@ class SimWorld:
             self.body_of[obj.id] = self._create_object(obj)
         self.object_of: dict[int, int] = {body: oid for oid, body in self.body_of.items()}
         self.shelf_bodies = frozenset(self.body_of[o.id] for o in scene.shelf_parts)
+        self.steps_taken = 0
+        """Physics steps taken by `step` since the world was built."""
+        self.teleports = 0
+        """How often objects were put somewhere other than where the physics took them
+        (`restore_state`, `set_motion_state`, `set_object_poses`)."""
         self.dynamic_bodies = tuple(sorted(set(self.object_of) - self.shelf_bodies))
         """Bodies of the non-shelf objects, ascending."""
         urdf = Path(robot_urdf) if robot_urdf is not None else default_robot_urdf()
@@ -226,6 +238,7 @@ class SimWorld:
             msg = f'robot description {urdf} does not exist'
             raise FileNotFoundError(msg)
         rigid = freeze_joints(urdf.read_text(), RIGID_JOINTS, source=str(urdf))
+        rigid = fold_fixed_subtree(rigid, LEFT_ARM_JOINTS[0], source=str(urdf))
         # The rigid copy is loaded from a temporary folder, so relative mesh paths of a user's
         # description are made absolute first.
         rigid = absolute_mesh_paths(rigid, urdf.parent)
@@ -237,7 +250,6 @@ class SimWorld:
                     str(rigid_urdf), useFixedBase=True, flags=pybullet.URDF_USE_INERTIA_FROM_FILE
                 )
         self.robot = self._index_robot(body)
-        self._switch_off_left_arm_collisions()
         self._robot_dofs = tuple(
             index
             for index in range(client.getNumJoints(body))
@@ -254,8 +266,18 @@ class SimWorld:
     # -- construction -------------------------------------------------------------------------
 
     def _create_ground(self) -> int:
-        shape = self.client.createCollisionShape(pybullet.GEOM_PLANE)
-        return int(self.client.createMultiBody(0.0, shape))
+        """The ground as the reference's ``plane.urdf`` has it: a static box, its top at z = 0.
+
+        Unlike an infinite plane, whose bounding box pairs it with every collider, nothing above
+        the ground costs collision work with it.
+        """
+        client = self.client
+        shape = client.createCollisionShape(pybullet.GEOM_BOX, halfExtents=GROUND_HALF_EXTENTS)
+        body = int(
+            client.createMultiBody(0.0, shape, basePosition=(0.0, 0.0, -GROUND_HALF_EXTENTS[2]))
+        )
+        client.changeDynamics(body, -1, lateralFriction=GROUND_FRICTION)
+        return body
 
     def _create_object(self, obj: SceneObject) -> int:
         client = self.client
@@ -303,7 +325,7 @@ class SimWorld:
             links[info[12].decode()] = index
             parents[index] = int(info[16])
         self._joint_index = joints
-        needed = (*ARM_JOINTS, *GRIPPER_JOINTS, TORSO_JOINT, *LEFT_ARM_JOINTS)
+        needed = (*ARM_JOINTS, *GRIPPER_JOINTS, TORSO_JOINT)
         missing = [name for name in needed if name not in joints]
         missing += [name for name in (TOOL_FRAME, GRASP_FRAME) if name not in links]
         if missing:
@@ -329,13 +351,7 @@ class SimWorld:
             tool_link=links[TOOL_FRAME],
             grasp_link=links[GRASP_FRAME],
             moving_links=below(ARM_JOINTS[0]),
-            left_arm_links=below(LEFT_ARM_JOINTS[0]),
         )
-
-    def _switch_off_left_arm_collisions(self) -> None:
-        """No collisions for the left arm's links (module docstring)."""
-        for link in self.robot.left_arm_links:
-            self.client.setCollisionFilterGroupMask(self.robot.body, link, 0, 0)
 
     # -- state ----------------------------------------------------------------------------------
 
@@ -347,6 +363,7 @@ class SimWorld:
     def step(self) -> None:
         """Advance the simulation by one `TIME_STEP`."""
         pybullet.stepSimulation(physicsClientId=self.client_id)
+        self.steps_taken += 1
 
     def save_state(self) -> int:
         """Save the full physics state in memory; returns its id for `restore_state`.
@@ -393,6 +410,7 @@ class SimWorld:
         else:
             pybullet.performCollisionDetection(physicsClientId=cid)
         self.client.restoreState(stateId=state_id)
+        self.teleports += 1
         self._renew_colliders()
 
     def _renew_colliders(self) -> None:
@@ -433,6 +451,7 @@ class SimWorld:
         the contacts cached at the moment the motion state was taken).
         """
         cid, robot = self.client_id, self.robot.body
+        self.teleports += 1
         for body, (position, orientation, linear, angular) in zip(
             self.dynamic_bodies, state.bodies, strict=True
         ):
@@ -468,6 +487,7 @@ class SimWorld:
         Args:
             poses: pose per object id; shelf parts may not be moved.
         """
+        self.teleports += 1
         for object_id, pose in poses.items():
             if self.scene[object_id].kind is ObjectKind.SHELF:
                 msg = f'object {object_id} is a shelf part and cannot be moved'

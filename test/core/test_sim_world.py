@@ -18,7 +18,6 @@ from m4m_core.robot.kinematics import default_arm
 from m4m_core.robot.pr2 import (
     HOME_ARM_POSITIONS,
     LEFT_ARM_JOINTS,
-    LEFT_ARM_REST,
     TOOL_FRAME,
     TORSO_JOINT,
     TORSO_POSITION,
@@ -27,7 +26,7 @@ from m4m_core.scene.model import ObjectKind, Shape
 from m4m_core.sim.world import (
     DEFAULT_SOLVER_ITERATIONS,
     DEFAULT_SOLVER_RESIDUAL_THRESHOLD,
-    RIGID_JOINTS,
+    GROUND_FRICTION,
     TIME_STEP,
     SimWorld,
 )
@@ -137,23 +136,18 @@ def test_pr2_posture_and_tool_frame_agree_with_the_kinematics(world: SimWorld) -
         client.getJointInfo(body, i)[1].decode(): i for i in range(client.getNumJoints(body))
     }
     assert client.getBasePositionAndOrientation(body)[0] == pytest.approx((0, 0, 0))
-    for name in RIGID_JOINTS:
-        assert client.getJointInfo(body, joints[name])[2] == pybullet.JOINT_FIXED, name
-    # The rigid torso and left arm sit where the kinematics puts them at their rest positions.
-    placed = default_arm().tree_transforms(
-        {TORSO_JOINT: TORSO_POSITION, **dict(zip(LEFT_ARM_JOINTS, LEFT_ARM_REST, strict=True))}
-    )
+    assert client.getJointInfo(body, joints[TORSO_JOINT])[2] == pybullet.JOINT_FIXED
+    assert not set(LEFT_ARM_JOINTS) & set(joints)  # folded into the torso
+    # The rigid torso sits where the kinematics puts it at its rest position.
+    placed = default_arm().tree_transforms({TORSO_JOINT: TORSO_POSITION})
     links = {
         client.getJointInfo(body, i)[12].decode(): i for i in range(client.getNumJoints(body))
     }
-    left_links = [n.replace('_joint', '_link') for n in LEFT_ARM_JOINTS]
-    left_links += ['l_gripper_l_finger_tip_link', 'l_gripper_r_finger_link']
-    for name in ('torso_lift_link', *left_links):
-        expected_link = Pose.from_matrix(placed[name])
-        actual = world.link_pose(links[name])
-        assert actual.position == pytest.approx(expected_link.position, abs=1e-5), name
-        alignment = abs(float(np.dot(actual.orientation, expected_link.orientation)))
-        assert alignment == pytest.approx(1.0, abs=1e-6), name
+    expected_link = Pose.from_matrix(placed['torso_lift_link'])
+    actual = world.link_pose(links['torso_lift_link'])
+    assert actual.position == pytest.approx(expected_link.position, abs=1e-5)
+    alignment = abs(float(np.dot(actual.orientation, expected_link.orientation)))
+    assert alignment == pytest.approx(1.0, abs=1e-6)
     q = np.array(HOME_ARM_POSITIONS) + np.linspace(-0.2, 0.2, 7)
     world.reset_arm(tuple(q), fingers=0.2)
     assert world.arm_positions() == pytest.approx(q, abs=1e-12)
@@ -217,13 +211,33 @@ def test_nothing_collides_with_the_left_arm_while_the_right_arm_does() -> None:
     try:
         robot = world.robot
         world.reset_arm(HOME_ARM_POSITIONS, fingers=0.2)
+        left_palm = Pose.from_matrix(default_arm().tree_transforms()['l_gripper_palm_link'])
         touching = {}
-        for name, link in (('left', robot.left_arm_links[9]), ('right', robot.moving_links[9])):
-            world.set_object_poses({7: world.link_pose(link)})
+        for name, pose in (
+            ('left', left_palm),
+            ('right', world.link_pose(robot.moving_links[9])),
+        ):
+            world.set_object_poses({7: pose})
             pybullet.performCollisionDetection(physicsClientId=world.client_id)
             points = world.client.getContactPoints(robot.body, world.body_of[7])
             touching[name] = {p[3] for p in points}
         assert touching['left'] == set()
         assert touching['right']
+    finally:
+        world.close()
+
+
+def test_the_ground_is_the_reference_plane_box_with_its_top_at_zero() -> None:
+    world = SimWorld(lane_scene(box(7, ObjectKind.MOVABLE, 0.6, LANE_Y, (0.03, 0.05, 0.09))))
+    try:
+        world.set_object_poses({7: Pose((0.0, 1.5, 0.5), (0.0, 0.0, 0.0, 1.0))})
+        for _ in range(480):
+            world.step()
+        bottom = world.object_pose(7).position[2] - world.scene[7].half_extents[2]
+        assert bottom == pytest.approx(0.0, abs=1e-3)
+        assert world.client.getDynamicsInfo(world.ground, -1)[1] == GROUND_FRICTION == 1.0
+        low, high = world.client.getAABB(world.ground)
+        assert high[2] == pytest.approx(0.0, abs=1e-9)
+        assert low[2] < -1.0
     finally:
         world.close()

@@ -12,7 +12,10 @@ import pytest
 from conftest_sim import lane_scene
 from pybullet_utils.bullet_client import BulletClient
 
-from m4m_core.robot.urdf_freeze import absolute_mesh_paths, freeze_joints
+from m4m_core.geometry import quaternion_from_rpy, rotation_matrix
+from m4m_core.robot.kinematics import default_arm
+from m4m_core.robot.pr2 import LEFT_ARM_JOINTS
+from m4m_core.robot.urdf_freeze import absolute_mesh_paths, fold_fixed_subtree, freeze_joints
 from m4m_core.robot.urdf_model import UrdfError, project_urdf_path
 from m4m_core.sim.world import RIGID_JOINTS, SimWorld, quiet_stdout
 
@@ -105,6 +108,77 @@ def test_unknown_or_fixed_joints_are_refused_by_name(
 ) -> None:
     with pytest.raises(UrdfError, match=r'pr2\.urdf') as error:
         freeze_joints(PR2.read_text(), positions, source=str(PR2))
+    assert reason in str(error.value)
+
+
+def _origin(element: ET.Element) -> np.ndarray:
+    transform = np.eye(4)
+    origin = element.find('origin')
+    if origin is not None:
+        roll, pitch, yaw = (float(v) for v in origin.get('rpy', '0 0 0').split())
+        transform[:3, :3] = rotation_matrix(quaternion_from_rpy(roll, pitch, yaw))
+        transform[:3, 3] = [float(v) for v in origin.get('xyz', '0 0 0').split()]
+    return transform
+
+
+def _visuals(
+    root: ET.Element, placed: dict[str, np.ndarray], links: set[str]
+) -> list[tuple[bytes, np.ndarray]]:
+    """(geometry XML, base-frame pose) of every visual of the named links."""
+    return [
+        (ET.tostring(visual.find('geometry')), placed[link.get('name', '')] @ _origin(visual))  # type: ignore[arg-type]
+        for link in root.iter('link')
+        if link.get('name') in links
+        for visual in link.findall('visual')
+    ]
+
+
+def test_a_folded_left_arm_keeps_its_visuals_where_they_were_and_loses_its_links() -> None:
+    frozen = freeze_joints(PR2.read_text(), RIGID_JOINTS, source='pr2')
+    folded = ET.fromstring(fold_fixed_subtree(frozen, LEFT_ARM_JOINTS[0], source='pr2'))
+    original = ET.fromstring(frozen)
+    left = {
+        j.find('child').get('link', '')  # type: ignore[union-attr]
+        for j in original.iter('joint')
+        if j.get('name', '').startswith('l_')
+    }
+    kept = {link.get('name') for link in folded.iter('link')}
+    assert len(left) == 16
+    assert not left & kept
+    assert kept | left == {link.get('name') for link in original.iter('link')}
+    assert not any(j.get('name', '').startswith('l_') for j in folded.iter('joint'))
+    assert not any(
+        c.get('name') == 'torso_lift_link' and len(c.findall('collision')) != 1
+        for c in folded.iter('link')
+    )
+    placed = default_arm().tree_transforms()  # the torso and left arm at their rest positions
+    moved = _visuals(original, placed, left)
+    torso_before = _visuals(original, placed, {'torso_lift_link'})
+    torso_after = _visuals(folded, placed, {'torso_lift_link'})
+    assert len(moved) > 10
+    assert len(torso_after) == len(torso_before) + len(moved)
+    unmatched = list(torso_after)
+    for geometry, pose in torso_before + moved:
+        match = next(
+            i
+            for i, (other, other_pose) in enumerate(unmatched)
+            if other == geometry and np.allclose(other_pose, pose, atol=1e-9)
+        )
+        del unmatched[match]
+
+
+@pytest.mark.parametrize(
+    ('joint', 'reason'),
+    [
+        ('no_such_joint', "no joint named 'no_such_joint' to fold"),
+        ('torso_lift_joint', "below 'torso_lift_joint' is not fixed"),
+        ('r_gripper_palm_joint', "joint 'r_wrist_roll_joint' above 'r_gripper_palm_joint'"),
+    ],
+)
+def test_only_a_part_rigidly_fixed_to_the_base_can_be_folded(joint: str, reason: str) -> None:
+    frozen = freeze_joints(PR2.read_text(), RIGID_JOINTS, source=str(PR2))
+    with pytest.raises(UrdfError, match=r'pr2\.urdf') as error:
+        fold_fixed_subtree(frozen, joint, source=str(PR2))
     assert reason in str(error.value)
 
 

@@ -28,11 +28,12 @@ from conftest_sim import (
 )
 
 from m4m_core.cli.bench_sim_cmd import timed_trajectory, tool_line
-from m4m_core.geometry import tilt_angle
+from m4m_core.geometry import Pose, tilt_angle
 from m4m_core.plan.model import JointTrajectory, PlanError, PlanStep, StepKind
 from m4m_core.robot.pr2 import ARM_LIMITS, HOME_ARM_POSITIONS
 from m4m_core.scene.library import load_reference_scene
 from m4m_core.scene.model import ObjectKind, Scene, SceneObject
+from m4m_core.scene.shelf import FLOOR_TOP_Z
 from m4m_core.sim.constraints import (
     ConstraintChecker,
     ConstraintOptions,
@@ -40,6 +41,7 @@ from m4m_core.sim.constraints import (
     ViolationKind,
 )
 from m4m_core.sim.validator import ExecutionOptions, PushStatus, SimulationStatus, Validator
+from m4m_core.sim.world import TIME_STEP, SimWorld
 
 FAR = 8
 """Id of a movable box far from the lane in every lane scene."""
@@ -116,6 +118,80 @@ def test_knocking_a_tall_object_over_reports_tilt() -> None:
     final_tilt = tilt_angle(tall.pose.orientation, report.final_poses[7].orientation)
     assert final_tilt > math.radians(25)
     assert {v.object_id for v in report.violations} == {7}
+
+
+def _pose_oracle(
+    world: SimWorld, spawn: dict[int, Pose], options: ConstraintOptions
+) -> dict[tuple[ViolationKind, int], int]:
+    """Per (tilt or fall, object): the first step of `world` whose pose breaks the limit."""
+    first: dict[tuple[ViolationKind, int], int] = {}
+    for oid, pose in world.object_poses().items():
+        if oid not in spawn:
+            continue
+        tilted = tilt_angle(spawn[oid].orientation, pose.orientation) > options.max_tilt
+        fallen = pose.position[2] < options.fall_height
+        for kind, broken in ((ViolationKind.TILT, tilted), (ViolationKind.FELL_OFF_SHELF, fallen)):
+            if broken:
+                first.setdefault((kind, oid), world.steps_taken)
+    return first
+
+
+def test_poses_read_only_near_a_limit_find_the_violations_that_every_pose_shows() -> None:
+    """The checker reads an object's pose only once its speeds could have brought it to the tilt
+    or fall limit; an oracle reading every pose after every step finds the same first steps."""
+    tall = box(7, ObjectKind.MOVABLE, 0.56, LANE_Y, (0.015, 0.03, 0.15), mass=0.1)
+    edge = box(FAR, ObjectKind.MOVABLE, 0.485, -0.2, (0.03, 0.03, 0.09))
+    scene = lane_scene(tall, edge)
+    options = ConstraintOptions()
+    spawn = {o.id: o.pose for o in scene.movables}
+    with Validator(scene, constraints=options) as validator:
+        world = validator.world
+        step = world.step
+        oracle: dict[tuple[ViolationKind, int], int] = {}
+
+        def step_and_read_every_pose() -> None:
+            step()
+            for key, first in _pose_oracle(world, spawn, options).items():
+                oracle.setdefault(key, first)
+
+        world.step = step_and_read_every_pose  # type: ignore[method-assign]
+        start = world.steps_taken
+        report = validator.run([_push(lane_push(0.62, speed=0.6, z=0.95), object_id=7)])
+        found = {
+            (v.kind, v.object_id): round(v.time / TIME_STEP) + start
+            for v in report.violations
+            if v.kind in (ViolationKind.TILT, ViolationKind.FELL_OFF_SHELF)
+        }
+        assert found == oracle
+        assert (ViolationKind.TILT, 7) in found
+        # Teleports: the box laid on its side at rest must be seen tilted at once, and the tall
+        # one put over the front edge of the floor topples off.
+        spawn_orientations = {o.id: o.pose.orientation for o in scene.objects}
+        checker = ConstraintChecker(world, options, spawn_orientations)
+        world.reset_arm(HOME_ARM_POSITIONS, fingers=0.2)
+        world.set_object_poses({7: tall.pose, FAR: edge.pose})
+        start, seen = world.steps_taken, []
+        oracle.clear()
+        for count in range(300):
+            if count == 60:
+                oracle.clear()
+                lying = Pose(
+                    (0.9, -0.2, FLOOR_TOP_Z + 0.03), (math.sqrt(0.5), 0, 0, math.sqrt(0.5))
+                )
+                overhang = Pose((0.46, LANE_Y, FLOOR_TOP_Z + 0.15), tall.pose.orientation)
+                world.set_object_poses({FAR: lying, 7: overhang})
+            world.step()
+            seen += checker.check((world.steps_taken - start) * TIME_STEP)
+            if count == 59:
+                assert not seen and not oracle
+        found = {
+            (v.kind, v.object_id): round(v.time / TIME_STEP) + start
+            for v in seen
+            if v.kind in (ViolationKind.TILT, ViolationKind.FELL_OFF_SHELF)
+        }
+        assert found == oracle
+        assert found[ViolationKind.TILT, FAR] == start + 61
+        assert (ViolationKind.FELL_OFF_SHELF, 7) in found
 
 
 def test_speed_checks_can_be_disabled() -> None:
