@@ -2,6 +2,8 @@
 # cbs.* = m4m_core.mapf.options.CbsOptions (1:1); defaults = the reference's CBS.
 # push_room.* = m4m_core.planning.push_room.PushRoomOptions (1:1): a goal that moves an object
 # must leave a free box for the fingers behind it (our addition; enabled: false = the paper).
+# prioritised.* = m4m_core.mapf.prioritised.PrioritisedOptions (1:1): prioritised planning when
+# CBS reaches its limits (our addition; enabled: false = the paper's CBS alone).
 mapf_planner:
   ros__parameters:
     cbs.time_limit: 30.0            # s, on top of the request's budget
@@ -16,3 +18,6 @@ mapf_planner:
     push_room.finger_length: 0.04   # m behind the push start
     push_room.width: 0.03           # m
     push_room.thickness: 0.02       # m
+    prioritised.enabled: true
+    prioritised.orders: 8           # priority orders tried
+    prioritised.seed: 0             # seed of the shuffled orders

@@ -180,25 +180,7 @@ class _Search:
         reach = self.radius[a] + self.radius[b]
         if ax0 - reach > bx1 or bx0 - reach > ax1 or ay0 - reach > by1 or by0 - reach > ay1:
             return None
-        cache = self.cache
-        last_a, last_b = len(cells_a) - 1, len(cells_b) - 1
-        check_swept = self.options.check_swept
-        prev_a = prev_b = None
-        prev_home = True
-        for t in range(1, max(last_a, last_b) + 1):
-            loc_a = None if last_a == 0 else cells_a[min(t, last_a)]
-            loc_b = None if last_b == 0 else cells_b[min(t, last_b)]
-            home = cache.at_start_cell(a, loc_a) and cache.at_start_cell(b, loc_b)
-            if (
-                check_swept
-                and not (home and prev_home)
-                and cache.collide(a, midpoint_key(prev_a, loc_a), b, midpoint_key(prev_b, loc_b))
-            ):
-                return Conflict(ConflictKind.SWEPT, a, b, t - 1, prev_a, loc_a, prev_b, loc_b)
-            if not home and cache.collide(a, location_key(loc_a), b, location_key(loc_b)):
-                return Conflict(ConflictKind.VERTEX, a, b, t, loc_a, loc_a, loc_b, loc_b)
-            prev_a, prev_b, prev_home = loc_a, loc_b, home
-        return None
+        return first_conflict_between(self.cache, self.options, a, cells_a, b, cells_b)
 
     def update_conflicts(self, node: _Node, agent: int | None) -> None:
         """Recompute the conflicts of `agent`'s pairs (of every pair if `agent` is None)."""
@@ -332,6 +314,44 @@ class _Search:
                     open_list.push(child)
         message = 'no conflict-free set of paths exists within the time horizon'
         return self.result(MapfStatus.NO_SOLUTION, message)
+
+
+def first_conflict_between(
+    cache: GeometryCache,
+    options: CbsOptions,
+    a: int,
+    cells_a: tuple[Cell, ...],
+    b: int,
+    cells_b: tuple[Cell, ...],
+) -> Conflict | None:
+    """The earliest conflict between two agents' paths (module docstring), if any.
+
+    Args:
+        cache: the problem's geometry cache.
+        options: whether swept conflicts count (`CbsOptions.check_swept`).
+        a: the first agent (before b in problem order).
+        cells_a: a's cells from t = 0.
+        b: the second agent.
+        cells_b: b's cells from t = 0.
+    """
+    last_a, last_b = len(cells_a) - 1, len(cells_b) - 1
+    check_swept = options.check_swept
+    prev_a = prev_b = None
+    prev_home = True
+    for t in range(1, max(last_a, last_b) + 1):
+        loc_a = None if last_a == 0 else cells_a[min(t, last_a)]
+        loc_b = None if last_b == 0 else cells_b[min(t, last_b)]
+        home = cache.at_start_cell(a, loc_a) and cache.at_start_cell(b, loc_b)
+        if (
+            check_swept
+            and not (home and prev_home)
+            and cache.collide(a, midpoint_key(prev_a, loc_a), b, midpoint_key(prev_b, loc_b))
+        ):
+            return Conflict(ConflictKind.SWEPT, a, b, t - 1, prev_a, loc_a, prev_b, loc_b)
+        if not home and cache.collide(a, location_key(loc_a), b, location_key(loc_b)):
+            return Conflict(ConflictKind.VERTEX, a, b, t, loc_a, loc_a, loc_b, loc_b)
+        prev_a, prev_b, prev_home = loc_a, loc_b, home
+    return None
 
 
 class _OpenList:

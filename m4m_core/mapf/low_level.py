@@ -9,8 +9,15 @@ Goal test, on popping a state (loc, t):
   * the agent at loc is outside the NGR;
   * no constraint restricts loc (as a place to stay) at any time >= t;
   * with `CbsOptions.goal_avoids_other_paths`, loc does not collide with the other agents'
-    current paths at any time >= t (their final poses after their paths end).
+    current paths at any time >= t (their final poses after their paths end);
+  * loc does not collide with a reserved path (below) at any time >= t.
 An agent already outside the NGR and unconstrained therefore gets a one-state path.
+
+Reserved paths (prioritised planning, `m4m_core.mapf.prioritised`) are avoided all along: no
+move may end where it collides with a reserved agent at that time step, or (with
+`CbsOptions.check_swept`) pass through it halfway, with the conflict rules of CBS (an agent
+whose path has ended stands at its final location; contact while both agents are still at their
+start cells does not count).
 
 Termination: states are closed on (location, min(t, t_cap)), where t_cap is one more than the
 last time step anything time-dependent refers to (constraints, other paths); beyond it all time
@@ -144,6 +151,37 @@ def _collides_with_future(
     return False
 
 
+def _meets_reserved(
+    cache: GeometryCache,
+    agent: int,
+    source: Location,
+    target: Cell,
+    t: int,
+    reserved: Sequence[tuple[int, tuple[Cell, ...]]],
+    check_swept: bool,
+) -> bool:
+    """True if the step source (at t) -> target (at t + 1) collides with a reserved path."""
+    key = location_key(target)
+    home_after = cache.at_start_cell(agent, target)
+    home_before = cache.at_start_cell(agent, source)
+    for other, cells in reserved:
+        last = len(cells) - 1
+        before = None if last == 0 or t == 0 else cells[min(t, last)]
+        after = None if last == 0 else cells[min(t + 1, last)]
+        both_home = home_after and cache.at_start_cell(other, after)
+        if not both_home and cache.collide(agent, key, other, location_key(after)):
+            return True
+        if (
+            check_swept
+            and not (both_home and home_before and cache.at_start_cell(other, before))
+            and cache.collide(
+                agent, midpoint_key(source, target), other, midpoint_key(before, after)
+            )
+        ):
+            return True
+    return False
+
+
 def plan_path(
     agent: int,
     cache: GeometryCache,
@@ -151,6 +189,7 @@ def plan_path(
     options: CbsOptions,
     deadline: Deadline,
     other_paths: Sequence[tuple[int, tuple[Cell, ...]]] = (),
+    reserved: Sequence[tuple[int, tuple[Cell, ...]]] = (),
 ) -> LowLevelResult:
     """The cheapest path of one agent that satisfies its constraints.
 
@@ -162,6 +201,7 @@ def plan_path(
         deadline: checked every few expansions.
         other_paths: (agent id, cells) of the other agents' current paths; used only with
             `CbsOptions.goal_avoids_other_paths`.
+        reserved: (agent id, cells) of paths to avoid all along (module docstring).
 
     Returns:
         The path, or a result without cells if none exists within the horizon.
@@ -171,7 +211,11 @@ def plan_path(
     """
     index = ConstraintIndex.build(agent, constraints)
     others = other_paths if options.goal_avoids_other_paths else ()
-    t_cap = max(1, index.last_t + 1, max((len(c) - 1 for _, c in others), default=0))
+    t_cap = max(
+        1,
+        index.last_t + 1,
+        max((len(c) - 1 for _, c in (*others, *reserved)), default=0),
+    )
     horizon = options.max_time_steps
     start_cell = cache.start_cell[agent]
 
@@ -196,6 +240,7 @@ def plan_path(
             cache.outside(agent, location)
             and not index.forbids_staying(cache, agent, location, t)
             and not (others and _collides_with_future(cache, agent, location, t, others))
+            and not (reserved and _collides_with_future(cache, agent, location, t, reserved))
         ):
             return LowLevelResult(_trace(node, locations, parents, start_cell), g, expansions)
         if t >= horizon:
@@ -232,6 +277,10 @@ def plan_path(
                     for b, q, exempt in swept
                 ):
                     continue
+            if reserved and _meets_reserved(
+                cache, agent, location, cell, t, reserved, options.check_swept
+            ):
+                continue
             next_g = g + cache.step_cost(agent, cell)
             if next_g >= best.get(next_state, math.inf):
                 continue

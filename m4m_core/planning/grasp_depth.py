@@ -26,9 +26,15 @@ left it in the shelf.
   problem 000087: the open fingers, 4 cm past the centre, met the OoI's neighbours at every
   yaw). Movables are not considered: the NGR of π̂ (immovables only) makes room for them.
 
+`GraspDepth.held_finger_angle` gives the finger angle at which the closing fingers stop on the
+OoI: the retrieval checks the carried states with the fingers there, not closed. (Level-1
+problem 100019: the fingers stopped on a 6 cm box held a fingertip out 1-2 cm further than the
+closed model, and every replayed extraction brushed the top of a neighbouring immovable.)
+
 The gripper's shape in the grasp frame is taken once from the robot description (palm,
-fingers and fingertips at the executor's opening and closed), and the depth is found by
-bisection with exact primitive distances (python-fcl), about 0.3 ms per grasp pose.
+fingers and fingertips at the executor's opening and closed, and the fingers at
+`FINGER_SAMPLES` angles in between), and the depth is found by bisection with exact primitive
+distances (python-fcl), about 0.3 ms per grasp pose.
 """
 
 from __future__ import annotations
@@ -55,6 +61,8 @@ FloatArray = NDArray[np.float64]
 _BISECTION_TOLERANCE = 0.001
 """Width in metres of the depth interval at which the bisection stops (the clear end is used)."""
 _DISTANCE_REQUEST = fcl.DistanceRequest()
+FINGER_SAMPLES = 26
+"""Finger angles, from closed to the opening, at which the fingers' primitives are posed."""
 
 
 @runtime_checkable
@@ -124,14 +132,21 @@ class GraspDepth:
         open_parts: the gripper's primitives with the fingers at the executor's opening.
         closed_parts: the same with the fingers closed.
         tip_half_gap: half the gap between the open fingertips' inner faces, metres.
+        fingers: (angle in rad, the primitives that move with the fingers at that angle), in
+            ascending angles from closed to the opening.
     """
 
     def __init__(
-        self, open_parts: Sequence[_Part], closed_parts: Sequence[_Part], tip_half_gap: float
+        self,
+        open_parts: Sequence[_Part],
+        closed_parts: Sequence[_Part],
+        tip_half_gap: float,
+        fingers: Sequence[tuple[float, Sequence[_Part]]] = (),
     ) -> None:
         self._open = tuple(open_parts)
         self._closed = tuple(closed_parts)
         self.tip_half_gap = tip_half_gap
+        self._fingers = tuple((angle, tuple(parts)) for angle, parts in fingers)
 
     @classmethod
     def from_robot(cls, robot: GripperGeometry, finger_opening: float) -> GraspDepth:
@@ -153,8 +168,38 @@ class GraspDepth:
             return [_Part.of(p, to_grasp @ frames[p.link] @ p.origin) for p in parts]
 
         open_parts = posed(finger_opening)
+        closed_parts = posed(0.0)
         tips = [part for part in open_parts if part.link in FINGERTIP_LINKS]
-        return cls(open_parts, posed(0.0), min(part.inner_half_gap() for part in tips))
+        moving = {
+            a.link
+            for a, b in zip(open_parts, closed_parts, strict=True)
+            if not np.allclose(a.in_grasp_frame, b.in_grasp_frame)
+        }
+        fingers = [
+            (float(angle), [part for part in posed(float(angle)) if part.link in moving])
+            for angle in np.linspace(0.0, finger_opening, FINGER_SAMPLES)
+        ]
+        return cls(open_parts, closed_parts, min(part.inner_half_gap() for part in tips), fingers)
+
+    def held_finger_angle(self, ooi: SceneObject, grasp_pose: Pose) -> float:
+        """The finger angle at which fingers closing from the opening stop on the OoI, rad.
+
+        The largest sampled angle below the first one (from the opening down) at which a
+        finger touches the OoI, so that the fingers there just clear it; 0 if they close
+        without touching it.
+
+        Args:
+            ooi: the object of interest, at its pose.
+            grasp_pose: the grasp frame's pose at the grasp state.
+        """
+        target = [_placed(ooi, ooi.pose.matrix())]
+        grasp = grasp_pose.matrix()
+        clear_above = self._fingers[-1][0] if self._fingers else 0.0
+        for angle, parts in reversed(self._fingers):
+            if not self._clear_in(parts, target, grasp, 0.0):
+                return clear_above
+            clear_above = angle
+        return 0.0
 
     def offset(
         self,
@@ -230,6 +275,16 @@ class GraspDepth:
         grasp = Pose.from_xyz_rpy(
             cx + offset * math.cos(yaw), cy + offset * math.sin(yaw), z, 0.0, 0.0, yaw
         ).matrix()
+        return self._clear_in(parts, targets, grasp, clearance)
+
+    @staticmethod
+    def _clear_in(
+        parts: Sequence[_Part],
+        targets: Sequence[fcl.CollisionObject],
+        grasp: FloatArray,
+        clearance: float,
+    ) -> bool:
+        """Are `parts`, with the grasp frame at `grasp` (4x4), `clearance` m clear of `targets`?"""
         for part in parts:
             placed = fcl.CollisionObject(
                 part.geometry, fcl_transform_from_matrix(grasp @ part.in_grasp_frame)

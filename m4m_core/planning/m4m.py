@@ -49,6 +49,7 @@ from m4m_core.mapf.cbs import MapfResult, MapfStatus
 from m4m_core.mapf.cbs import solve as cbs_solve
 from m4m_core.mapf.options import CbsOptions
 from m4m_core.mapf.ports import GoalRegion
+from m4m_core.mapf.prioritised import PrioritisedOptions, solve_prioritised
 from m4m_core.mapf.problem import MapfProblem
 from m4m_core.mapf.scene_adapter import SceneCollisionModel
 from m4m_core.plan.model import JointTrajectory, Plan, PlanStep, StepKind
@@ -856,17 +857,44 @@ class CbsRearrangement:
         options: CBS options.
         push_room: the goal test's room to push (`m4m_core.planning.push_room`; our addition,
             disable it for the paper's goal test).
+        fallback: prioritised planning when CBS reaches its limits (`solve`; our addition,
+            disable it for the paper's CBS alone).
     """
 
     options: CbsOptions = field(default_factory=CbsOptions)
     push_room: PushRoomOptions = field(default_factory=PushRoomOptions)
+    fallback: PrioritisedOptions = field(default_factory=PrioritisedOptions)
 
     def solve(self, scene: Scene, goal_region: GoalRegion, deadline: Deadline) -> MapfResult:
-        """`m4m_core.mapf.cbs.solve` on `MapfProblem.from_scene`."""
+        """`m4m_core.mapf.cbs.solve` on `MapfProblem.from_scene`, then the fallback.
+
+        Prioritised planning (`m4m_core.mapf.prioritised`) runs when CBS ends without a
+        solution but not because an agent has no reachable goal or the deadline passed: at
+        its work limits, or with every constraint-tree node pruned (the default geometric
+        constraints can prune every solution).
+        """
         problem = MapfProblem.from_scene(scene)
         if self.push_room.enabled:
             goal_region = PushRoomGoalRegion(goal_region, scene, self.push_room)
-        return cbs_solve(problem, SceneCollisionModel(scene), goal_region, self.options, deadline)
+        collision = SceneCollisionModel(scene)
+        result = cbs_solve(problem, collision, goal_region, self.options, deadline)
+        if (
+            result
+            or not self.fallback.enabled
+            or result.status is MapfStatus.INVALID_INPUT
+            or result.failed_agent is not None
+            or deadline.expired
+        ):
+            return result
+        backup = solve_prioritised(
+            problem,
+            collision,
+            goal_region,
+            self.options,
+            self.fallback,
+            deadline.sub(self.options.time_limit),
+        )
+        return backup if backup else result
 
 
 def stage_seed(rng: np.random.Generator) -> int:

@@ -269,6 +269,22 @@ class _ApproachChecker:
 
 
 @dataclass(frozen=True, slots=True)
+class _BothCheckers:
+    """Collides where either checker does (the carried states' two finger models)."""
+
+    first: ArmCollisionChecker
+    second: ArmCollisionChecker
+
+    def in_collision(self, q_batch: FloatArray) -> BoolArray:
+        first: BoolArray = np.asarray(self.first.in_collision(q_batch), dtype=bool)
+        second: BoolArray = np.asarray(self.second.in_collision(q_batch), dtype=bool)
+        return first | second
+
+    def colliding_objects(self, q: FloatArray) -> frozenset[int]:
+        return self.first.colliding_objects(q) | self.second.colliding_objects(q)
+
+
+@dataclass(frozen=True, slots=True)
 class _Failure:
     stage: str
     detail: str
@@ -321,6 +337,8 @@ class RetrievalPlannerImpl:
             else None
         )
         """Keeps the gripper off the OoI on the way in; None for kinematics without geometry."""
+        self._held_worlds: dict[float, CollisionWorld] = {}
+        """`_carry_checker`'s worlds by finger angle (the angles are `FINGER_SAMPLES` values)."""
 
     def plan_retrieval(
         self,
@@ -447,8 +465,8 @@ class RetrievalPlannerImpl:
         held_at = Pose.from_matrix(
             np.linalg.inv(self.kinematics.fk(q_grasp, GRASP_FRAME)) @ scene.ooi.pose.matrix()
         )
-        carry = self.collision.checker(
-            scene, obstacles, Attachment(scene.ooi, GRASP_FRAME, held_at)
+        carry = self._carry_checker(
+            scene, obstacles, grasp, Attachment(scene.ooi, GRASP_FRAME, held_at)
         )
         lifted = grasp.q_lift
         if carry.in_collision(lifted[None, :])[0]:
@@ -476,6 +494,28 @@ class RetrievalPlannerImpl:
         waypoints = self.space.unwrap(np.vstack(closed + carried))
         split = sum(len(p) for p in closed)
         return self._timed(waypoints[:split], waypoints[split:])
+
+    def _carry_checker(
+        self, scene: Scene, obstacles: frozenset[int], grasp: GraspCandidate, held: Attachment
+    ) -> ArmCollisionChecker:
+        """The checker of the carried states.
+
+        The closed gripper with the usual padding, and, with the grasp depth's gripper model
+        and a world that can open the fingers, also the fingers where they stop on the OoI
+        (`GraspDepth.held_finger_angle`), unpadded like the open gripper (their boxes already
+        cover the meshes).
+        """
+        closed = self.collision.checker(scene, obstacles, held)
+        collision = self.collision
+        if self.grasp_depth is None or not isinstance(collision, FingerAwareCollisionWorld):
+            return closed
+        angle = self.grasp_depth.held_finger_angle(scene.ooi, grasp.grasp_pose)
+        if angle == 0.0:
+            return closed
+        world = self._held_worlds.get(angle)
+        if world is None:
+            world = self._held_worlds[angle] = collision.with_finger_angle(angle, 0.0)
+        return _BothCheckers(closed, world.checker(scene, obstacles, held))
 
     def _timed(self, closed: FloatArray, carried: FloatArray) -> tuple[JointTrajectory, int]:
         """The timed trajectory and its opening index.

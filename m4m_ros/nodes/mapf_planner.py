@@ -4,8 +4,10 @@ Design "mapf_planner". ``m4m_msgs/PlanMapf``: the scene's movables at their pose
 outside the negative goal region given as a sparse voxel grid; the answer is one
 ``m4m_msgs/MapfPath`` per movable object, in object id order. It wraps
 `m4m_core.planning.m4m.CbsRearrangement` (`m4m_core.mapf.cbs.solve` on
-`MapfProblem.from_scene`), the port `m4m plan` uses. Parameters: ``cbs.*`` = `CbsOptions`,
-``push_room.*`` = `PushRoomOptions` (goals must leave room behind the object to push it).
+`MapfProblem.from_scene`, then prioritised planning when CBS reaches its limits), the port
+`m4m plan` uses. Parameters: ``cbs.*`` = `CbsOptions`, ``push_room.*`` = `PushRoomOptions`
+(goals must leave room behind the object to push it), ``prioritised.*`` = `PrioritisedOptions`
+(the fallback).
 Goals in the request's forbidden directions of motion (per object) are refused
 (`m4m_core.planning.push_room.ForbiddenDirections`, the planner's replan after failed pushes).
 Malformed requests get INVALID_INPUT naming the field; the node keeps serving.
@@ -25,6 +27,7 @@ from m4m_core.deadline import Deadline
 from m4m_core.mapf.cbs import MapfStatus
 from m4m_core.mapf.options import CbsOptions
 from m4m_core.mapf.ports import GoalRegion
+from m4m_core.mapf.prioritised import PrioritisedOptions
 from m4m_core.mapf.problem import AgentPath
 from m4m_core.planning.m4m import CbsRearrangement, SceneGoalRegion
 from m4m_core.planning.ngr import NGR, VoxelGrid
@@ -59,6 +62,7 @@ class MapfPlannerNode(Node):
         self._cbs = CbsRearrangement(
             declare_options(self, CbsOptions, 'cbs.'),
             declare_options(self, PushRoomOptions, 'push_room.'),
+            declare_options(self, PrioritisedOptions, 'prioritised.'),
         )
         self.create_service(
             PlanMapf, '~/plan_mapf', self._on_mapf, callback_group=ReentrantCallbackGroup()

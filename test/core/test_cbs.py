@@ -5,9 +5,8 @@ from __future__ import annotations
 import math
 import statistics
 
-import numpy as np
 import pytest
-from mapf_toys import DiscWorld, Rect, problem_of
+from mapf_toys import CorridorNgr, DiscWorld, Rect, column_world, problem_of, toy_shelf
 
 from m4m_core.deadline import Deadline
 from m4m_core.geometry import Pose
@@ -22,26 +21,11 @@ from m4m_core.mapf import (
 )
 from m4m_core.mapf.scene_adapter import SceneCollisionModel
 from m4m_core.scene.library import load_reference_scene, reference_scene_ids
-from m4m_core.scene.model import Scene
 
 STRIP = Rect(0.4, 1.2, -0.52, -0.48)
 """A horizontal NGR strip 4 cm wide around y = -0.50."""
 
 NO_PROXIMITY = CbsOptions(proximity_cost=False)
-
-
-def column_world() -> DiscWorld:
-    """A closed-bottom column at x = 0.70 one disc wide; the NGR covers y in [-0.53, -0.51].
-
-    Agent 1 at y = -0.52 (inside) must climb 3 cells to y = -0.49; agent 2, 3 cells above it
-    (outside), must climb 3 cells too to keep 3 cells (2.4 cm needed) between them.
-    """
-    walls = [
-        Rect(0.4, 0.687, -0.9, -0.1),
-        Rect(0.713, 1.2, -0.9, -0.1),
-        Rect(0.4, 1.2, -1.0, -0.545),
-    ]
-    return DiscWorld({1: 0.012, 2: 0.012}, walls, [Rect(0.4, 1.2, -0.53, -0.51)])
 
 
 def test_single_agent_leaves_the_strip_in_four_steps() -> None:
@@ -150,36 +134,6 @@ def test_options_are_validated() -> None:
         MapfProblem.of([(2, Pose()), (2, Pose())])
 
 
-def toy_shelf(seed: int, n_agents: int = 15) -> tuple[MapfProblem, DiscWorld]:
-    """A level-3-like toy shelf: 15 disc objects (r 3-5 cm) on the 60 x 80 cm floor, 5 static
-    discs (boxes) off a corridor NGR 16 cm wide from the front to the OoI at x = 0.95."""
-    rng = np.random.default_rng(seed)
-    statics: list[tuple[float, float, float]] = [(0.95, -0.5, 0.04)]
-    placed: list[tuple[float, float, float]] = []
-
-    def free(x: float, y: float, r: float) -> bool:
-        if not (0.48 + r < x < 1.08 - r and -0.9 + r < y < -0.1 - r):
-            return False
-        return all(math.hypot(x - a, y - b) > r + q + 0.005 for a, b, q in statics + placed)
-
-    while len(statics) < 5:
-        r, x, y = rng.uniform(0.03, 0.06), rng.uniform(0.5, 1.06), rng.uniform(-0.88, -0.12)
-        if not (abs(y + 0.5) < 0.12 + r and x < 0.9) and free(x, y, r):
-            statics.append((x, y, r))
-    while len(placed) < n_agents:
-        r, x, y = rng.uniform(0.03, 0.05), rng.uniform(0.5, 1.06), rng.uniform(-0.88, -0.12)
-        if free(x, y, r):
-            placed.append((x, y, r))
-    walls = [Rect(0.3, 1.3, -1.0, -0.9), Rect(0.3, 1.3, -0.1, 0.0), Rect(1.08, 1.3, -1.0, 0.0)]
-    obstacles = walls + [Rect(x - r, x + r, y - r, y + r) for x, y, r in statics]
-    world = DiscWorld(
-        {10 + k: r for k, (_, _, r) in enumerate(placed)},
-        obstacles,
-        [Rect(0.3, 0.92, -0.58, -0.42)],
-    )
-    return problem_of({10 + k: (x, y) for k, (x, y, _) in enumerate(placed)}), world
-
-
 def test_fifteen_toy_objects_solve_quickly() -> None:
     elapsed = []
     for seed in range(10):
@@ -264,20 +218,6 @@ def test_vertex_and_disjunctive_constraints_agree_on_the_optimum() -> None:
     }
     assert costs[ConstraintKind.VERTEX] == pytest.approx(costs[ConstraintKind.DISJUNCTIVE])
     assert math.isfinite(costs[ConstraintKind.VERTEX])
-
-
-class CorridorNgr:
-    """A toy NGR: the box the arm would sweep straight from the shelf front to the OoI."""
-
-    def __init__(self, scene: Scene, half_width: float) -> None:
-        self.scene = scene
-        self.x_max = scene.ooi.pose.position[0]
-        y = scene.ooi.pose.position[1]
-        self.y_min, self.y_max = y - half_width, y + half_width
-
-    def is_outside(self, agent_id: int, pose: Pose) -> bool:
-        lower, upper = self.scene[agent_id].moved_to(pose).world_aabb()
-        return bool(lower[0] > self.x_max or upper[1] < self.y_min or lower[1] > self.y_max)
 
 
 def test_level_3_reference_scenes_solve_quickly_with_fcl() -> None:

@@ -133,3 +133,40 @@ def test_the_grasp_stops_before_the_gripper_meets_a_static_obstacle(depth: Grasp
     assert not touches(near, frozenset({wall.id}), q, OPEN, CLEARANCE - 1e-3)
     deeper = grasp_state(slim, yaw, offset + 0.003)
     assert touches(near, frozenset({wall.id}), deeper, OPEN, CLEARANCE)
+
+
+def _cylinder_ooi(scene: Scene, radius: float) -> Scene:
+    x, y, _ = scene.ooi.pose.position
+    ooi = dataclasses.replace(
+        scene.ooi,
+        shape=Shape.CYLINDER,
+        half_extents=(radius, radius, 0.08),
+        pose=scene.ooi.pose.with_position(x, y, FLOOR_TOP_Z + 0.08),
+    )
+    return ooi_scene(scene, ooi)
+
+
+def test_closing_fingers_stop_where_they_first_touch_the_ooi(depth: GraspDepth) -> None:
+    base = load_reference_scene('000000')
+    yaw = approach_yaw(base)
+    angles = {}
+    for radius in (0.02, 0.03):  # both fit between the open fingertips
+        scene = _cylinder_ooi(base, radius)
+        ooi = scene.ooi
+        cx, cy, _ = ooi.pose.position
+        offset = depth.offset(ooi, yaw, GRASP_Z, 0.04, CLEARANCE, 0.05)
+        assert offset is not None
+        grasp = Pose.from_xyz_rpy(
+            cx + offset * math.cos(yaw), cy + offset * math.sin(yaw), GRASP_Z, 0.0, 0.0, yaw
+        )
+        angle = depth.held_finger_angle(ooi, grasp)
+        q = grasp_state(ooi, yaw, offset)
+        # The arm checker (an independent model) agrees: clear there, touching one sample in.
+        step = OPEN / 25
+        assert 0.0 < angle < OPEN
+        assert not touches_ooi(scene, q, angle, 0.0)
+        assert touches_ooi(scene, q, angle - step, 0.0)
+        angles[radius] = angle
+        far = Pose.from_xyz_rpy(cx - 0.5, cy, GRASP_Z, 0.0, 0.0, yaw)
+        assert depth.held_finger_angle(ooi, far) == 0.0  # nothing between the fingers
+    assert angles[0.03] > angles[0.02]
