@@ -2,8 +2,9 @@
 
 Agents are the movable objects; they move on a 1 cm grid of the shelf plane and must all end
 outside the negative goal region (NGR) without colliding with each other in 3-D. `solve` runs
-CBS through two ports (`CollisionModel`, `GoalRegion`); `validate_solution` checks a solution
-independently of the search.
+CBS through two ports (`CollisionModel`, `GoalRegion`); `m4m_core.mapf.prioritised` is the
+fallback for when CBS reaches its limits (our addition); `validate_solution` checks a solution
+independently of either search.
 """
 
 from m4m_core.mapf.cbs import MapfResult, MapfStatus, solve
