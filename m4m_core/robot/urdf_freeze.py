@@ -88,22 +88,13 @@ def freeze_joints(urdf_text: str, positions: Mapping[str, float], *, source: str
             source,
         )
         axis /= np.linalg.norm(axis)
-        origin = joint.find('origin')
-        if origin is None:
-            origin = ET.SubElement(joint, 'origin')
-        xyz = _vector(origin.get('xyz'), '0 0 0', f'joint {name!r} origin xyz', source)
-        roll, pitch, yaw = _vector(
-            origin.get('rpy'), '0 0 0', f'joint {name!r} origin rpy', source
-        )
-        rotation = rotation_matrix(quaternion_from_rpy(roll, pitch, yaw))
+        motion = np.eye(4)
         if kind == 'prismatic':
-            xyz = xyz + rotation @ (axis * position)
+            motion[:3, 3] = axis * position
         else:
-            rotation = rotation @ _axis_rotation(axis, position)
-        origin.set('xyz', ' '.join(repr(float(v)) for v in xyz))
-        origin.set(
-            'rpy', ' '.join(repr(v) for v in rpy_from_quaternion(quaternion_from_matrix(rotation)))
-        )
+            motion[:3, :3] = _axis_rotation(axis, position)
+        origin = _origin_transform(joint.find('origin'), f'joint {name!r}', source)
+        _set_origin(joint, origin @ motion)
         joint.set('type', 'fixed')
         for tag in _DOF_ELEMENTS:
             for element in joint.findall(tag):
