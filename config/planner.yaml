@@ -6,6 +6,11 @@ planner:
     candidates_per_push: 1
     simulate_final: true
     retrieval_attempts: 2
+    clear_retrieval_rounds: 2
+    replan_after: 20                # failed loop iterations before CBS replans (0: never)
+    forbidden_half_angle: 0.7853981633974483  # rad, cone of a failed direction (probes off)
+    probe_directions: 8             # directions probed per failed object (0: off)
+    probe_distance: 0.05            # m
     arm_planner: /arm_planner
     mapf_planner: /mapf_planner
     validators: ['']                # ['']: every .../validate service found

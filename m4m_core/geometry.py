@@ -83,6 +83,11 @@ def quaternion_from_matrix(m: NDArray[np.float64]) -> Quaternion:
     return x, y, z, w
 
 
+def wrap_angle(angle: float) -> float:
+    """The angle, radians, wrapped into [-π, π)."""
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+
+
 def tilt_angle(q_from: Quaternion, q_to: Quaternion) -> float:
     """Angle in radians between the body z axes of two orientations (0 = equally upright)."""
     z_from = rotation_matrix(q_from)[:, 2]

@@ -554,7 +554,7 @@ _STATISTICS_FIELDS = (
 
 
 def statistics_to_msg(stats: M4MStats) -> PlanningStatistics:
-    """An ``m4m_msgs/PlanningStatistics`` (without ``retrieval_calls``, ``pushes_planned``)."""
+    """An ``m4m_msgs/PlanningStatistics`` (the M4MStats fields the message has)."""
     values = {name: getattr(stats, name) for name in _STATISTICS_FIELDS}
     return PlanningStatistics(
         **{k: float(v) if k.endswith('_time') else int(v) for k, v in values.items()}
@@ -562,7 +562,10 @@ def statistics_to_msg(stats: M4MStats) -> PlanningStatistics:
 
 
 def statistics_from_msg(msg: PlanningStatistics) -> M4MStats:
-    """Core `M4MStats` (``retrieval_calls`` and ``pushes_planned`` are 0)."""
+    """Core `M4MStats`; the fields the message lacks are 0.
+
+    Those are ``retrieval_calls``, ``pushes_planned`` and ``pushes_probed``.
+    """
     from m4m_core.planning.m4m import M4MStats
 
     return M4MStats(**{name: getattr(msg, name) for name in _STATISTICS_FIELDS})

@@ -58,13 +58,15 @@ class NumericIK:
         frame: str,
         rngs: Sequence[np.random.Generator],
         max_solutions: int,
+        seed_q: FloatArray | None = None,
     ) -> list[Sequence[FloatArray]]:
         """`solutions` for each target (its own generator), solved together (`solve_many`).
 
         Makes this a `m4m_core.planning.grasps.BatchIKSolver`; the results are those of
-        `solutions` target by target.
+        `solutions` target by target, every target with the seed ``seed_q``.
         """
-        results = self.solver.solve_many(targets, rngs, frame, None, max_solutions)
+        seeds = [seed_q] * len(targets)
+        results = self.solver.solve_many(targets, rngs, frame, seeds, max_solutions)
         return [[np.asarray(s.positions, dtype=np.float64) for s in r.solutions] for r in results]
 
 

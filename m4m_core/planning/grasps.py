@@ -153,8 +153,9 @@ class BatchIKSolver(IKSolver, Protocol):
         frame: str,
         rngs: Sequence[np.random.Generator],
         max_solutions: int,
+        seed_q: FloatArray | None = None,
     ) -> list[Sequence[FloatArray]]:
-        """``solutions(target, frame, rng, None, max_solutions)`` per target, the same values."""
+        """``solutions(target, frame, rng, seed_q, max_solutions)`` per target, the same values."""
         ...
 
 

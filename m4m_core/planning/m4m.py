@@ -44,7 +44,7 @@ from numpy.typing import NDArray
 
 from m4m_core.collision.arm import ArmCollisionOptions, ArmSphereModel
 from m4m_core.deadline import Deadline
-from m4m_core.geometry import Pose
+from m4m_core.geometry import Pose, wrap_angle
 from m4m_core.mapf.cbs import MapfResult, MapfStatus
 from m4m_core.mapf.cbs import solve as cbs_solve
 from m4m_core.mapf.options import CbsOptions
@@ -226,7 +226,13 @@ class M4MOptions:
             forbidden directions are dropped when a push is committed, or when CBS finds no
             solution with them. Our addition.
         forbidden_half_angle: half the opening of each forbidden cone of directions, radians,
-            in (0, π].
+            in (0, π] (used when ``probe_directions`` is 0).
+        probe_directions: when CBS replans around failed pushes, PlanPush is first tried, for
+            every object whose pushes failed, toward this many evenly spaced directions
+            (>= 0; 0: only the failed direction is forbidden). The directions with no push
+            are forbidden too, each with a cone of half-angle π / ``probe_directions``, so CBS
+            learns which moves the arm can make (`_blocked_headings`). Our addition.
+        probe_distance: length of each probe's straight move, metres (> 0).
         push: PlanPush parameters.
         start_q: the arm's start configuration, radians (default the home configuration).
     """
@@ -243,6 +249,8 @@ class M4MOptions:
     clear_retrieval_rounds: int = 2
     replan_after: int = 20
     forbidden_half_angle: float = math.radians(45.0)
+    probe_directions: int = 8
+    probe_distance: float = 0.05
     push: PushOptions = field(default_factory=PushOptions)
     start_q: tuple[float, ...] = HOME_ARM_POSITIONS
 
@@ -286,6 +294,13 @@ class M4MOptions:
                 f'{self.forbidden_half_angle}'
             )
             raise ValueError(msg)
+        if self.probe_directions < 0:
+            msg = f'M4MOptions.probe_directions must be >= 0, got {self.probe_directions}'
+            raise ValueError(msg)
+        if not (math.isfinite(self.probe_distance) and self.probe_distance > 0):
+            distance = self.probe_distance
+            msg = f'M4MOptions.probe_distance must be a finite number > 0 m, got {distance}'
+            raise ValueError(msg)
         if len(self.start_q) != len(HOME_ARM_POSITIONS) or not all(
             math.isfinite(v) for v in self.start_q
         ):
@@ -306,6 +321,7 @@ class M4MStats:
         cbs_calls: number of CBS calls.
         retrieval_calls: number of PlanRetrieval calls.
         pushes_planned: push candidates PlanPush produced.
+        pushes_probed: PlanPush calls made to probe directions (`M4MOptions.probe_directions`).
         pushes_simulated: push simulations completed.
         pushes_committed: pushes in the plan.
         iterations: iterations of the outer loop.
@@ -319,6 +335,7 @@ class M4MStats:
     cbs_calls: int = 0
     retrieval_calls: int = 0
     pushes_planned: int = 0
+    pushes_probed: int = 0
     pushes_simulated: int = 0
     pushes_committed: int = 0
     iterations: int = 0
@@ -408,6 +425,7 @@ class _Run:
             'cbs_calls': 0,
             'retrieval_calls': 0,
             'pushes_planned': 0,
+            'pushes_probed': 0,
             'pushes_simulated': 0,
             'iterations': 0,
         }
@@ -627,6 +645,7 @@ def _m4m_loop(run: _Run, goal_region: GoalRegion, every_id: frozenset[int]) -> M
     mapf: MapfResult | None = None
     forbidden: dict[int, list[float]] = {}
     answers: dict[_Restriction, MapfResult] = {}
+    probes: dict[int, tuple[float, ...]] = {}
     failed_rounds = 0
     while not run.deadline.expired:
         run.counts['iterations'] += 1
@@ -637,7 +656,7 @@ def _m4m_loop(run: _Run, goal_region: GoalRegion, every_id: frozenset[int]) -> M
             if run.deadline.expired or run.out_of_time:
                 break
         if replan or mapf is None:
-            mapf = _cbs_without(run, goal_region, forbidden, answers)
+            mapf = _cbs_without(run, goal_region, forbidden, answers, probes)
             if not mapf:
                 return _mapf_failure(run, mapf)
             replan = False
@@ -663,18 +682,75 @@ def _m4m_loop(run: _Run, goal_region: GoalRegion, every_id: frozenset[int]) -> M
         if replan:
             forbidden.clear()
             answers.clear()
+            probes.clear()
             failed_rounds = 0
             continue
         failed_rounds += 1
         if run.options.replan_after and failed_rounds >= run.options.replan_after:
-            for path in mapf.paths:
-                if path.agent_id in mapf.moved_agents:
-                    start, end = path.start.position, path.final_pose.position
-                    heading = math.atan2(end[1] - start[1], end[0] - start[0])
-                    forbidden.setdefault(path.agent_id, []).append(heading)
+            _forbid_failed_moves(run, mapf, forbidden, probes)
             failed_rounds = 0
             mapf = None
     return run.timeout('M4M loop')
+
+
+def _forbid_failed_moves(
+    run: _Run,
+    mapf: MapfResult,
+    forbidden: dict[int, list[float]],
+    probes: dict[int, tuple[float, ...]],
+) -> None:
+    """Forbid, for every object CBS moved, the direction its pushes failed in.
+
+    With `M4MOptions.probe_directions`, the object's directions with no push
+    (`_blocked_headings`, probed once per scene: ``probes`` is emptied with every committed
+    push) are forbidden as well.
+    """
+    for path in mapf.paths:
+        if path.agent_id not in mapf.moved_agents:
+            continue
+        start, end = path.start.position, path.final_pose.position
+        failed = [math.atan2(end[1] - start[1], end[0] - start[0])]
+        if run.options.probe_directions:
+            if path.agent_id not in probes:
+                probes[path.agent_id] = _blocked_headings(run, path.agent_id)
+            failed += probes[path.agent_id]
+        headings = forbidden.setdefault(path.agent_id, [])
+        headings.extend(h for h in dict.fromkeys(failed) if h not in headings)
+
+
+def _probe_headings(count: int) -> tuple[float, ...]:
+    """``count`` evenly spaced directions of motion, radians in [-π, π), starting at 0."""
+    return tuple(wrap_angle(2.0 * math.pi * k / count) for k in range(count))
+
+
+def _blocked_headings(run: _Run, object_id: int) -> tuple[float, ...]:
+    """The probe directions (`_probe_headings`) in which PlanPush finds no push of the object.
+
+    Each probe asks PlanPush for one push (its usual samples) along a straight move of
+    `M4MOptions.probe_distance` from the object's current position; nothing is simulated. A
+    direction whose push start the arm cannot reach collision-free, or whose push line it cannot
+    follow, is blocked. (Measured on level-3 problem 300016: with only the failed directions
+    forbidden, 1,470 push attempts in 120 s found 3 pushes, none valid; with the probes, CBS
+    chose goals the arm could push toward, and the problem was solved in 61-70 s in three runs.)
+    """
+    here = run.scene[object_id].pose.position
+    distance = run.options.probe_distance
+    blocked = []
+    for heading in _probe_headings(run.options.probe_directions):
+        if run.deadline.expired:
+            break
+        path = [
+            (here[0], here[1]),
+            (here[0] + distance * math.cos(heading), here[1] + distance * math.sin(heading)),
+        ]
+        run.counts['pushes_probed'] += 1
+        with run.clock.stage('push_planning'):
+            planned = run.ports.push_planner.plan_push(
+                run.scene, object_id, path, run.q, run.rng, run.deadline
+            )
+        if planned.candidate is None:
+            blocked.append(heading)
+    return tuple(blocked)
 
 
 _Restriction = tuple[tuple[int, tuple[float, ...]], ...]
@@ -686,33 +762,54 @@ def _cbs_without(
     goal_region: GoalRegion,
     forbidden: dict[int, list[float]],
     answers: dict[_Restriction, MapfResult],
+    probes: Mapping[int, tuple[float, ...]],
 ) -> MapfResult:
-    """CBS with the ``forbidden`` push directions; without them if that finds no solution.
+    """CBS with the ``forbidden`` push directions, relaxed while it finds no solution.
+
+    The restrictions tried, in order: all of ``forbidden``; without the objects every probe
+    direction of which is blocked (``probes``: such an object cannot move at all, so if it is
+    inside the NGR no restriction of it has a solution); none. ``forbidden`` keeps the first
+    restriction with a solution.
 
     CBS is deterministic, so its answers for the current scene (``answers``, keyed by the
     restriction, ``()`` for none; the loop empties it when a push is committed) are reused
     rather than recomputed. (Measured on level-3 problem 300017: the same restricted CBS call,
     ending at the low-level work limit after about 7 s, was made 8 times in one 120 s run.)
     """
-
-    def answer(restriction: _Restriction, region: GoalRegion) -> MapfResult:
+    half_angle = (
+        math.pi / run.options.probe_directions
+        if run.options.probe_directions
+        else run.options.forbidden_half_angle
+    )
+    stuck = {
+        agent for agent, blocked in probes.items() if len(blocked) == run.options.probe_directions
+    }
+    tiers = [dict(forbidden), {a: h for a, h in forbidden.items() if a not in stuck}, {}]
+    mapf: MapfResult | None = None
+    tried: set[_Restriction] = set()
+    for tier in tiers:
+        restriction = tuple(sorted((agent, tuple(h)) for agent, h in tier.items()))
+        if restriction in tried:
+            continue
+        tried.add(restriction)
         if restriction in answers:
-            return answers[restriction]
-        result = run.cbs(region)
-        if not run.deadline.expired:  # a search the deadline cut short is no answer
-            answers[restriction] = result
-        return result
-
-    restriction = tuple(sorted((agent, tuple(h)) for agent, h in forbidden.items()))
-    if restriction:
-        restricted = ForbiddenDirections(
-            goal_region, run.scene, forbidden, run.options.forbidden_half_angle
-        )
-        mapf = answer(restriction, restricted)
-        if mapf or run.deadline.expired:
+            mapf = answers[restriction]
+        else:
+            region = (
+                ForbiddenDirections(goal_region, run.scene, tier, half_angle)
+                if tier
+                else goal_region
+            )
+            mapf = run.cbs(region)
+            if run.deadline.expired:  # a search the deadline cut short is no answer
+                return mapf
+            answers[restriction] = mapf
+        if mapf:
+            forbidden.clear()
+            forbidden.update({a: list(h) for a, h in tier.items()})
             return mapf
-        forbidden.clear()
-    return answer((), goal_region)
+    assert mapf is not None
+    return mapf
 
 
 def _m4m_hat_loop(run: _Run, goal_region: GoalRegion, every_id: frozenset[int]) -> M4MResult:

@@ -49,7 +49,8 @@ from m4m_core.collision.primitives import point_signed_distance
 from m4m_core.deadline import Deadline
 from m4m_core.geometry import Pose, quaternion_from_rpy, rotation_matrix
 from m4m_core.plan.model import JointTrajectory
-from m4m_core.planning.cartesian import CartesianOptions, straight_line
+from m4m_core.planning.cartesian import CartesianOptions, PoseJacobianKinematics, straight_line
+from m4m_core.planning.grasps import BatchIKSolver
 from m4m_core.planning.joint_planner import JointPath, JointSpace
 from m4m_core.planning.ports import (
     ArmCollisionChecker,
@@ -550,9 +551,15 @@ def push_start_configurations(
     q = rng.uniform(lo, hi, size=(options.start_seeds, len(lo)))
     q[0] = q_start
     damping2 = 0.02**2
+    kinematics = ports.kinematics
+    joint = kinematics if isinstance(kinematics, PoseJacobianKinematics) else None
     for _ in range(options.start_iterations):
-        error = target[None, :] - ports.kinematics.fk(q, TOOL_FRAME)[:, :3, 3]
-        jac = ports.kinematics.jacobian(q, TOOL_FRAME)[:, :3, :]
+        if joint is not None:  # one pass down the chain for both (the same values)
+            pose, full = joint.pose_and_jacobian(q, TOOL_FRAME)
+        else:
+            pose, full = kinematics.fk(q, TOOL_FRAME), kinematics.jacobian(q, TOOL_FRAME)
+        error = target[None, :] - pose[:, :3, 3]
+        jac = full[:, :3, :]
         gram = jac @ jac.transpose(0, 2, 1) + damping2 * np.eye(3)
         step = (jac.transpose(0, 2, 1) @ np.linalg.solve(gram, error[:, :, None]))[:, :, 0]
         scale = np.maximum(1.0, np.max(np.abs(step), axis=1) / 0.3)
@@ -598,11 +605,11 @@ def _sample_push(
     )
     immovable = world.checker(scene, frozenset(o.id for o in scene.immovables), None)
     q_now = np.asarray(q_start, dtype=np.float64)
-    starts: list[JointArray] = []
-    for pitch in options.tool_pitches:
-        target = Pose(points[0], quaternion_from_rpy(0.0, pitch, yaw))
-        found = ports.ik.solutions(target, TOOL_FRAME, rng, q_now, options.ik_solutions)
-        starts.extend(np.asarray(q, dtype=np.float64) for q in found)
+    starts = [
+        np.asarray(q, dtype=np.float64)
+        for found in _preferred_starts(ports, points[0], yaw, q_now, options, rng)
+        for q in found
+    ]
     preferred = rotation_matrix(quaternion_from_rpy(0.0, options.tool_pitches[0], yaw))
     starts += push_start_configurations(
         ports, np.asarray(points[0]), preferred, q_now, options, rng
@@ -644,6 +651,32 @@ def _sample_push(
             goal_xy=corners[-1],
         )
     return failure
+
+
+def _preferred_starts(
+    ports: PushPorts,
+    point: tuple[float, float, float],
+    yaw: float,
+    q_now: JointArray,
+    options: PushOptions,
+    rng: np.random.Generator,
+) -> list[Sequence[JointArray]]:
+    """Full-pose IK of the tool at ``point`` with each preferred pitch, yaw ``yaw``.
+
+    Each pitch has its own generator, spawned from ``rng``; a `BatchIKSolver` solves them
+    together, with the same solutions as one at a time. (Measured on level-3 problem 300019:
+    the three IK calls of each push attempt were 60 % of the push planning time.)
+    """
+    targets = [Pose(point, quaternion_from_rpy(0.0, pitch, yaw)) for pitch in options.tool_pitches]
+    rngs = rng.spawn(len(targets))
+    if isinstance(ports.ik, BatchIKSolver):
+        return ports.ik.solutions_many(
+            targets, TOOL_FRAME, rngs, options.ik_solutions, seed_q=q_now
+        )
+    return [
+        ports.ik.solutions(target, TOOL_FRAME, generator, q_now, options.ik_solutions)
+        for target, generator in zip(targets, rngs, strict=True)
+    ]
 
 
 def _free_starts(

@@ -24,7 +24,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 from m4m_core.collision.objects import ObjectCollisionChecker
-from m4m_core.geometry import Pose, quaternion_from_rpy
+from m4m_core.geometry import Pose, quaternion_from_rpy, wrap_angle
 from m4m_core.mapf.ports import GoalRegion
 from m4m_core.planning.push import aabb_exit_point
 from m4m_core.scene.model import ObjectKind, Scene, SceneObject, Shape
@@ -178,9 +178,4 @@ class ForbiddenDirections:
         if math.hypot(dx, dy) < 1e-9:
             return True
         heading = math.atan2(dy, dx)
-        return all(abs(_wrap(heading - d)) >= self.half_angle for d in forbidden)
-
-
-def _wrap(angle: float) -> float:
-    """The angle in [-π, π), radians."""
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+        return all(abs(wrap_angle(heading - d)) >= self.half_angle for d in forbidden)

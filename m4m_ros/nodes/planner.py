@@ -678,6 +678,31 @@ class PlannerNode(Node):
             defaults.retrieval_attempts,
             'M4MOptions.retrieval_attempts: final retrievals tried per attempt (>= 1)',
         )
+        declare(
+            'clear_retrieval_rounds',
+            defaults.clear_retrieval_rounds,
+            'M4MOptions.clear_retrieval_rounds: retrieval rounds when CBS moves nothing (>= 0)',
+        )
+        declare(
+            'replan_after',
+            defaults.replan_after,
+            'M4MOptions.replan_after: failed loop iterations before CBS replans (>= 0, 0 never)',
+        )
+        declare(
+            'forbidden_half_angle',
+            defaults.forbidden_half_angle,
+            'M4MOptions.forbidden_half_angle: cone of a failed direction, rad, in (0, pi]',
+        )
+        declare(
+            'probe_directions',
+            defaults.probe_directions,
+            'M4MOptions.probe_directions: directions probed per failed object (>= 0, 0 off)',
+        )
+        declare(
+            'probe_distance',
+            defaults.probe_distance,
+            'M4MOptions.probe_distance: length of a probe move, m (> 0)',
+        )
         declare('arm_planner', '/arm_planner', 'arm_planner node name (its services)')
         declare('mapf_planner', '/mapf_planner', 'mapf_planner node name')
         declare(
@@ -846,6 +871,11 @@ class PlannerNode(Node):
                 candidates_per_push=int(value('candidates_per_push').value),
                 simulate_final=bool(value('simulate_final').value),
                 retrieval_attempts=int(value('retrieval_attempts').value),
+                clear_retrieval_rounds=int(value('clear_retrieval_rounds').value),
+                replan_after=int(value('replan_after').value),
+                forbidden_half_angle=float(value('forbidden_half_angle').value),
+                probe_directions=int(value('probe_directions').value),
+                probe_distance=float(value('probe_distance').value),
             )
         except ValueError as err:
             return str(err)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import replace
 
 import numpy as np
@@ -305,12 +306,16 @@ class _TogetherIK(NumericIK):
         super().__init__()
         self.calls: list[int] = []
 
-    def solutions_many(  # type: ignore[no-untyped-def]
-        self, targets, frame, rngs, max_solutions
-    ):
+    def solutions_many(
+        self,
+        targets: Sequence[Pose],
+        frame: str,
+        rngs: Sequence[np.random.Generator],
+        max_solutions: int,
+        seed_q: np.ndarray | None = None,
+    ) -> list[Sequence[np.ndarray]]:
         self.calls.append(len(targets))
-        results = self.solver.solve_many(targets, rngs, frame, None, max_solutions)
-        return [[np.asarray(s.positions) for s in r.solutions] for r in results]
+        return super().solutions_many(targets, frame, rngs, max_solutions, seed_q)
 
 
 class _OneAtATimeIK:

@@ -403,6 +403,107 @@ def test_cbs_is_not_asked_the_same_question_twice_for_one_scene() -> None:
     assert result.stats.cbs_calls == 2
 
 
+COMPASS = {'+y': (0.0, 1.0), '-y': (0.0, -1.0), '-x': (-1.0, 0.0)}
+
+
+class CompassMapf:
+    """Each object in the NGR goes straight out of it, in the first of +y, -y, -x allowed."""
+
+    def __init__(self) -> None:
+        self.goals: list[dict[int, str]] = []  # per call: object id -> direction
+
+    def solve(self, scene: Scene, goal_region: GoalRegion, deadline: Deadline) -> MapfResult:
+        paths, chosen = [], {}
+        for obj in scene.movables:
+            x, y, z = obj.pose.position
+            cells = [cell_of(x, y)]
+            if inside(obj.pose):
+                for name, (dx, dy) in COMPASS.items():
+                    cells = [cell_of(x, y)]
+                    while inside(Pose((cells[-1][0] * 0.01, cells[-1][1] * 0.01, z))):
+                        cells.append((cells[-1][0] + int(dx), cells[-1][1] + int(dy)))
+                    for _ in range(2):  # a 2 cm margin
+                        cells.append((cells[-1][0] + int(dx), cells[-1][1] + int(dy)))
+                    goal = obj.pose.with_position(cells[-1][0] * 0.01, cells[-1][1] * 0.01, z)
+                    if goal_region.is_outside(obj.id, goal):
+                        chosen[obj.id] = name
+                        break
+                else:
+                    return MapfResult(MapfStatus.NO_SOLUTION, 'toy: no goal', failed_agent=obj.id)
+            paths.append(AgentPath(obj.id, obj.pose, tuple(cells), float(len(cells))))
+        self.goals.append(chosen)
+        return MapfResult(MapfStatus.SUCCESS, paths=tuple(paths))
+
+
+class DirectionalPushPlanner(ToyPushPlanner):
+    """Pushes succeed only within 30° of each object's ``allowed`` directions (unit xy)."""
+
+    def __init__(self, allowed: Mapping[int, Sequence[tuple[float, float]]]) -> None:
+        super().__init__()
+        self.allowed = allowed
+        self.headings: list[tuple[int, float]] = []
+
+    def plan_push(
+        self,
+        scene: Scene,
+        object_id: int,
+        path: Sequence[tuple[float, float]],
+        q_start: np.ndarray,
+        rng: np.random.Generator,
+        deadline: Deadline,
+    ) -> PushPlanResult:
+        dx, dy = path[-1][0] - path[0][0], path[-1][1] - path[0][1]
+        self.headings.append((object_id, math.atan2(dy, dx)))
+        unit = (dx / math.hypot(dx, dy), dy / math.hypot(dx, dy))
+        if not any(
+            unit[0] * a + unit[1] * b > math.cos(math.radians(30))
+            for a, b in self.allowed.get(object_id, ())
+        ):
+            self.calls.append(object_id)
+            return PushPlanResult(object_id, None, (PushFailure.START_IK,))
+        return super().plan_push(scene, object_id, path, q_start, rng, deadline)
+
+
+def test_probes_tell_cbs_every_direction_no_push_reaches() -> None:
+    # Object 11 can only be pushed toward -x; CBS's first choices are +y, then -y.
+    mapf = CompassMapf()
+    planner = DirectionalPushPlanner({11: [COMPASS['-x']]})
+    ports, _ = toy_ports(mapf=mapf, push_planner=planner)
+    result = plan_m4m(toy_scene((11, 0.75, -0.5)), ports, M4MOptions(budget=10, replan_after=3))
+    assert result.status is PlanningStatus.SUCCESS, result.message
+    # Three failed +y rounds, eight probes (0°, 45°, ..., -45°), then CBS skips -y for -x.
+    assert mapf.goals == [{11: '+y'}, {11: '-x'}]
+    probes = [round(math.degrees(h)) % 360 for _, h in planner.headings[3:11]]
+    assert probes == [0, 45, 90, 135, 180, 225, 270, 315]
+    assert result.stats.pushes_probed == 8
+    assert result.poses[11].position[0] < NGR_X[0]
+
+
+def test_with_probes_off_only_the_failed_directions_are_forbidden() -> None:
+    mapf = CompassMapf()
+    planner = DirectionalPushPlanner({11: [COMPASS['-x']]})
+    ports, _ = toy_ports(mapf=mapf, push_planner=planner)
+    options = M4MOptions(budget=10, replan_after=3, probe_directions=0)
+    result = plan_m4m(toy_scene((11, 0.75, -0.5)), ports, options)
+    assert result.status is PlanningStatus.SUCCESS, result.message
+    assert mapf.goals == [{11: '+y'}, {11: '-y'}, {11: '-x'}]
+    assert result.stats.pushes_probed == 0
+
+
+def test_an_object_no_probe_can_push_does_not_block_the_others_restrictions() -> None:
+    # 11 cannot be pushed at all; 12 only toward -x. With 11's restriction CBS has no
+    # solution (11 must leave the NGR); 12's restriction is kept, so 12 is pushed toward -x.
+    mapf = CompassMapf()
+    planner = DirectionalPushPlanner({12: [COMPASS['-x']]})
+    ports, _ = toy_ports(mapf=mapf, push_planner=planner)
+    scene = toy_scene((11, 0.75, -0.5), (12, 0.68, -0.45))
+    result = plan_m4m(scene, ports, M4MOptions(budget=1.0, replan_after=2))
+    assert result.status is PlanningStatus.TIMEOUT  # 11 never moves
+    assert mapf.goals[:2] == [{11: '+y', 12: '+y'}, {11: '+y', 12: '-x'}]
+    assert [s.object_id for s in result.plan.steps] == [12]
+    assert result.poses[12].position[0] < NGR_X[0]
+
+
 @pytest.mark.parametrize(('unlucky', 'succeeds'), [(2, True), (3, False)])
 def test_an_unblocked_retrieval_that_fails_is_retried_a_bounded_number_of_rounds(
     unlucky: int, succeeds: bool
@@ -493,6 +594,9 @@ def test_m4m_hat_times_out_when_pushes_keep_failing() -> None:
         ('retrieval_attempts', 0),
         ('selection', 'best'),
         ('start_q', (0.0,) * 6),
+        ('probe_directions', -1),
+        ('probe_distance', 0.0),
+        ('probe_distance', math.nan),
     ],
 )
 def test_bad_options_name_the_field(field: str, value: object) -> None:

@@ -15,7 +15,10 @@ from numpy.typing import NDArray
 
 from m4m_core.deadline import Deadline
 from m4m_core.geometry import Pose
+from m4m_core.planning.adapters import NumericIK
+from m4m_core.planning.grasps import BatchIKSolver
 from m4m_core.planning.joint_planner import JointPath, JointSpace
+from m4m_core.planning.m4m import default_push_ports
 from m4m_core.planning.ports import ArmCollisionChecker
 from m4m_core.planning.push import (
     PushCandidate,
@@ -30,7 +33,8 @@ from m4m_core.planning.push import (
 )
 from m4m_core.planning.status import PlanningStatus
 from m4m_core.planning.trajectory import TimingOptions, profile
-from m4m_core.robot.pr2 import TOOL_FRAME
+from m4m_core.robot.pr2 import HOME_ARM_POSITIONS, TOOL_FRAME
+from m4m_core.scene.library import load_reference_scene
 from m4m_core.scene.model import ObjectKind, Scene, SceneObject, Shape
 from m4m_core.scene.shelf import FLOOR_TOP_Z, shelf_part_poses
 
@@ -506,3 +510,44 @@ def test_noisy_push_starts_are_redrawn_until_clear() -> None:
             assert point_clearance(scene, start) >= options.start_clearance
             found += 1
     assert found > 0
+
+
+class OneTargetAtATimeIK:
+    """The project's IK port without `solutions_many`: each target is solved alone."""
+
+    def __init__(self, inner: NumericIK) -> None:
+        self.inner = inner
+
+    def solutions(
+        self,
+        target: Pose,
+        frame: str,
+        rng: np.random.Generator,
+        seed_q: NDArray[np.float64] | None,
+        max_solutions: int,
+    ) -> list[NDArray[np.float64]]:
+        return list(self.inner.solutions(target, frame, rng, seed_q, max_solutions))
+
+
+def test_a_pr2_push_is_the_same_with_its_start_ik_solved_together_or_one_at_a_time() -> None:
+    # Level-1 problem 100000: object 11, near the shelf's front, pushed 5 cm deeper.
+    scene = load_reference_scene('100000')
+    together = default_push_ports()
+    assert isinstance(together.ik, NumericIK) and isinstance(together.ik, BatchIKSolver)
+    alone = replace(together, ik=OneTargetAtATimeIK(together.ik))
+    assert not isinstance(alone.ik, BatchIKSolver)
+    x, y, _ = scene[11].pose.position
+    path = straight_path((x, y), (x + 0.05, y))
+    home = np.array(HOME_ARM_POSITIONS)
+    found = [
+        plan_push(
+            scene, 11, path, home, p, PushOptions(), np.random.default_rng(0), Deadline(60)
+        ).candidate
+        for p in (together, alone)
+    ]
+    a, b = found
+    assert a is not None and b is not None
+    assert np.array_equal(a.waypoints, b.waypoints)
+    # The push starts at the first push point.
+    tool = together.kinematics.fk(a.waypoints[a.approach_end], TOOL_FRAME)
+    assert np.allclose(tool[:3, 3], a.push_points[0], atol=1e-3)

@@ -74,7 +74,7 @@ def plan() -> Iterator[CommittedPlan]:
     rng = np.random.default_rng(0)
     q = np.asarray(HOME_ARM_POSITIONS)
     current, pushes = scene, list[PlanStep]()
-    tries = [o.id for o in scene.movables] * 2
+    tries = [o.id for o in scene.movables] * 4
     while tries and len(pushes) < PUSHES:
         object_id = tries.pop(0)
         x, y, _ = current[object_id].pose.position
