@@ -303,11 +303,15 @@ def test_a_failing_push_planner_for_one_object_moves_on_to_the_next() -> None:
     assert planner.calls[:3] == [11, 12, 11]
 
 
-class SidewaysMapf:
-    """Each object in the NGR goes straight out of it: +y if the goal test allows, else -y."""
+COMPASS = {'+y': (0.0, 1.0), '-y': (0.0, -1.0), '-x': (-1.0, 0.0)}
 
-    def __init__(self) -> None:
-        self.goals: list[dict[int, int]] = []  # per call: object id -> direction (+1 / -1)
+
+class CompassMapf:
+    """Each object in the NGR goes straight out of it, in the first allowed of ``directions``."""
+
+    def __init__(self, directions: Sequence[str] = tuple(COMPASS)) -> None:
+        self.directions = directions
+        self.goals: list[dict[int, str]] = []  # per call: object id -> direction
 
     def solve(self, scene: Scene, goal_region: GoalRegion, deadline: Deadline) -> MapfResult:
         paths, chosen = [], {}
@@ -315,14 +319,16 @@ class SidewaysMapf:
             x, y, z = obj.pose.position
             cells = [cell_of(x, y)]
             if inside(obj.pose):
-                for sign in (1, -1):
+                for name in self.directions:
+                    dx, dy = COMPASS[name]
                     cells = [cell_of(x, y)]
-                    edge = NGR_Y[1] + 0.02 if sign > 0 else NGR_Y[0] - 0.02
-                    while sign * (cells[-1][1] * 0.01 - edge) < 0:
-                        cells.append((cells[-1][0], cells[-1][1] + sign))
-                    goal = obj.pose.with_position(x, cells[-1][1] * 0.01, z)
+                    while inside(Pose((cells[-1][0] * 0.01, cells[-1][1] * 0.01, z))):
+                        cells.append((cells[-1][0] + int(dx), cells[-1][1] + int(dy)))
+                    for _ in range(2):  # a 2 cm margin
+                        cells.append((cells[-1][0] + int(dx), cells[-1][1] + int(dy)))
+                    goal = obj.pose.with_position(cells[-1][0] * 0.01, cells[-1][1] * 0.01, z)
                     if goal_region.is_outside(obj.id, goal):
-                        chosen[obj.id] = sign
+                        chosen[obj.id] = name
                         break
                 else:
                     return MapfResult(MapfStatus.NO_SOLUTION, 'toy: no goal', failed_agent=obj.id)
@@ -354,33 +360,33 @@ class PushesOnlyTowardMinusY(ToyPushPlanner):
 
 
 def test_cbs_replans_without_the_direction_every_push_failed_in() -> None:
-    mapf, planner = SidewaysMapf(), PushesOnlyTowardMinusY(11)
+    mapf, planner = CompassMapf(('+y', '-y')), PushesOnlyTowardMinusY(11)
     ports, _ = toy_ports(mapf=mapf, push_planner=planner)
     scene = toy_scene((11, 0.75, -0.5))
     result = plan_m4m(scene, ports, M4MOptions(budget=10, seed=0, replan_after=3))
     assert result.status is PlanningStatus.SUCCESS, result.message
     # Three rounds of failed +y pushes, then CBS again with +y forbidden for object 11.
-    assert mapf.goals[:2] == [{11: 1}, {11: -1}]
+    assert mapf.goals[:2] == [{11: '+y'}, {11: '-y'}]
     assert planner.calls[:4] == [11, 11, 11, 11]
     assert result.poses[11].position[1] < NGR_Y[0]
     assert [s.object_id for s in result.plan.steps[:-1]] == [11]
 
 
 def test_without_replanning_the_loop_keeps_the_goal_no_push_reaches() -> None:
-    mapf, planner = SidewaysMapf(), PushesOnlyTowardMinusY(11)
+    mapf, planner = CompassMapf(('+y', '-y')), PushesOnlyTowardMinusY(11)
     ports, _ = toy_ports(mapf=mapf, push_planner=planner)
     options = M4MOptions(budget=0.5, seed=0, replan_after=0)
     result = plan_m4m(toy_scene((11, 0.75, -0.5)), ports, options)
     assert result.status is PlanningStatus.TIMEOUT
-    assert mapf.goals == [{11: 1}]
+    assert mapf.goals == [{11: '+y'}]
     assert 'no collision-free IK' in result.message
 
 
-class NoSolutionWhenRestricted(SidewaysMapf):
-    """`SidewaysMapf` that finds no solution once any push direction is forbidden."""
+class NoSolutionWhenRestricted(CompassMapf):
+    """`CompassMapf` that finds no solution once any push direction is forbidden."""
 
     def __init__(self) -> None:
-        super().__init__()
+        super().__init__(('+y', '-y'))
         self.restricted_calls = 0
 
     def solve(self, scene: Scene, goal_region: GoalRegion, deadline: Deadline) -> MapfResult:
@@ -401,38 +407,6 @@ def test_cbs_is_not_asked_the_same_question_twice_for_one_scene() -> None:
     # One answer per question: the plain CBS once, the restricted one once (no solution).
     assert (len(mapf.goals), mapf.restricted_calls) == (1, 1)
     assert result.stats.cbs_calls == 2
-
-
-COMPASS = {'+y': (0.0, 1.0), '-y': (0.0, -1.0), '-x': (-1.0, 0.0)}
-
-
-class CompassMapf:
-    """Each object in the NGR goes straight out of it, in the first of +y, -y, -x allowed."""
-
-    def __init__(self) -> None:
-        self.goals: list[dict[int, str]] = []  # per call: object id -> direction
-
-    def solve(self, scene: Scene, goal_region: GoalRegion, deadline: Deadline) -> MapfResult:
-        paths, chosen = [], {}
-        for obj in scene.movables:
-            x, y, z = obj.pose.position
-            cells = [cell_of(x, y)]
-            if inside(obj.pose):
-                for name, (dx, dy) in COMPASS.items():
-                    cells = [cell_of(x, y)]
-                    while inside(Pose((cells[-1][0] * 0.01, cells[-1][1] * 0.01, z))):
-                        cells.append((cells[-1][0] + int(dx), cells[-1][1] + int(dy)))
-                    for _ in range(2):  # a 2 cm margin
-                        cells.append((cells[-1][0] + int(dx), cells[-1][1] + int(dy)))
-                    goal = obj.pose.with_position(cells[-1][0] * 0.01, cells[-1][1] * 0.01, z)
-                    if goal_region.is_outside(obj.id, goal):
-                        chosen[obj.id] = name
-                        break
-                else:
-                    return MapfResult(MapfStatus.NO_SOLUTION, 'toy: no goal', failed_agent=obj.id)
-            paths.append(AgentPath(obj.id, obj.pose, tuple(cells), float(len(cells))))
-        self.goals.append(chosen)
-        return MapfResult(MapfStatus.SUCCESS, paths=tuple(paths))
 
 
 class DirectionalPushPlanner(ToyPushPlanner):
