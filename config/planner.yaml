@@ -1,5 +1,6 @@
 # planner: the Retrieve action (/retrieve) and ~/retrieve_object (m4m_ros/nodes/planner.py).
-# The M4MOptions fields it uses, 1:1 (push options live in arm_planner.yaml).
+# The M4MOptions fields, 1:1, except the per-request budget, seed and algorithm, the push options
+# (arm_planner.yaml) and the in-process validation's workers and selection.
 planner:
   ros__parameters:
     object_order: paper             # 'paper' (Algorithm 1) or 'random' (reference code)
@@ -11,6 +12,8 @@ planner:
     forbidden_half_angle: 0.7853981633974483  # rad, cone of a failed direction (probes off)
     probe_directions: 8             # directions probed per failed object (0: off)
     probe_distance: 0.05            # m
+    # rad, the arm's start configuration (the home configuration, m4m_core.robot.pr2)
+    start_q: [-1.68651, -0.184315, -1.67611, -1.66215, 0.285096, -0.658798, 1.41563]
     arm_planner: /arm_planner
     mapf_planner: /mapf_planner
     validators: ['']                # ['']: every .../validate service found

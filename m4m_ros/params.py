@@ -18,8 +18,11 @@ Convention (nothing else is parsed):
 
 - **Read-only**: field metadata ``read_only: True`` (for settings a node reads only at start).
 - **Types**: ``bool``, ``int``, ``float``, ``str``, an `enum.Enum` (a string parameter holding
-  the member's value) and tuples of ``bool``/``int``/``float``/``str`` (array parameters). An
-  empty tuple default declares an unset parameter of the array type.
+  the member's value), a ``Literal`` of strings (a string parameter; other values are rejected
+  with the choices named) and tuples of ``bool``/``int``/``float``/``str`` (array parameters).
+  An empty tuple default declares an unset parameter of the array type.
+- **Left out**: ``exclude`` names fields that are not parameters of this node (per-request
+  values such as a time budget, or nested options another node owns); they keep their defaults.
 """
 
 from __future__ import annotations
@@ -29,8 +32,8 @@ import enum
 import inspect
 import sys
 import typing
-from collections.abc import Mapping
-from typing import Any, TypeVar
+from collections.abc import Collection, Mapping
+from typing import Any, Literal, TypeVar
 
 from rcl_interfaces.msg import (
     FloatingPointRange,
@@ -69,6 +72,7 @@ class _FieldSpec:
     element: type
     enum_type: type[enum.Enum] | None
     is_array: bool
+    choices: tuple[str, ...] = ()
 
     def to_parameter_value(self, value: Any) -> Any:
         """The field value as a parameter value."""
@@ -87,6 +91,9 @@ class _FieldSpec:
                 choices = [m.value for m in self.enum_type]
                 msg = f'{self.parameter}: {value!r} is not one of {choices}'
                 raise ValueError(msg) from None
+        if self.choices and value not in self.choices:
+            msg = f'{self.parameter}: {value!r} is not one of {list(self.choices)}'
+            raise ValueError(msg)
         if self.is_array:
             return tuple(value)
         return value
@@ -123,28 +130,33 @@ def _spec(options_cls: type, field: dataclasses.Field[Any], hint: Any, prefix: s
         return _FieldSpec(field.name, name, Parameter.Type.STRING, str, hint, is_array=False)
     if isinstance(hint, type) and hint in _SCALAR_TYPES:
         return _FieldSpec(field.name, name, _SCALAR_TYPES[hint], hint, None, is_array=False)
+    if origin is Literal and all(isinstance(a, str) for a in typing.get_args(hint)):
+        choices = tuple(typing.get_args(hint))
+        return _FieldSpec(field.name, name, Parameter.Type.STRING, str, None, False, choices)
     if origin is tuple:
         elements = {a for a in typing.get_args(hint) if a is not Ellipsis}
         if len(elements) == 1 and (element := elements.pop()) in _ARRAY_TYPES:
             return _FieldSpec(field.name, name, _ARRAY_TYPES[element], element, None, True)
     msg = (
         f'{options_cls.__name__}.{field.name}: type {hint} cannot be a ROS parameter (use bool, '
-        'int, float, str, an Enum or a tuple of one of bool, int, float, str)'
+        'int, float, str, an Enum, a Literal of strings or a tuple of one of bool, int, float, '
+        'str; or leave it out with exclude)'
     )
     raise TypeError(msg)
 
 
-def _specs(options_cls: type, prefix: str) -> list[_FieldSpec]:
+def _specs(options_cls: type, prefix: str, exclude: Collection[str]) -> list[_FieldSpec]:
     if not (dataclasses.is_dataclass(options_cls) and isinstance(options_cls, type)):
         msg = f'{options_cls!r} is not a dataclass type'
         raise TypeError(msg)
+    fields = [f for f in dataclasses.fields(options_cls) if f.init]
+    unknown = sorted(set(exclude) - {f.name for f in fields})
+    if unknown:
+        msg = f'{options_cls.__name__} has no fields {unknown} to exclude'
+        raise TypeError(msg)
     module = sys.modules.get(options_cls.__module__)
     hints = typing.get_type_hints(options_cls, vars(module) if module else None)
-    return [
-        _spec(options_cls, f, hints[f.name], prefix)
-        for f in dataclasses.fields(options_cls)
-        if f.init
-    ]
+    return [_spec(options_cls, f, hints[f.name], prefix) for f in fields if f.name not in exclude]
 
 
 def _descriptor(spec: _FieldSpec, field: dataclasses.Field[Any], doc: str) -> ParameterDescriptor:
@@ -152,6 +164,8 @@ def _descriptor(spec: _FieldSpec, field: dataclasses.Field[Any], doc: str) -> Pa
     description = str(metadata.get('description', doc))
     if spec.enum_type is not None:
         description += f' One of {[m.value for m in spec.enum_type]}.'
+    elif spec.choices:
+        description += f' One of {list(spec.choices)}.'
     descriptor = ParameterDescriptor(name=spec.parameter, type=spec.kind.value)
     descriptor.description = description
     descriptor.read_only = bool(metadata.get('read_only', False))
@@ -189,26 +203,31 @@ def _default(field: dataclasses.Field[Any]) -> Any:
     raise TypeError(msg)
 
 
-def declare_options(node: Node, options_cls: type[T], prefix: str = '') -> T:
+def declare_options(
+    node: Node, options_cls: type[T], prefix: str = '', exclude: Collection[str] = ()
+) -> T:
     """Declare one parameter per field of ``options_cls`` and validate changes against it.
 
     Args:
         node: the node.
         options_cls: a frozen dataclass type whose fields all have defaults.
         prefix: prepended to every parameter name, e.g. ``'constraints.'``.
+        exclude: fields that get no parameter and keep their defaults.
 
     Returns:
         The options built from the declared values (defaults, overridden by parameter files
         and ``-p name:=value``).
 
     Raises:
-        TypeError: for a field type that cannot be a parameter, or a missing default.
-        ValueError: if the overridden values are rejected by the dataclass.
+        TypeError: for a field type that cannot be a parameter, a missing default, or an
+            excluded name that is not a field.
+        ValueError: if the overridden values are rejected by the dataclass, or a string is not
+            one of a ``Literal`` field's choices.
         rclpy.exceptions.InvalidParameterValueException: for a value outside a declared range.
     """
     fields = {f.name: f for f in dataclasses.fields(options_cls)}  # type: ignore[arg-type]
     docs = field_docs(options_cls)
-    specs = _specs(options_cls, prefix)
+    specs = _specs(options_cls, prefix, exclude)
     for spec in specs:
         field = fields[spec.field]
         default = _default(field)
@@ -250,10 +269,12 @@ def _build(
     return options_cls(**values)
 
 
-def options_from_params(node: Node, options_cls: type[T], prefix: str = '') -> T:
+def options_from_params(
+    node: Node, options_cls: type[T], prefix: str = '', exclude: Collection[str] = ()
+) -> T:
     """The options built from the node's current parameter values (see `declare_options`).
 
     Raises:
         ValueError: if the dataclass rejects the values.
     """
-    return _build(node, options_cls, _specs(options_cls, prefix), {})
+    return _build(node, options_cls, _specs(options_cls, prefix, exclude), {})

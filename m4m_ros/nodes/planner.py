@@ -27,6 +27,10 @@ simulation step (well under 1 s). With ``execute``, the plan goes to the executo
 ``ExecutePlan`` action and the result reports its outcome (EXECUTION_FAILED if it failed).
 The scene, NGR, MAPF paths, pushes and retrieval are published as latched RViz markers on
 ``~/markers``.
+
+Parameters: the `M4MOptions` fields (``m4m_ros.params.declare_options``, with their documented
+bounds) except `NODE_EXCLUDED_OPTIONS`, and the node's own wiring and timeouts
+(``config/planner.yaml``).
 """
 
 from __future__ import annotations
@@ -104,6 +108,7 @@ from m4m_ros.conversions import (
 from m4m_ros.markers import plan_markers
 from m4m_ros.nodes import run_node
 from m4m_ros.nodes.mapf_planner import ngr_from_grid
+from m4m_ros.params import declare_options, options_from_params
 from m4m_ros.qos import LATCHED
 
 POLL = 0.02
@@ -111,6 +116,12 @@ POLL = 0.02
 
 JointArray = np.ndarray
 XY = tuple[float, float]
+
+NODE_EXCLUDED_OPTIONS = frozenset({'budget', 'seed', 'algorithm', 'push', 'workers', 'selection'})
+"""`M4MOptions` fields that are not parameters of this node: the budget, seed and algorithm come
+with each request; PlanPush's options are the arm_planner's (``push.*``); ``workers`` and
+``selection`` configure the in-process validation pool, and this node validates on sim_validator
+nodes, committing the first valid candidate."""
 R = Retrieve.Result
 
 _STATUS_CODES = {
@@ -438,7 +449,6 @@ class RemoteValidation:
         self.clients = list(clients)
         self.timeout = timeout
         self.min_displacement = min_displacement
-        self.selection: Any = 'first'
         self._local = local
         self._pool = pool
         self.lost: list[str] = []
@@ -663,46 +673,7 @@ class PlannerNode(Node):
         def declare(name: str, default: Any, description: str) -> None:
             self.declare_parameter(name, default, ParameterDescriptor(description=description))
 
-        defaults = M4MOptions()
-        declare(
-            'object_order', defaults.object_order, "M4MOptions.object_order: 'paper' or 'random'"
-        )
-        declare(
-            'candidates_per_push',
-            defaults.candidates_per_push,
-            'M4MOptions.candidates_per_push: push candidates per object and batch (>= 1)',
-        )
-        declare('simulate_final', defaults.simulate_final, 'M4MOptions.simulate_final')
-        declare(
-            'retrieval_attempts',
-            defaults.retrieval_attempts,
-            'M4MOptions.retrieval_attempts: final retrievals tried per attempt (>= 1)',
-        )
-        declare(
-            'clear_retrieval_rounds',
-            defaults.clear_retrieval_rounds,
-            'M4MOptions.clear_retrieval_rounds: retrieval rounds when CBS moves nothing (>= 0)',
-        )
-        declare(
-            'replan_after',
-            defaults.replan_after,
-            'M4MOptions.replan_after: failed loop iterations before CBS replans (>= 0, 0 never)',
-        )
-        declare(
-            'forbidden_half_angle',
-            defaults.forbidden_half_angle,
-            'M4MOptions.forbidden_half_angle: cone of a failed direction, rad, in (0, pi]',
-        )
-        declare(
-            'probe_directions',
-            defaults.probe_directions,
-            'M4MOptions.probe_directions: directions probed per failed object (>= 0, 0 off)',
-        )
-        declare(
-            'probe_distance',
-            defaults.probe_distance,
-            'M4MOptions.probe_distance: length of a probe move, m (> 0)',
-        )
+        declare_options(self, M4MOptions, exclude=NODE_EXCLUDED_OPTIONS)
         declare('arm_planner', '/arm_planner', 'arm_planner node name (its services)')
         declare('mapf_planner', '/mapf_planner', 'mapf_planner node name')
         declare(
@@ -855,7 +826,6 @@ class PlannerNode(Node):
         return result
 
     def _options(self, request: RetrieveRequest) -> M4MOptions | str:
-        value = self.get_parameter
         budget = float(request.time_budget)
         if not (math.isfinite(budget) and budget > 0):
             return f'time_budget: must be a finite number of seconds > 0, got {budget}'
@@ -863,19 +833,12 @@ class PlannerNode(Node):
         if request.algorithm not in (Retrieve.Goal.ALGORITHM_M4M, Retrieve.Goal.ALGORITHM_M4M_HAT):
             return f"algorithm: must be 'm4m' or 'm4m_hat', got {request.algorithm!r}"
         try:
-            return M4MOptions(
+            configured = options_from_params(self, M4MOptions, exclude=NODE_EXCLUDED_OPTIONS)
+            return dataclasses.replace(
+                configured,
                 budget=budget,
                 seed=request.seed,
                 algorithm=request.algorithm,  # type: ignore[arg-type]
-                object_order=str(value('object_order').value),  # type: ignore[arg-type]
-                candidates_per_push=int(value('candidates_per_push').value),
-                simulate_final=bool(value('simulate_final').value),
-                retrieval_attempts=int(value('retrieval_attempts').value),
-                clear_retrieval_rounds=int(value('clear_retrieval_rounds').value),
-                replan_after=int(value('replan_after').value),
-                forbidden_half_angle=float(value('forbidden_half_angle').value),
-                probe_directions=int(value('probe_directions').value),
-                probe_distance=float(value('probe_distance').value),
             )
         except ValueError as err:
             return str(err)

@@ -9,6 +9,7 @@ The scene comes from this test on the planner's latched scene topic.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import subprocess
 import sys
@@ -36,15 +37,20 @@ from m4m_msgs.srv import (  # noqa: E402
     ValidateTrajectories,
 )
 from node_processes import stop_node, wait_for  # noqa: E402
+from rcl_interfaces.msg import Parameter as ParameterMsg  # noqa: E402
+from rcl_interfaces.msg import ParameterType, ParameterValue  # noqa: E402
+from rcl_interfaces.srv import DescribeParameters, ListParameters, SetParameters  # noqa: E402
 from rclpy.action import ActionClient  # type: ignore[attr-defined]  # noqa: E402
 from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
 
+from m4m_core.planning.m4m import M4MOptions  # noqa: E402
 from m4m_core.robot.pr2 import ARM_JOINTS, HOME_ARM_POSITIONS  # noqa: E402
 from m4m_core.scene.library import load_reference_scene  # noqa: E402
 from m4m_ros.conversions import scene_to_msg  # noqa: E402
+from m4m_ros.nodes.planner import NODE_EXCLUDED_OPTIONS  # noqa: E402
 from m4m_ros.qos import LATCHED  # noqa: E402
 
 DOMAIN_ID = 17  # distinct per ROS test module (see test/ros/README.md)
@@ -305,6 +311,45 @@ def test_malformed_planning_requests_get_codes_and_the_nodes_keep_serving(
     assert response.error_code == PlanMapf.Response.SUCCESS, response.error_message
     assert list(response.paths) == []  # level 0: no movable object
     assert MapfPath  # the message type the paths would have
+
+
+def _set_planner_parameter(client: Client, name: str, value: ParameterValue) -> Any:
+    request = SetParameters.Request(parameters=[ParameterMsg(name=name, value=value)])
+    (result,) = client.call(SetParameters, '/planner/set_parameters', request).results
+    return result
+
+
+def test_planner_parameters_are_the_option_fields_and_bad_values_are_refused(
+    client: Client,
+) -> None:
+    listed = client.call(ListParameters, '/planner/list_parameters', ListParameters.Request())
+    names = set(listed.result.names)
+    fields = {f.name for f in dataclasses.fields(M4MOptions)}
+    assert fields - NODE_EXCLUDED_OPTIONS <= names
+    assert not names & NODE_EXCLUDED_OPTIONS
+    described = client.call(
+        DescribeParameters,
+        '/planner/describe_parameters',
+        DescribeParameters.Request(names=['object_order', 'probe_directions']),
+    ).descriptors
+    assert "One of ['paper', 'random']" in described[0].description
+    assert 'evenly spaced directions' in described[1].description  # the field's docstring
+
+    def string(text: str) -> ParameterValue:
+        return ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=text)
+
+    bogus = _set_planner_parameter(client, 'object_order', string('bogus'))
+    assert not bogus.successful
+    assert "object_order: 'bogus' is not one of ['paper', 'random']" in bogus.reason
+    negative = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=-1.0)
+    rejected = _set_planner_parameter(client, 'probe_distance', negative)
+    assert not rejected.successful and 'M4MOptions.probe_distance' in rejected.reason
+    short = ParameterValue(
+        type=ParameterType.PARAMETER_DOUBLE_ARRAY, double_array_value=[0.0, 0.0]
+    )
+    rejected = _set_planner_parameter(client, 'start_q', short)
+    assert not rejected.successful and 'M4MOptions.start_q' in rejected.reason
+    assert _set_planner_parameter(client, 'object_order', string('paper')).successful
 
 
 def test_bad_goals_are_refused_with_their_codes_and_the_planner_keeps_serving(

@@ -12,7 +12,7 @@ import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import pytest
 
@@ -352,3 +352,49 @@ def test_declare_options_declares_described_ranged_parameters(toy_node: Any) -> 
     assert options_from_params(toy_node, _ToyOptions, prefix='toy.') == _ToyOptions(
         time_budget=200.0, attempts=5, gains=(0.5,)
     )
+
+
+@dataclass(frozen=True, slots=True)
+class _ToyInner:
+    depth: int = 1
+
+
+@dataclass(frozen=True, slots=True)
+class _ToyChoiceOptions:
+    """Toy options with a choice, a per-request field and nested options.
+
+    Attributes:
+        mode: how to plan.
+        budget: per request, seconds.
+        inner: options another node owns.
+    """
+
+    mode: Literal['fast', 'exact'] = 'fast'
+    budget: float = 1.0
+    inner: _ToyInner = field(default_factory=_ToyInner)
+
+
+def test_literal_fields_are_string_choices_and_excluded_fields_get_no_parameter(
+    toy_node: Any,
+) -> None:
+    options = declare_options(toy_node, _ToyChoiceOptions, 'toy.', exclude={'budget', 'inner'})
+    assert options == _ToyChoiceOptions()
+    assert not toy_node.has_parameter('toy.budget')
+    assert not toy_node.has_parameter('toy.inner')
+    mode = toy_node.describe_parameter('toy.mode')
+    assert mode.description == "how to plan. One of ['fast', 'exact']."
+    (bogus,) = toy_node.set_parameters([Parameter('toy.mode', value='slow')])
+    assert not bogus.successful
+    assert bogus.reason == "toy.mode: 'slow' is not one of ['fast', 'exact']"
+    (accepted,) = toy_node.set_parameters([Parameter('toy.mode', value='exact')])
+    assert accepted.successful
+    built = options_from_params(toy_node, _ToyChoiceOptions, 'toy.', exclude=('budget', 'inner'))
+    assert built == _ToyChoiceOptions(mode='exact')
+
+
+def test_nested_options_must_be_excluded_and_exclusions_must_be_fields(toy_node: Any) -> None:
+    with pytest.raises(TypeError, match=r'_ToyChoiceOptions\.inner: type .* exclude'):
+        declare_options(toy_node, _ToyChoiceOptions, 'toy.')
+    with pytest.raises(TypeError, match=r"no fields \['nope'\] to exclude"):
+        declare_options(toy_node, _ToyChoiceOptions, 'toy.', exclude={'inner', 'nope'})
+    assert not toy_node.has_parameter('toy.mode')  # nothing was declared
