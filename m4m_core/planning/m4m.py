@@ -231,12 +231,8 @@ class M4MOptions:
             every object whose pushes failed, toward this many evenly spaced directions
             (>= 0; 0: only the failed direction is forbidden). The directions with no push
             are forbidden too, each with a cone of half-angle π / ``probe_directions``, so CBS
-            learns which moves the arm can make (`_probe`). Our addition.
+            learns which moves the arm can make (`_blocked_headings`). Our addition.
         probe_distance: length of each probe's straight move, metres (> 0).
-        commit_probes: when CBS finds no solution within the probed directions (and falls
-            back to the goals whose pushes failed), simulate the probes' pushes and commit
-            the first valid one, so that CBS replans from a changed scene (`_nudge`). Our
-            addition.
         push: PlanPush parameters.
         start_q: the arm's start configuration, radians (default the home configuration).
     """
@@ -255,7 +251,6 @@ class M4MOptions:
     forbidden_half_angle: float = math.radians(45.0)
     probe_directions: int = 8
     probe_distance: float = 0.05
-    commit_probes: bool = True
     push: PushOptions = field(default_factory=PushOptions)
     start_q: tuple[float, ...] = HOME_ARM_POSITIONS
 
@@ -475,10 +470,6 @@ class _Run:
                 else:
                     self.last_failure = f'stage PlanPush, object {object_id}: {planned.describe()}'
         self.counts['pushes_planned'] += len(candidates)
-        return self.commit_valid(object_id, candidates)
-
-    def commit_valid(self, object_id: int, candidates: Sequence[PushCandidate]) -> bool:
-        """Simulate pushes of one object after the committed ones; commit the chosen one."""
         if not candidates or self.deadline.expired:
             return False
         poses = {o.id: o.pose for o in self.scene.objects if o.kind is not ObjectKind.SHELF}
@@ -654,7 +645,7 @@ def _m4m_loop(run: _Run, goal_region: GoalRegion, every_id: frozenset[int]) -> M
     mapf: MapfResult | None = None
     forbidden: dict[int, list[float]] = {}
     answers: dict[_Restriction, MapfResult] = {}
-    probes: dict[int, _Probe] = {}
+    probes: dict[int, tuple[float, ...]] = {}
     failed_rounds = 0
     while not run.deadline.expired:
         run.counts['iterations'] += 1
@@ -665,17 +656,10 @@ def _m4m_loop(run: _Run, goal_region: GoalRegion, every_id: frozenset[int]) -> M
             if run.deadline.expired or run.out_of_time:
                 break
         if replan or mapf is None:
-            restricted = bool(forbidden)
             mapf = _cbs_without(run, goal_region, forbidden, answers, probes)
             if not mapf:
                 return _mapf_failure(run, mapf)
-            replan = restricted and not forbidden and _nudge(run, mapf, probes)
-            if replan:
-                forbidden.clear()
-                answers.clear()
-                probes.clear()
-                failed_rounds = 0
-                continue
+            replan = False
             if not mapf.moved_agents:
                 if clear_rounds < run.options.clear_retrieval_rounds:
                     clear_rounds += 1
@@ -709,30 +693,17 @@ def _m4m_loop(run: _Run, goal_region: GoalRegion, every_id: frozenset[int]) -> M
     return run.timeout('M4M loop')
 
 
-@dataclass(frozen=True, slots=True)
-class _Probe:
-    """What probing one object's push directions found (`_probe`).
-
-    Attributes:
-        blocked: the probe directions with no push, radians.
-        found: the others, each with the push PlanPush found (not simulated).
-    """
-
-    blocked: tuple[float, ...]
-    found: tuple[tuple[float, PushCandidate], ...]
-
-
 def _forbid_failed_moves(
     run: _Run,
     mapf: MapfResult,
     forbidden: dict[int, list[float]],
-    probes: dict[int, _Probe],
+    probes: dict[int, tuple[float, ...]],
 ) -> None:
     """Forbid, for every object CBS moved, the direction its pushes failed in.
 
-    With `M4MOptions.probe_directions`, the object's directions with no push (`_probe`,
-    probed once per scene: ``probes`` is emptied with every committed push) are forbidden as
-    well.
+    With `M4MOptions.probe_directions`, the object's directions with no push
+    (`_blocked_headings`, probed once per scene: ``probes`` is emptied with every committed
+    push) are forbidden as well.
     """
     for path in mapf.paths:
         if path.agent_id not in mapf.moved_agents:
@@ -741,8 +712,8 @@ def _forbid_failed_moves(
         failed = [math.atan2(end[1] - start[1], end[0] - start[0])]
         if run.options.probe_directions:
             if path.agent_id not in probes:
-                probes[path.agent_id] = _probe(run, path.agent_id)
-            failed += probes[path.agent_id].blocked
+                probes[path.agent_id] = _blocked_headings(run, path.agent_id)
+            failed += probes[path.agent_id]
         headings = forbidden.setdefault(path.agent_id, [])
         headings.extend(h for h in dict.fromkeys(failed) if h not in headings)
 
@@ -752,8 +723,8 @@ def _probe_headings(count: int) -> tuple[float, ...]:
     return tuple(wrap_angle(2.0 * math.pi * k / count) for k in range(count))
 
 
-def _probe(run: _Run, object_id: int) -> _Probe:
-    """PlanPush toward each probe direction (`_probe_headings`) of the object.
+def _blocked_headings(run: _Run, object_id: int) -> tuple[float, ...]:
+    """The probe directions (`_probe_headings`) in which PlanPush finds no push of the object.
 
     Each probe asks PlanPush for one push (its usual samples) along a straight move of
     `M4MOptions.probe_distance` from the object's current position; nothing is simulated. A
@@ -764,8 +735,7 @@ def _probe(run: _Run, object_id: int) -> _Probe:
     """
     here = run.scene[object_id].pose.position
     distance = run.options.probe_distance
-    blocked: list[float] = []
-    found: list[tuple[float, PushCandidate]] = []
+    blocked = []
     for heading in _probe_headings(run.options.probe_directions):
         if run.deadline.expired:
             break
@@ -780,43 +750,7 @@ def _probe(run: _Run, object_id: int) -> _Probe:
             )
         if planned.candidate is None:
             blocked.append(heading)
-        else:
-            found.append((heading, planned.candidate))
-    return _Probe(tuple(blocked), tuple(found))
-
-
-def _nudge(run: _Run, mapf: MapfResult, probes: dict[int, _Probe]) -> bool:
-    """Commit one probe push when CBS has no solution within the probed directions.
-
-    CBS's unrestricted goals are then the ones whose pushes kept failing. Instead of retrying
-    them, the probes' own pushes of the objects CBS moves are simulated, each object's in the
-    order of their closeness to its CBS goal direction, and the first valid one is committed
-    (`M4MOptions.commit_probes`): the scene changes, and CBS replans from there. (Measured on
-    level-2 problem 200007: CBS moves 4 objects, the probes find pushes for 3 of them, and no
-    CBS solution keeps to those directions; without this, 4,250 push attempts toward the
-    unrestricted goals in 120 s all failed at the push start.)
-
-    An object's probe pushes are simulated once per scene: those that fail are dropped from
-    ``probes``.
-
-    Returns:
-        Whether a push was committed.
-    """
-    if not run.options.commit_probes:
-        return False
-    for path in mapf.paths:
-        probe = probes.get(path.agent_id)
-        if path.agent_id not in mapf.moved_agents or probe is None or not probe.found:
-            continue
-        start, end = path.start.position, path.final_pose.position
-        goal = math.atan2(end[1] - start[1], end[0] - start[0])
-        ordered = sorted(probe.found, key=lambda found: abs(wrap_angle(found[0] - goal)))
-        if run.commit_valid(path.agent_id, [candidate for _, candidate in ordered]):
-            return True
-        probes[path.agent_id] = _Probe(probe.blocked, ())
-        if run.deadline.expired or run.out_of_time:
-            return False
-    return False
+    return tuple(blocked)
 
 
 _Restriction = tuple[tuple[int, tuple[float, ...]], ...]
@@ -828,7 +762,7 @@ def _cbs_without(
     goal_region: GoalRegion,
     forbidden: dict[int, list[float]],
     answers: dict[_Restriction, MapfResult],
-    probes: Mapping[int, _Probe],
+    probes: Mapping[int, tuple[float, ...]],
 ) -> MapfResult:
     """CBS with the ``forbidden`` push directions, relaxed while it finds no solution.
 
@@ -848,9 +782,7 @@ def _cbs_without(
         else run.options.forbidden_half_angle
     )
     stuck = {
-        agent
-        for agent, probe in probes.items()
-        if len(probe.blocked) == run.options.probe_directions
+        agent for agent, blocked in probes.items() if len(blocked) == run.options.probe_directions
     }
     tiers = [dict(forbidden), {a: h for a, h in forbidden.items() if a not in stuck}, {}]
     mapf: MapfResult | None = None

@@ -478,44 +478,6 @@ def test_an_object_no_probe_can_push_does_not_block_the_others_restrictions() ->
     assert result.poses[12].position[0] < NGR_X[0]
 
 
-def test_a_probe_push_is_committed_when_cbs_cannot_keep_to_the_probes() -> None:
-    # 11 can only be pushed toward -x, and CBS finds no solution with any restriction: it keeps
-    # asking for +y. The probe's own 5 cm push toward -x is committed instead, until 11 is out.
-    mapf, planner = NoSolutionWhenRestricted(), DirectionalPushPlanner({11: [COMPASS['-x']]})
-    ports, _ = toy_ports(mapf=mapf, push_planner=planner)
-    options = M4MOptions(budget=10, replan_after=3)
-    result = plan_m4m(toy_scene((11, 0.75, -0.5)), ports, options)
-    assert result.status is PlanningStatus.SUCCESS, result.message
-    pushes = [s for s in result.plan.steps if s.kind is StepKind.PUSH]
-    assert [s.object_id for s in pushes] == [11] * len(pushes)
-    assert len(pushes) == 4  # 0.75 m to 0.55 m, 5 cm at a time (x < 0.6 is outside)
-    xs = [scene[11].pose.position[0] for scene in result.trace.scenes]
-    assert np.allclose(np.diff(xs), -0.05, atol=0.005)
-    assert all(abs(scene[11].pose.position[1] + 0.5) < 0.005 for scene in result.trace.scenes)
-    assert result.poses[11].position[0] < NGR_X[0]
-    assert mapf.goals == [{11: '+y'}] * 4  # CBS's plain answer, once per scene; then retrieved
-
-
-def test_without_committing_probes_the_loop_waits_for_goals_cbs_cannot_give() -> None:
-    mapf, planner = NoSolutionWhenRestricted(), DirectionalPushPlanner({11: [COMPASS['-x']]})
-    ports, _ = toy_ports(mapf=mapf, push_planner=planner)
-    options = M4MOptions(budget=0.5, replan_after=3, commit_probes=False)
-    result = plan_m4m(toy_scene((11, 0.75, -0.5)), ports, options)
-    assert result.status is PlanningStatus.TIMEOUT
-    assert result.stats.pushes_committed == 0 and result.stats.pushes_simulated == 0
-
-
-def test_a_probe_push_that_fails_in_simulation_is_not_simulated_again() -> None:
-    mapf, planner = NoSolutionWhenRestricted(), DirectionalPushPlanner({11: [COMPASS['-x']]})
-    ports, _ = toy_ports(
-        mapf=mapf, push_planner=planner, push_validation=ToyValidation(always_fail=True)
-    )
-    result = plan_m4m(toy_scene((11, 0.75, -0.5)), ports, M4MOptions(budget=0.5, replan_after=3))
-    assert result.status is PlanningStatus.TIMEOUT
-    assert len(planner.calls) > 3 * 5  # many rounds of replan_after failed pushes
-    assert result.stats.pushes_simulated == 1
-
-
 @pytest.mark.parametrize(('unlucky', 'succeeds'), [(2, True), (3, False)])
 def test_an_unblocked_retrieval_that_fails_is_retried_a_bounded_number_of_rounds(
     unlucky: int, succeeds: bool
