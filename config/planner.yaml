@@ -14,6 +14,7 @@ planner:
     probe_distance: 0.05            # m
     # rad, the arm's start configuration (the home configuration, m4m_core.robot.pr2)
     start_q: [-1.68651, -0.184315, -1.67611, -1.66215, 0.285096, -0.658798, 1.41563]
+    # PlannerNodeOptions (m4m_ros/nodes/planner.py): names are read at start (read-only).
     arm_planner: /arm_planner
     mapf_planner: /mapf_planner
     validators: ['']                # ['']: every .../validate service found

@@ -28,9 +28,9 @@ simulation step (well under 1 s). With ``execute``, the plan goes to the executo
 The scene, NGR, MAPF paths, pushes and retrieval are published as latched RViz markers on
 ``~/markers``.
 
-Parameters: the `M4MOptions` fields (``m4m_ros.params.declare_options``, with their documented
-bounds) except `NODE_EXCLUDED_OPTIONS`, and the node's own wiring and timeouts
-(``config/planner.yaml``).
+Parameters (``m4m_ros.params.declare_options``, with their documented bounds;
+``config/planner.yaml``): the `M4MOptions` fields except `NODE_EXCLUDED_OPTIONS`, and the
+node's own wiring and timeouts, `PlannerNodeOptions`.
 """
 
 from __future__ import annotations
@@ -56,7 +56,6 @@ from m4m_msgs.srv import (
     RetrieveObject,
     ValidateTrajectories,
 )
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.action import ActionClient, ActionServer, CancelResponse  # type: ignore[attr-defined]
 from rclpy.action.server import ServerGoalHandle
 from rclpy.callback_groups import ReentrantCallbackGroup
@@ -614,6 +613,55 @@ class RetrieveRequest:
     execute: bool
 
 
+@dataclass(frozen=True, slots=True)
+class PlannerNodeOptions:
+    """The node's own parameters: where the other nodes are, and its timeouts.
+
+    Attributes:
+        arm_planner: the arm_planner node's name (its ``plan_retrieval`` and ``plan_push``
+            services); read at start.
+        mapf_planner: the mapf_planner node's name (its ``plan_mapf`` service); read at start.
+        validators: the ValidateTrajectories services to use; ``['']``: every service named
+            ``.../validate`` found.
+        scene_topic: the latched ``m4m_msgs/Scene`` topic; read at start.
+        get_scene_service: the GetScene service asked when no scene came on the topic; read at
+            start.
+        execute_action: the executor's ExecutePlan action; read at start.
+        discovery_timeout: how long to wait for a service to appear, seconds (> 0).
+        call_margin: added to the remaining budget as a service call's timeout, seconds (>= 0).
+        validation_timeout: timeout of one SimulatePush call, seconds (> 0).
+        execution_timeout: timeout of the ExecutePlan goal, seconds (> 0).
+        min_push_displacement: least displacement of the pushed object for a valid push,
+            metres (>= 0).
+    """
+
+    arm_planner: str = field(default='/arm_planner', metadata={'read_only': True})
+    mapf_planner: str = field(default='/mapf_planner', metadata={'read_only': True})
+    validators: tuple[str, ...] = ('',)
+    scene_topic: str = field(default='/scene_ingestion/scene', metadata={'read_only': True})
+    get_scene_service: str = field(
+        default='/scene_ingestion/get_scene', metadata={'read_only': True}
+    )
+    execute_action: str = field(default='/execute_plan', metadata={'read_only': True})
+    discovery_timeout: float = field(default=5.0, metadata={'min': 0.0})
+    call_margin: float = field(default=10.0, metadata={'min': 0.0})
+    validation_timeout: float = field(default=60.0, metadata={'min': 0.0})
+    execution_timeout: float = field(default=600.0, metadata={'min': 0.0})
+    min_push_displacement: float = field(default=0.01, metadata={'min': 0.0})
+
+    def __post_init__(self) -> None:
+        for name in ('discovery_timeout', 'validation_timeout', 'execution_timeout'):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                msg = f'PlannerNodeOptions.{name} must be a finite number > 0 s, got {value}'
+                raise ValueError(msg)
+        for name in ('call_margin', 'min_push_displacement'):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                msg = f'PlannerNodeOptions.{name} must be a finite number >= 0, got {value}'
+                raise ValueError(msg)
+
+
 class PlannerNode(Node):
     """The Retrieve action and RetrieveObject service (see the module docstring)."""
 
@@ -670,25 +718,8 @@ class PlannerNode(Node):
         self._log.info('serving the retrieve action and ~/retrieve_object')
 
     def _declare_parameters(self) -> None:
-        def declare(name: str, default: Any, description: str) -> None:
-            self.declare_parameter(name, default, ParameterDescriptor(description=description))
-
         declare_options(self, M4MOptions, exclude=NODE_EXCLUDED_OPTIONS)
-        declare('arm_planner', '/arm_planner', 'arm_planner node name (its services)')
-        declare('mapf_planner', '/mapf_planner', 'mapf_planner node name')
-        declare(
-            'validators',
-            [''],
-            'ValidateTrajectories services to use; [""]: every .../validate service found',
-        )
-        declare('scene_topic', '/scene_ingestion/scene', 'latched m4m_msgs/Scene topic')
-        declare('get_scene_service', '/scene_ingestion/get_scene', 'GetScene service')
-        declare('execute_action', '/execute_plan', 'ExecutePlan action of the executor')
-        declare('discovery_timeout', 5.0, 'wait for a service to appear, s (> 0)')
-        declare('call_margin', 10.0, 'added to the remaining budget as a call timeout, s')
-        declare('validation_timeout', 60.0, 'timeout of one SimulatePush call, s (> 0)')
-        declare('execution_timeout', 600.0, 'timeout of the ExecutePlan goal, s (> 0)')
-        declare('min_push_displacement', 0.01, 'least displacement of a valid push, m (>= 0)')
+        declare_options(self, PlannerNodeOptions)
 
     # Scene ------------------------------------------------------------------------------
 

@@ -50,7 +50,7 @@ from m4m_core.planning.m4m import M4MOptions  # noqa: E402
 from m4m_core.robot.pr2 import ARM_JOINTS, HOME_ARM_POSITIONS  # noqa: E402
 from m4m_core.scene.library import load_reference_scene  # noqa: E402
 from m4m_ros.conversions import scene_to_msg  # noqa: E402
-from m4m_ros.nodes.planner import NODE_EXCLUDED_OPTIONS  # noqa: E402
+from m4m_ros.nodes.planner import NODE_EXCLUDED_OPTIONS, PlannerNodeOptions  # noqa: E402
 from m4m_ros.qos import LATCHED  # noqa: E402
 
 DOMAIN_ID = 17  # distinct per ROS test module (see test/ros/README.md)
@@ -327,6 +327,7 @@ def test_planner_parameters_are_the_option_fields_and_bad_values_are_refused(
     fields = {f.name for f in dataclasses.fields(M4MOptions)}
     assert fields - NODE_EXCLUDED_OPTIONS <= names
     assert not names & NODE_EXCLUDED_OPTIONS
+    assert {f.name for f in dataclasses.fields(PlannerNodeOptions)} <= names
     described = client.call(
         DescribeParameters,
         '/planner/describe_parameters',
@@ -349,6 +350,12 @@ def test_planner_parameters_are_the_option_fields_and_bad_values_are_refused(
     )
     rejected = _set_planner_parameter(client, 'start_q', short)
     assert not rejected.successful and 'M4MOptions.start_q' in rejected.reason
+    zero = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=0.0)
+    rejected = _set_planner_parameter(client, 'discovery_timeout', zero)
+    assert not rejected.successful
+    assert 'PlannerNodeOptions.discovery_timeout must be a finite number > 0' in rejected.reason
+    read_only = _set_planner_parameter(client, 'scene_topic', string('/elsewhere'))
+    assert not read_only.successful  # read at start: changing it later would do nothing
     assert _set_planner_parameter(client, 'object_order', string('paper')).successful
 
 
