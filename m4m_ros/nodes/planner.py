@@ -668,8 +668,8 @@ class PlannerNode(Node):
     def __init__(self) -> None:
         super().__init__('planner')
         self._log = self.get_logger()  # type: ignore[no-untyped-call]
-        self._declare_parameters()
-        value = self.get_parameter
+        declare_options(self, M4MOptions, exclude=NODE_EXCLUDED_OPTIONS)
+        wiring = declare_options(self, PlannerNodeOptions)
         self._group = ReentrantCallbackGroup()
         self._busy = threading.Lock()
         self._scene_lock = threading.Lock()
@@ -680,29 +680,29 @@ class PlannerNode(Node):
         self._progress: Progress | None = None
         self._arm_retrieval = self.create_client(
             PlanRetrieval,
-            f'{value("arm_planner").value}/plan_retrieval',
+            f'{wiring.arm_planner}/plan_retrieval',
             callback_group=self._group,
         )
         self._arm_push = self.create_client(
-            PlanPush, f'{value("arm_planner").value}/plan_push', callback_group=self._group
+            PlanPush, f'{wiring.arm_planner}/plan_push', callback_group=self._group
         )
         self._mapf = self.create_client(
-            PlanMapf, f'{value("mapf_planner").value}/plan_mapf', callback_group=self._group
+            PlanMapf, f'{wiring.mapf_planner}/plan_mapf', callback_group=self._group
         )
         self._get_scene = self.create_client(
-            GetScene, str(value('get_scene_service').value), callback_group=self._group
+            GetScene, wiring.get_scene_service, callback_group=self._group
         )
         self._validator_clients: dict[str, Client] = {}
         self.create_subscription(
             SceneMsg,
-            str(value('scene_topic').value),
+            wiring.scene_topic,
             self._on_scene,
             LATCHED,
             callback_group=self._group,
         )
         self._markers = self.create_publisher(MarkerArray, '~/markers', LATCHED)
         self._execute = ActionClient(  # type: ignore[no-untyped-call]
-            self, ExecutePlan, str(value('execute_action').value), callback_group=self._group
+            self, ExecutePlan, wiring.execute_action, callback_group=self._group
         )
         self._server = ActionServer(  # type: ignore[no-untyped-call]
             self,
@@ -716,10 +716,6 @@ class PlannerNode(Node):
             RetrieveObject, '~/retrieve_object', self._on_service, callback_group=self._group
         )
         self._log.info('serving the retrieve action and ~/retrieve_object')
-
-    def _declare_parameters(self) -> None:
-        declare_options(self, M4MOptions, exclude=NODE_EXCLUDED_OPTIONS)
-        declare_options(self, PlannerNodeOptions)
 
     # Scene ------------------------------------------------------------------------------
 
@@ -742,8 +738,8 @@ class PlannerNode(Node):
 
     # Validators ---------------------------------------------------------------------------
 
-    def _validators(self) -> list[Client]:
-        names = [n for n in self.get_parameter('validators').value if n]
+    def _validators(self, configured: Sequence[str]) -> list[Client]:
+        names = [n for n in configured if n]
         if not names:
             names = sorted(
                 name
@@ -875,7 +871,7 @@ class PlannerNode(Node):
             return str(err)
 
     def _plan(self, request: RetrieveRequest, progress: Progress, result: Retrieve.Result) -> None:
-        value = self.get_parameter
+        settings = options_from_params(self, PlannerNodeOptions)
         options = self._options(request)
         if isinstance(options, str):
             result.error_code, result.error_message = R.INVALID_INPUT, f'retrieve: {options}'
@@ -883,8 +879,8 @@ class PlannerNode(Node):
         remote = Remote(
             self,
             progress,
-            float(value('call_margin').value),
-            float(value('discovery_timeout').value),
+            settings.call_margin,
+            settings.discovery_timeout,
         )
         scene = self._current_scene(remote)
         if scene is None:
@@ -908,9 +904,9 @@ class PlannerNode(Node):
         validation = RemoteValidation(
             remote,
             scene,
-            self._validators(),
-            float(value('validation_timeout').value),
-            float(value('min_push_displacement').value),
+            self._validators(settings.validators),
+            settings.validation_timeout,
+            settings.min_push_displacement,
             self._local_validator(scene),
             self._pool,
         )
@@ -922,7 +918,7 @@ class PlannerNode(Node):
         self._pool.submit(self._publish_markers, scene, outcome, list(mapf.last_paths))
         if outcome.status is PlanningStatus.SUCCESS and request.execute:
             progress.enter(Retrieve.Feedback.PHASE_EXECUTION)
-            self._run_plan(result, progress, remote)
+            self._run_plan(result, progress, remote, settings.execution_timeout)
 
     def _publish_markers(self, scene: Scene, outcome: M4MResult, paths: list[MapfPath]) -> None:
         """Publish the plan's markers (on the pool: the NGR's voxels take ~0.1 s to build)."""
@@ -940,7 +936,9 @@ class PlannerNode(Node):
         result.plan = plan_to_msg(outcome.plan, ooi_id=scene.ooi_id, grasp_candidate=grasp)
         result.statistics = statistics_to_msg(outcome.stats)
 
-    def _run_plan(self, result: Retrieve.Result, progress: Progress, remote: Remote) -> None:
+    def _run_plan(
+        self, result: Retrieve.Result, progress: Progress, remote: Remote, timeout: float
+    ) -> None:
         statistics: PlanningStatistics = result.statistics
         if not self._execute.wait_for_server(timeout_sec=remote.discovery):  # type: ignore[no-untyped-call]
             result.error_code = R.NODE_UNAVAILABLE
@@ -959,7 +957,7 @@ class PlannerNode(Node):
             wrapped = self._wait(
                 result_future,
                 progress,
-                float(self.get_parameter('execution_timeout').value),
+                timeout,
                 'ExecutePlan result',
             )
         except GoalCancelledError:
