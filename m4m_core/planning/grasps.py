@@ -47,7 +47,7 @@ from m4m_core.deadline import Deadline
 from m4m_core.geometry import Pose
 from m4m_core.planning.cartesian import CartesianOptions, straight_line
 from m4m_core.planning.grasp_depth import GraspDepth
-from m4m_core.planning.joint_planner import JointSpace
+from m4m_core.planning.joint_planner import JointSpace, as_rows
 from m4m_core.planning.ports import ArmCollisionChecker, ArmKinematics, BoolArray, IKSolver
 from m4m_core.robot.pr2 import GRASP_FRAME
 from m4m_core.scene.model import Scene
@@ -594,11 +594,7 @@ class _Tests:
             grasp_pose=grasp,
             pregrasp_pose=pregrasp,
             lift_pose=lifted,
-            approach=_rows(approach),
-            lift=_rows(approach[-1] + (up - up[0])),
+            approach=as_rows(approach),
+            lift=as_rows(approach[-1] + (up - up[0])),
             open_index=open_index,
         )
-
-
-def _rows(states: FloatArray) -> tuple[tuple[float, ...], ...]:
-    return tuple(tuple(float(v) for v in row) for row in states)

@@ -331,7 +331,7 @@ class JointPlanner:
             return JointPath(PlanningStatus.INVALID_INPUT, message='goal is in collision')
         if self.options.try_direct_first and self.segment_free(q_start, q_goal, checker):
             states = self.space.unwrap(np.stack([q_start, q_goal]))
-            return JointPath(PlanningStatus.SUCCESS, _rows(states), 'direct segment', 0, (1, 1))
+            return JointPath(PlanningStatus.SUCCESS, as_rows(states), 'direct segment', 0, (1, 1))
         limit = self.options.max_iterations if max_iterations is None else max_iterations
         if limit < 1:
             return JointPath(PlanningStatus.INVALID_INPUT, message='max_iterations must be >= 1')
@@ -344,7 +344,7 @@ class JointPlanner:
             return JointPath(status, message=msg, iterations=iterations, tree_sizes=sizes)
         path = self.shortcut(raw, checker, deadline, rng)
         msg = f'RRT-Connect, {iterations} iterations, {len(path)} states after shortcutting'
-        return JointPath(PlanningStatus.SUCCESS, _rows(path), msg, iterations, sizes)
+        return JointPath(PlanningStatus.SUCCESS, as_rows(path), msg, iterations, sizes)
 
     def _search(
         self,
@@ -430,5 +430,6 @@ def _drop_duplicates(space: JointSpace, path: FloatArray, tolerance: float = 1e-
     return path[keep]
 
 
-def _rows(states: FloatArray) -> tuple[tuple[float, ...], ...]:
+def as_rows(states: FloatArray) -> tuple[tuple[float, ...], ...]:
+    """`JointPath.states` from an (n, d) array: one tuple of floats per state."""
     return tuple(tuple(float(v) for v in row) for row in states)

@@ -22,8 +22,12 @@ and the arm's current state, the planner (reference notes §3.4-3.5, §11.1, §1
    held (so roll and pitch stay within the reference's 5°), out of the shelf until the held
    object is `retreat_clearance` in front of the shelf's open face, then optionally a
    joint-space plan back to the home state (which also finishes a retreat cut short by the
-   arm's reach; that part holds no orientation constraint). Every carried state is checked
-   with the OoI held.
+   arm's reach; that part holds no orientation constraint). When no grasp has a free straight
+   retreat (toward -x or back along the approach), the carried path from the lift state to the
+   home state is searched in joint space with the held object level, grasp by grasp, where
+   an immovable, the shelf or the arm's reach stops them (`level_extraction`: the reference's
+   extraction, roll and pitch within 5°; movables in the way are left to the pushes). Every
+   carried state is checked with the OoI held.
 
 Every search is bounded by iterations (`approach_iterations`, `home_iterations`) and sample
 counts (`max_grasps`, the grasp options), never by a wall-clock sub-budget, so the result is a
@@ -63,6 +67,7 @@ from m4m_core.planning.grasps import (
     sample_grasps,
 )
 from m4m_core.planning.joint_planner import JointPlanner, JointPlannerOptions, JointSpace
+from m4m_core.planning.level_planner import LevelPlanner, LevelPlannerOptions
 from m4m_core.planning.ports import (
     ArmCollisionChecker,
     ArmKinematics,
@@ -130,6 +135,16 @@ class RetrievalOptions:
         return_home: after the retreat, plan back to `home`, where the held object is free
             and out of the shelf (as after the retreat); elsewhere the retrieval ends where
             the retreat does.
+        level_extraction: when no grasp has a free straight retreat, plan the carried path
+            from the lift state to `home` in joint space, keeping the held object level
+            (`m4m_core.planning.level_planner`), for the grasps where `home` holds the object
+            free and out of the shelf, in the order they were tried: the reference's
+            extraction (notes §3.5: roll and pitch within 5°, yaw free). A straight retreat
+            is preferred because it sweeps less of the shelf (a smaller NGR), and a grasp
+            with a straight retreat that only movable objects stop is left to the pushes
+            that clear them. False keeps to the straight retreat.
+        level: the level extraction's tolerance and steps.
+        level_iterations: samples of each level extraction search (>= 1).
         home: the home arm state in rad (reference ``problem.yaml``).
     """
 
@@ -149,16 +164,19 @@ class RetrievalOptions:
     extraction_clearance: float = 0.06
     staging_clearance: float = 0.08
     return_home: bool = True
+    level_extraction: bool = True
+    level: LevelPlannerOptions = field(default_factory=LevelPlannerOptions)
+    level_iterations: int = 300
     home: tuple[float, ...] = HOME_ARM_POSITIONS
 
     def __post_init__(self) -> None:
         if self.max_grasps < 1:
             msg = f'max_grasps must be >= 1, got {self.max_grasps}'
             raise ValueError(msg)
-        if min(self.approach_iterations, self.home_iterations) < 1:
+        if min(self.approach_iterations, self.home_iterations, self.level_iterations) < 1:
             msg = (
-                'approach_iterations and home_iterations must be >= 1, got '
-                f'{self.approach_iterations} and {self.home_iterations}'
+                'approach_iterations, home_iterations and level_iterations must be >= 1, got '
+                f'{self.approach_iterations}, {self.home_iterations} and {self.level_iterations}'
             )
             raise ValueError(msg)
         if self.grasp_seed < 0:
@@ -286,8 +304,41 @@ class _BothCheckers:
 
 @dataclass(frozen=True, slots=True)
 class _Failure:
+    """Why a grasp gave no retrieval.
+
+    Attributes:
+        stage: the stage that failed.
+        detail: why.
+        movables_in_the_way: a straight retreat was stopped by movable objects only, so
+            pushing them may free it (the M4M loop's job, not the level extraction's).
+    """
+
     stage: str
     detail: str
+    movables_in_the_way: bool = False
+
+
+@dataclass(frozen=True, slots=True)
+class _LevelCandidate:
+    """A grasp whose straight retreats failed where `home` holds the object free and out.
+
+    Its level extraction (`RetrievalOptions.level_extraction`) is searched only once no grasp
+    has a straight one: a straight retreat sweeps less of the shelf, so π̂ and its NGR stay as
+    small as they were.
+
+    Attributes:
+        number: the grasp's position among the grasps tried, from 1.
+        grasp: the grasp.
+        closed: the approach and the move in up to the opening state, rad (n, 7).
+        carry: the checker of the carried states.
+        failure: why the straight retreats failed.
+    """
+
+    number: int
+    grasp: GraspCandidate
+    closed: FloatArray
+    carry: ArmCollisionChecker
+    failure: _Failure
 
 
 class RetrievalPlannerImpl:
@@ -330,6 +381,9 @@ class RetrievalPlannerImpl:
         self.open_collision = open_collision
         self.space = space if space is not None else JointSpace.pr2_right_arm()
         self.joint_planner = JointPlanner(self.space, self.options.joint_planner)
+        self.level_planner = LevelPlanner(
+            kinematics, GRASP_FRAME, self.space, self.options.level, self.joint_planner
+        )
         self.grasp_memo = GraspMemo(self.options.grasp_seed) if self.options.reuse_grasps else None
         self.grasp_depth = (
             GraspDepth.from_robot(kinematics, self.options.finger_opening)
@@ -405,13 +459,18 @@ class RetrievalPlannerImpl:
             self.grasp_memo,
             self.grasp_depth,
         )
+        level_candidates: list[_LevelCandidate] = []
+        level_failures: list[_Failure] = []
         for grasp in grasps:
             if tried >= self.options.max_grasps:
                 break
             tried += 1
             outcome = self._plan_with_grasp(
-                scene, obstacles, q_start, grasp, without_ooi, with_ooi, deadline, rng
+                scene, obstacles, q_start, grasp, without_ooi, with_ooi, deadline, rng, tried
             )
+            if isinstance(outcome, _LevelCandidate):
+                level_candidates.append(outcome)
+                outcome = outcome.failure
             if isinstance(outcome, _Failure):
                 failures.append(outcome)
                 continue
@@ -425,7 +484,26 @@ class RetrievalPlannerImpl:
                 grasp=grasp,
                 grasps_tried=tried,
             )
-        summary = '; '.join(f'{f.stage}: {f.detail}' for f in failures[:3])
+        for candidate in level_candidates:
+            level = self._level_extraction(candidate, deadline, rng)
+            if isinstance(level, _Failure):
+                level_failures.append(level)
+                continue
+            trajectory, grasp_index = level
+            msg = (
+                f'retrieval of object {scene.ooi_id} with grasp {candidate.number}, '
+                'extracted level in joint space'
+            )
+            return result(
+                PlanningStatus.SUCCESS,
+                msg,
+                trajectory=trajectory,
+                grasp_index=grasp_index,
+                grasp=candidate.grasp,
+                grasps_tried=tried,
+            )
+        shown = failures[:3] + level_failures[:1]
+        summary = '; '.join(f'{f.stage}: {f.detail}' for f in shown)
         if deadline.expired:
             msg = f'time budget exhausted after {tried} grasps of object {scene.ooi_id}'
             return result(
@@ -453,7 +531,13 @@ class RetrievalPlannerImpl:
         with_ooi: ArmCollisionChecker,
         deadline: Deadline,
         rng: np.random.Generator,
-    ) -> tuple[JointTrajectory, int] | _Failure:
+        number: int,
+    ) -> tuple[JointTrajectory, int] | _Failure | _LevelCandidate:
+        """The retrieval with `grasp`, the `number`-th tried, or why it failed.
+
+        A grasp whose straight retreats fail where home holds the object free and out comes
+        back as a `_LevelCandidate`.
+        """
         options = self.options
         approach_checker = _ApproachChecker(
             without_ooi, with_ooi, grasp.q_pregrasp, options.ooi_exempt_radius, self.space
@@ -478,11 +562,13 @@ class RetrievalPlannerImpl:
             and self._extracted(scene, home, held_at)
             and not carry.in_collision(home[None, :])[0]
         )
+        move_in = np.asarray(grasp.approach)
+        closed = np.vstack([approach, move_in[1 : grasp.open_index + 1]])
         retreat = self._retreat(scene, grasp, carry, held_at, finish_at_home=ends_home)
         if isinstance(retreat, _Failure):
+            if ends_home and options.level_extraction and not retreat.movables_in_the_way:
+                return _LevelCandidate(number, grasp, closed, carry, retreat)
             return retreat
-        move_in = np.asarray(grasp.approach)
-        closed = [approach, move_in[1 : grasp.open_index + 1]]
         carried = [move_in[-1:], np.asarray(grasp.lift)[1:], retreat[1:]]
         if ends_home:
             to_home = self.joint_planner.plan(
@@ -491,9 +577,22 @@ class RetrievalPlannerImpl:
             if to_home.status is not PlanningStatus.SUCCESS:
                 return _Failure('return home with the object', to_home.message)
             carried.append(to_home.as_array()[1:])
-        waypoints = self.space.unwrap(np.vstack(closed + carried))
-        split = sum(len(p) for p in closed)
-        return self._timed(waypoints[:split], waypoints[split:])
+        return self._timed(closed, np.vstack(carried))
+
+    def _level_extraction(
+        self, candidate: _LevelCandidate, deadline: Deadline, rng: np.random.Generator
+    ) -> tuple[JointTrajectory, int] | _Failure:
+        """The retrieval with the candidate's grasp, extracted level from the lift to home."""
+        grasp = candidate.grasp
+        home = np.asarray(self.options.home)
+        level = self.level_planner.plan(
+            grasp.q_lift, home, candidate.carry, deadline, rng, self.options.level_iterations
+        )
+        if level.status is not PlanningStatus.SUCCESS:
+            return _Failure('level extraction home', level.message)
+        move_in = np.asarray(grasp.approach)
+        carried = np.vstack([move_in[-1:], np.asarray(grasp.lift)[1:], level.as_array()[1:]])
+        return self._timed(candidate.closed, carried)
 
     def _carry_checker(
         self, scene: Scene, obstacles: frozenset[int], grasp: GraspCandidate, held: Attachment
@@ -521,9 +620,11 @@ class RetrievalPlannerImpl:
         """The timed trajectory and its opening index.
 
         `closed` (approach and move in, up to the opening state) and `carried` (grasp state,
-        lift, extraction) are densified separately; the open-gripper segment between them
-        stays one segment.
+        lift, extraction) are unwrapped together and densified separately; the open-gripper
+        segment between them stays one segment.
         """
+        waypoints = self.space.unwrap(np.vstack([closed, carried]))
+        closed, carried = waypoints[: len(closed)], waypoints[len(closed) :]
         timing = self.options.timing
         before, _ = densify(closed, timing.max_waypoint_step, self.space)
         after, _ = densify(carried, timing.max_waypoint_step, self.space)
@@ -636,6 +737,8 @@ class RetrievalPlannerImpl:
         if back[0] < -0.3:
             directions.append(back)
         detail = ''
+        movables = frozenset(o.id for o in scene.movables)
+        movables_in_the_way = False
         for direction in directions:
             distance = needed / -direction[0]
             target = lift_pose.copy()
@@ -652,8 +755,9 @@ class RetrievalPlannerImpl:
                 continue
             hits = np.flatnonzero(carry.in_collision(path.states[1:]))
             if hits.size:
-                blocking = sorted(carry.colliding_objects(path.states[1 + int(hits[0])]))
-                detail = f'the carried object or arm hits {blocking}'
+                blocking = carry.colliding_objects(path.states[1 + int(hits[0])])
+                detail = f'the carried object or arm hits {sorted(blocking)}'
+                movables_in_the_way |= bool(blocking) and blocking <= movables
                 continue
             return path.states
-        return _Failure('extraction out of the shelf', detail)
+        return _Failure('extraction out of the shelf', detail, movables_in_the_way)

@@ -298,3 +298,101 @@ def test_the_grasp_stops_before_the_open_gripper_meets_the_ooi_s_neighbours() ->
         scene, ArmCollisionOptions(object_ids=neighbours, padding=0.004, finger_angle=OPEN)
     )
     assert not opened.in_collision(q[result.grasp_index + 1][None])[0]
+
+
+def test_a_blocked_straight_retreat_gives_way_to_a_level_path_home() -> None:
+    # 300011: every straight extraction of the OoI (toward -x and back along the approach)
+    # takes it into immovable 7 or 8; the reference searched the extraction in joint space
+    # with the held object's roll and pitch within 5°. Its movables are left out here, as
+    # π̂ treats them (they would be in the replay's way).
+    full = load_reference_scene('300011')
+    scene = full.with_objects(o for o in full.objects if not o.is_movable)
+    obstacles = frozenset(o.id for o in scene.immovables)
+    straight = RetrievalPlannerImpl(
+        default_arm(), NumericIK(), ArmCollisionWorld(), RetrievalOptions(level_extraction=False)
+    ).plan_retrieval(scene, obstacles, HOME, Deadline(30.0), np.random.default_rng(0))
+    assert straight.status is PlanningStatus.NO_RETRIEVAL_PATH
+    assert 'extraction out of the shelf' in straight.message
+    result = retrieve(scene)
+    assert result.status is PlanningStatus.SUCCESS, result.message
+    assert result.trajectory is not None
+    q = positions(result)
+    space = JointSpace.pr2_right_arm()
+    np.testing.assert_allclose(space.difference(q[-1], HOME), 0.0, atol=1e-6)
+    # From the end of the lift on, the held OoI stays level and clear (exact checker).
+    g = result.grasp_index
+    arm = default_arm()
+    lift_end = (
+        g + 2 + int(np.argmax(arm.fk(q[g + 2 :], GRASP_FRAME)[:, 2, 3] >= at_z(q, g + 1) + 1e-3))
+    )
+    carried = np.vstack(
+        [space.interpolate(a, b, np.radians(0.5)) for a, b in itertools.pairwise(q[lift_end:])]
+    )
+    tilt = np.degrees(np.arccos(np.clip(arm.fk(carried, GRASP_FRAME)[:, 2, 2], -1.0, 1.0)))
+    assert tilt.max() <= 5.0
+    held_at = Pose.from_matrix(
+        np.linalg.inv(arm.fk(q[g + 1], GRASP_FRAME)) @ scene.ooi.pose.matrix()
+    )
+    others = frozenset(o.id for o in scene.obstacles) | frozenset(o.id for o in scene.shelf_parts)
+    carrying = ExactArmChecker(
+        scene, ArmCollisionOptions(object_ids=others, attached=AttachedObject(scene.ooi, held_at))
+    )
+    assert not carrying.in_collision(carried).any()
+    step = PlanStep(StepKind.RETRIEVE, result.trajectory, grasp_index=g)
+    with Validator(scene) as validator:
+        report = validator.simulate_plan(Plan(scene='300011', steps=(step,)))
+    assert report.violations == ()
+    assert report.retrieved
+
+
+class _SlabInTheWay:
+    """The project's collision world, plus a slab in front of the OoI that the carried states
+    (and only they) collide with, attributed to object `blame`."""
+
+    def __init__(self, x_range: tuple[float, float], blame: int) -> None:
+        self.inner = ArmCollisionWorld()
+        self.x_range = x_range
+        self.blame = blame
+
+    def checker(self, scene: Scene, obstacle_ids: frozenset[int], attached):  # type: ignore[no-untyped-def]
+        inner = self.inner.checker(scene, obstacle_ids, attached)
+        if attached is None:
+            return inner
+        low, high = self.x_range
+        blame = self.blame
+
+        class Checker:
+            def in_collision(self, q_batch: np.ndarray) -> np.ndarray:
+                x = default_arm().fk(np.atleast_2d(q_batch), GRASP_FRAME)[:, 0, 3]
+                return ((x >= low) & (x <= high)) | inner.in_collision(q_batch)
+
+            def colliding_objects(self, q: np.ndarray) -> frozenset[int]:
+                x = default_arm().fk(q, GRASP_FRAME)[0, 3]
+                return frozenset({blame}) if low <= x <= high else inner.colliding_objects(q)
+
+        return Checker()
+
+
+@pytest.mark.parametrize('blame', ['movable', 'immovable'])
+def test_a_level_extraction_is_searched_only_where_no_push_can_free_the_way(blame: str) -> None:
+    # 100000: a slab across the straight retreats, 3-6 cm in front of the OoI. Blamed on a
+    # movable object, pushing it is the M4M loop's job; blamed on an immovable, the planner
+    # searches the level extraction (which the slab, up to the shelf's top, also blocks).
+    scene = load_reference_scene('100000')
+    movable = scene.movables[0].id
+    culprit = movable if blame == 'movable' else scene.obstacles[0].id
+    x = scene.ooi.pose.position[0]
+    planner = RetrievalPlannerImpl(
+        default_arm(),
+        NumericIK(),
+        _SlabInTheWay((x - 0.06, x - 0.03), culprit),
+        RetrievalOptions(max_grasps=3, level_iterations=20),
+        open_collision=ArmCollisionWorld().with_finger_angle(0.5, 0.0),
+    )
+    obstacles = frozenset(o.id for o in scene.immovables)
+    result = planner.plan_retrieval(
+        scene, obstacles, HOME, Deadline(60.0), np.random.default_rng(0)
+    )
+    assert result.status is PlanningStatus.NO_RETRIEVAL_PATH
+    assert f'hits [{culprit}]' in result.message
+    assert ('level extraction home' in result.message) is (blame == 'immovable')
