@@ -27,13 +27,12 @@ import sys
 import threading
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from m4m_msgs.action import ExecutePlan
 from m4m_msgs.msg import Plan as PlanMsg
 from m4m_msgs.msg import Violation as ViolationMsg
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.action import ActionServer, CancelResponse, GoalResponse  # type: ignore[attr-defined]
 from rclpy.action.server import ServerGoalHandle
 from rclpy.callback_groups import ReentrantCallbackGroup
@@ -45,15 +44,84 @@ from trajectory_msgs.msg import JointTrajectoryPoint
 
 from m4m_core.plan.model import JointTrajectory, Plan, StepKind, TrajectoryPoint
 from m4m_core.robot.pr2 import ARM_JOINTS, GRIPPER_JOINTS
-from m4m_core.sim.live import wrapped_joint_gap
+from m4m_core.sim.live import MAX_FINGER_POSITION, wrapped_joint_gap
 from m4m_ros.conversions import MessageError, duration_to_msg, plan_from_msg, trajectory_to_msg
 from m4m_ros.nodes import run_node
+from m4m_ros.params import declare_options
 from m4m_ros.qos import LATCHED, RELIABLE_STREAM
 
 POLL = 0.005
 """Wall-clock polling period of the execution loop, seconds."""
 FEEDBACK_PERIOD = 0.1
 """Wall-clock period of feedback while a trajectory runs, seconds."""
+READ_ONLY = {'read_only': True}
+FINGER_RANGE = {'min': 0.0, 'max': MAX_FINGER_POSITION, 'read_only': True}
+
+
+@dataclass(frozen=True, slots=True)
+class ExecutorOptions:
+    """The executor's parameters, all read at start.
+
+    Attributes:
+        controller_name: the arm controller receiving the trajectories
+            (``/<name>/joint_trajectory``).
+        gripper_controller_name: the gripper controller receiving the finger commands.
+        joint_states_topic: the ``sensor_msgs/JointState`` topic tracked.
+        goal_tolerance: largest final error of any arm joint for a tracked trajectory, rad
+            (>= 0; the PR2 controller's 0.02).
+        goal_time_tolerance: time allowed past a trajectory's end to come within
+            `goal_tolerance`, seconds (>= 0; the PR2 controller's 0.6).
+        joint_states_timeout: wall-clock seconds without joint states before the goal fails
+            with CONTROLLER_TIMEOUT (> 0).
+        settle_duration: wait after each plan step, seconds (>= 0; the validator's 2).
+        push_gripper_position: finger angle during pushes, rad, in [0, 0.548].
+        gripper_open_position: finger angle of the opened gripper, rad, in [0, 0.548].
+        gripper_motion_duration: duration of the grasp's opening and closing, seconds (>= 0).
+        gripper_speed: finger speed of the other gripper moves, rad/s (> 0).
+        collect_violations: collect the simulator's violations and status during a goal.
+        violations_topic: the ``m4m_msgs/Violation`` topic collected.
+        status_topic: the simulator's status topic (``std_msgs/String``, JSON).
+    """
+
+    controller_name: str = field(default='r_arm_controller', metadata=READ_ONLY)
+    gripper_controller_name: str = field(default='r_gripper_controller', metadata=READ_ONLY)
+    joint_states_topic: str = field(default='/joint_states', metadata=READ_ONLY)
+    goal_tolerance: float = field(default=0.02, metadata={'min': 0.0, **READ_ONLY})
+    goal_time_tolerance: float = field(default=0.6, metadata={'min': 0.0, **READ_ONLY})
+    joint_states_timeout: float = field(default=2.0, metadata={'min': 0.0, **READ_ONLY})
+    settle_duration: float = field(default=2.0, metadata={'min': 0.0, **READ_ONLY})
+    push_gripper_position: float = field(default=0.2, metadata=FINGER_RANGE)
+    gripper_open_position: float = field(default=0.5, metadata=FINGER_RANGE)
+    gripper_motion_duration: float = field(default=1.0, metadata={'min': 0.0, **READ_ONLY})
+    gripper_speed: float = field(default=0.5, metadata={'min': 0.0, **READ_ONLY})
+    collect_violations: bool = field(default=True, metadata=READ_ONLY)
+    violations_topic: str = field(default='/sim_pr2/violations', metadata=READ_ONLY)
+    status_topic: str = field(default='/sim_pr2/status', metadata=READ_ONLY)
+
+    def __post_init__(self) -> None:
+        for name in ('joint_states_timeout', 'gripper_speed'):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                msg = f'ExecutorOptions.{name} must be a finite number > 0, got {value}'
+                raise ValueError(msg)
+        for name in (
+            'goal_tolerance',
+            'goal_time_tolerance',
+            'settle_duration',
+            'gripper_motion_duration',
+        ):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                msg = f'ExecutorOptions.{name} must be a finite number >= 0, got {value}'
+                raise ValueError(msg)
+        for name in ('push_gripper_position', 'gripper_open_position'):
+            value = getattr(self, name)
+            if not 0.0 <= value <= MAX_FINGER_POSITION:
+                msg = (
+                    f'ExecutorOptions.{name} must be in [0, {MAX_FINGER_POSITION}] rad, '
+                    f'got {value}'
+                )
+                raise ValueError(msg)
 
 
 class ExecutionError(Exception):
@@ -135,19 +203,8 @@ class ExecutorNode(Node):
     def __init__(self) -> None:
         super().__init__('executor')
         self._log = self.get_logger()  # type: ignore[no-untyped-call]
-        self._declare_parameters()
-        value = self.get_parameter
-        controller = str(value('controller_name').value)
-        gripper = str(value('gripper_controller_name').value)
-        self._goal_tolerance = float(value('goal_tolerance').value)
-        self._goal_time_tolerance = float(value('goal_time_tolerance').value)
-        self._joint_states_timeout = float(value('joint_states_timeout').value)
-        self._settle = float(value('settle_duration').value)
-        self._push_fingers = float(value('push_gripper_position').value)
-        self._open_fingers = float(value('gripper_open_position').value)
-        self._finger_duration = float(value('gripper_motion_duration').value)
-        self._finger_speed = float(value('gripper_speed').value)
-        self._collect = bool(value('collect_violations').value)
+        options = declare_options(self, ExecutorOptions)
+        self._options = options
 
         group = ReentrantCallbackGroup()
         self._lock = threading.Lock()
@@ -161,29 +218,29 @@ class ExecutorNode(Node):
         self._status_wall = -math.inf
 
         self._arm_pub = self.create_publisher(
-            JointTrajectoryMsg, f'/{controller}/joint_trajectory', 10
+            JointTrajectoryMsg, f'/{options.controller_name}/joint_trajectory', 10
         )
         self._gripper_pub = self.create_publisher(
-            JointTrajectoryMsg, f'/{gripper}/joint_trajectory', 10
+            JointTrajectoryMsg, f'/{options.gripper_controller_name}/joint_trajectory', 10
         )
         self.create_subscription(
             JointState,
-            str(value('joint_states_topic').value),
+            options.joint_states_topic,
             self._on_joint_state,
             10,
             callback_group=group,
         )
-        if self._collect:
+        if options.collect_violations:
             self.create_subscription(
                 ViolationMsg,
-                str(value('violations_topic').value),
+                options.violations_topic,
                 self._on_violation,
                 RELIABLE_STREAM,
                 callback_group=group,
             )
             self.create_subscription(
                 String,
-                str(value('status_topic').value),
+                options.status_topic,
                 self._on_status,
                 LATCHED,
                 callback_group=group,
@@ -197,35 +254,6 @@ class ExecutorNode(Node):
             cancel_callback=lambda _goal: CancelResponse.ACCEPT,
             callback_group=group,
         )
-
-    def _declare_parameters(self) -> None:
-        def declare(name: str, default: object, description: str, low: float = 0.0) -> None:
-            ranges = {}
-            if isinstance(default, float):
-                span = FloatingPointRange(from_value=low, to_value=1e6)
-                ranges['floating_point_range'] = [span]
-            descriptor = ParameterDescriptor(description=description, read_only=True, **ranges)
-            self.declare_parameter(name, default, descriptor)
-
-        declare('controller_name', 'r_arm_controller', 'arm controller receiving trajectories')
-        declare('gripper_controller_name', 'r_gripper_controller', 'gripper controller name')
-        declare('joint_states_topic', '/joint_states', 'sensor_msgs/JointState topic')
-        declare('goal_tolerance', 0.02, 'largest final error per arm joint, rad (PR2: 0.02)')
-        declare('goal_time_tolerance', 0.6, 'time allowed past a trajectory end, s (PR2: 0.6)')
-        declare(
-            'joint_states_timeout',
-            2.0,
-            'wall-clock seconds without /joint_states before CONTROLLER_TIMEOUT',
-            low=0.01,
-        )
-        declare('settle_duration', 2.0, 'wait after each plan step, s (validator: 2)')
-        declare('push_gripper_position', 0.2, 'finger angle during pushes, rad')
-        declare('gripper_open_position', 0.5, 'finger angle of the opened gripper, rad')
-        declare('gripper_motion_duration', 1.0, 'duration of the grasp opening and closing, s')
-        declare('gripper_speed', 0.5, 'finger speed of other gripper moves, rad/s', low=0.01)
-        declare('collect_violations', True, 'collect the simulator violations and status')
-        declare('violations_topic', '/sim_pr2/violations', 'm4m_msgs/Violation topic')
-        declare('status_topic', '/sim_pr2/status', 'simulator status (std_msgs/String JSON)')
 
     # -- subscriptions --------------------------------------------------------------------------
 
@@ -272,7 +300,7 @@ class ExecutorNode(Node):
         try:
             plan = validate_plan(goal_handle.request.plan)
             with self._lock:
-                self._violations = [] if self._collect else None
+                self._violations = [] if self._options.collect_violations else None
             self._run(goal_handle, plan)
             result.error_code = result.SUCCESS
         except ExecutionError as err:
@@ -307,28 +335,30 @@ class ExecutorNode(Node):
         return result
 
     def _actions(self, plan: Plan) -> list[tuple[int, _Action]]:
+        options = self._options
         actions: list[tuple[int, _Action]] = []
         for index, step in enumerate(plan.steps):
             trajectory = step.trajectory
             last = len(trajectory.points) - 1
             name = f'step {index} ({step.kind.value})'
             if step.kind is StepKind.PUSH:
-                actions.append((index, _Gripper(self._push_fingers, -1.0, f'{name} fingers')))
+                fingers = _Gripper(options.push_gripper_position, -1.0, f'{name} fingers')
+                actions.append((index, fingers))
                 actions.append((index, _Arm(trajectory, f'{name} trajectory')))
             else:
                 assert step.grasp_index is not None  # PlanStep guarantees it for retrievals
                 grasp = step.grasp_index
-                duration = self._finger_duration
+                duration = options.gripper_motion_duration
                 pieces: list[_Action | None] = [
                     _Gripper(0.0, -1.0, f'{name} fingers closed'),
                     self._arm(_part(trajectory, 0, grasp), f'{name} approach'),
-                    _Gripper(self._open_fingers, duration, f'{name} gripper opening'),
+                    _Gripper(options.gripper_open_position, duration, f'{name} gripper opening'),
                     self._arm(_part(trajectory, grasp, grasp + 1), f'{name} to the grasp'),
                     _Gripper(0.0, duration, f'{name} grasp'),
                     self._arm(_part(trajectory, grasp + 1, last), f'{name} extraction'),
                 ]
                 actions.extend((index, piece) for piece in pieces if piece is not None)
-            actions.append((index, _Wait(self._settle, f'{name} settle')))
+            actions.append((index, _Wait(options.settle_duration, f'{name} settle')))
         return actions
 
     @staticmethod
@@ -366,7 +396,7 @@ class ExecutorNode(Node):
         goal_handle.publish_feedback(feedback)  # type: ignore[no-untyped-call]
 
     def _wait_for_joint_states(self) -> None:
-        deadline = time.monotonic() + self._joint_states_timeout
+        deadline = time.monotonic() + self._options.joint_states_timeout
         while time.monotonic() < deadline:
             with self._lock:
                 have = all(n in self._positions for n in ARM_JOINTS)
@@ -375,7 +405,7 @@ class ExecutorNode(Node):
             time.sleep(POLL)
         raise ExecutionError(
             ExecutePlan.Result.CONTROLLER_TIMEOUT,
-            f'no /joint_states with the arm joints within {self._joint_states_timeout} s',
+            f'no /joint_states with the arm joints within {self._options.joint_states_timeout} s',
         )
 
     def _check(self, goal_handle: ServerGoalHandle) -> None:
@@ -385,7 +415,7 @@ class ExecutorNode(Node):
             raise ExecutionError(ExecutePlan.Result.CANCELED, 'canceled; the arm holds')
         with self._lock:
             silent = time.monotonic() - self._state_wall
-        if silent > self._joint_states_timeout:
+        if silent > self._options.joint_states_timeout:
             self._arm_pub.publish(JointTrajectoryMsg(joint_names=list(ARM_JOINTS)))
             raise ExecutionError(
                 ExecutePlan.Result.CONTROLLER_TIMEOUT,
@@ -406,7 +436,7 @@ class ExecutorNode(Node):
             if current is not None and abs(current - action.position) < 0.01:
                 return
             gap = 0.6 if current is None else abs(current - action.position)
-            duration = gap / self._finger_speed
+            duration = gap / self._options.gripper_speed
         point = JointTrajectoryPoint(
             positions=[action.position] * len(GRIPPER_JOINTS),
             time_from_start=duration_to_msg(duration),
@@ -425,6 +455,7 @@ class ExecutorNode(Node):
         done: float,
         total: float,
     ) -> None:
+        options = self._options
         trajectory = action.trajectory
         final = trajectory.arm_positions(len(trajectory.points) - 1)
         start = self._clock_seconds()
@@ -439,14 +470,15 @@ class ExecutorNode(Node):
             if state_time >= end:
                 error = self._error(final, current)
                 worst = int(np.argmax(error))
-                if error[worst] <= self._goal_tolerance:
+                tolerance, late = options.goal_tolerance, options.goal_time_tolerance
+                if error[worst] <= tolerance:
                     return
-                if state_time > end + self._goal_time_tolerance:
+                if state_time > end + late:
                     raise ExecutionError(
                         ExecutePlan.Result.CONTROLLER_TIMEOUT,
                         f'{action.what}: joint {ARM_JOINTS[worst]} is {error[worst]:.4f} rad '
-                        f'from the final point {self._goal_time_tolerance} s after the end '
-                        f'(goal tolerance {self._goal_tolerance} rad)',
+                        f'from the final point {late} s after the end '
+                        f'(goal tolerance {tolerance} rad)',
                     )
             if time.monotonic() >= next_feedback:
                 elapsed = min(max(self._clock_seconds() - start, 0.0), trajectory.duration)
@@ -461,7 +493,7 @@ class ExecutorNode(Node):
 
     def _retrieved(self) -> bool:
         """The simulator's ``retrieved`` flag, from a status received after now (1 s wait)."""
-        if not self._collect:
+        if not self._options.collect_violations:
             return False
         asked = time.monotonic()
         while time.monotonic() < asked + 1.0:

@@ -301,3 +301,21 @@ def test_cancel_stops_the_arm_and_a_second_goal_is_rejected(client: Client) -> N
     # Serving again after the cancel.
     result = client.execute(PlanMsg(scene_name=SCENE), timeout=10.0)
     assert result.error_code == Result.INVALID_PLAN
+
+
+@pytest.mark.parametrize(
+    ('name', 'value'),
+    [('gripper_open_position', '0.9'), ('gripper_speed', '0.0'), ('goal_tolerance', '-0.1')],
+)
+def test_a_bad_parameter_stops_the_executor_naming_it(
+    tmp_path: Path, name: str, value: str
+) -> None:
+    process = _start('executor', {name: value}, tmp_path)
+    try:
+        code = process.wait(timeout=30.0)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    assert code != 0
+    log = (tmp_path / 'executor.log').read_text()
+    assert name in log
