@@ -184,8 +184,8 @@ class JointPath:
         return np.asarray(self.states, dtype=np.float64)
 
 
-class _Tree:
-    """States and parent links of one RRT tree, in a growing array."""
+class SearchTree:
+    """States and parent links of one RRT tree, in a growing array (also `LevelPlanner`'s)."""
 
     def __init__(self, root: FloatArray) -> None:
         self._states = np.empty((256, root.shape[0]), dtype=np.float64)
@@ -197,9 +197,11 @@ class _Tree:
 
     @property
     def states(self) -> FloatArray:
+        """The tree's states, (n, d) rad, in the order they were added (a view)."""
         return self._states[: len(self.parents)]
 
     def add(self, state: FloatArray, parent: int) -> int:
+        """Add `state` under the state at index `parent`; returns its index."""
         size = len(self.parents)
         if size == self._states.shape[0]:
             self._states = np.concatenate([self._states, np.empty_like(self._states)])
@@ -262,11 +264,11 @@ class JointPlanner:
             return np.asarray(a + delta, dtype=np.float64)
         return np.asarray(a + delta * (self.options.max_extension / length), dtype=np.float64)
 
-    def _nearest(self, tree: _Tree, state: FloatArray) -> int:
+    def _nearest(self, tree: SearchTree, state: FloatArray) -> int:
         return int(np.argmin(self.space.distance(tree.states, state[None, :])))
 
     def _extend(
-        self, tree: _Tree, target: FloatArray, checker: ArmCollisionChecker
+        self, tree: SearchTree, target: FloatArray, checker: ArmCollisionChecker
     ) -> tuple[int, bool]:
         """One bounded step toward target; (new index or -1 if trapped, target reached)."""
         near = self._nearest(tree, target)
@@ -278,7 +280,7 @@ class JointPlanner:
         return tree.add(state, near), reached and reached_goal
 
     def _connect(
-        self, tree: _Tree, target: FloatArray, checker: ArmCollisionChecker
+        self, tree: SearchTree, target: FloatArray, checker: ArmCollisionChecker
     ) -> tuple[int, bool]:
         """Greedy extension toward target until it is reached or blocked."""
         index, reached = -1, False
@@ -355,7 +357,7 @@ class JointPlanner:
         rng: np.random.Generator,
         max_iterations: int,
     ) -> tuple[FloatArray | None, int, tuple[int, int], PlanningStatus]:
-        start_tree, goal_tree = _Tree(q_start), _Tree(q_goal)
+        start_tree, goal_tree = SearchTree(q_start), SearchTree(q_goal)
         grow, other = start_tree, goal_tree
         for iteration in range(1, max_iterations + 1):
             if deadline.expired:

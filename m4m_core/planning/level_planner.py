@@ -24,7 +24,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from m4m_core.deadline import Deadline
-from m4m_core.planning.joint_planner import JointPath, JointPlanner, JointSpace, as_rows
+from m4m_core.planning.joint_planner import (
+    JointPath,
+    JointPlanner,
+    JointSpace,
+    SearchTree,
+    as_rows,
+)
 from m4m_core.planning.ports import ArmCollisionChecker, ArmKinematics
 from m4m_core.planning.status import PlanningStatus
 
@@ -194,7 +200,7 @@ class LevelPlanner:
         if self.edges.segment_free(q_start, q_goal, level):
             states = self.space.unwrap(np.stack([q_start, q_goal]))
             return JointPath(PlanningStatus.SUCCESS, as_rows(states), 'direct segment', 0, (1, 1))
-        trees = ([q_start], [0]), ([q_goal], [0])
+        trees = SearchTree(q_start), SearchTree(q_goal)
         for iteration in range(1, max_iterations + 1):
             if deadline.expired:
                 return self._failed(PlanningStatus.TIMEOUT, iteration - 1, trees)
@@ -202,30 +208,27 @@ class LevelPlanner:
             new, _ = self._grow(grow, self.space.sample(rng), level)
             if new < 0:
                 continue
-            joint, reached = self._grow(other, grow[0][new], level)
+            joint, reached = self._grow(other, grow.states[new], level)
             if reached:
-                path = [*_branch(grow, new), *_branch(other, joint)[::-1]]
+                path = [*grow.branch(new), *other.branch(joint)[::-1]]
                 if grow is trees[1]:
                     path.reverse()
                 raw = self.space.unwrap(np.asarray(path, dtype=np.float64))
                 smooth = self.edges.shortcut(raw, level, deadline, rng)
                 msg = f'level RRT-Connect, {iteration} iterations, {len(smooth)} states'
-                sizes = (len(trees[0][0]), len(trees[1][0]))
+                sizes = (len(trees[0]), len(trees[1]))
                 return JointPath(PlanningStatus.SUCCESS, as_rows(smooth), msg, iteration, sizes)
         return self._failed(PlanningStatus.NO_PATH, max_iterations, trees)
 
-    def _grow(
-        self, tree: tuple[list[FloatArray], list[int]], target: FloatArray, level: LevelChecker
-    ) -> tuple[int, bool]:
+    def _grow(self, tree: SearchTree, target: FloatArray, level: LevelChecker) -> tuple[int, bool]:
         """Projected steps from the tree's nearest state toward `target` until blocked.
 
         Returns:
             The index of the last state added (-1 if none) and whether `target` was joined: a
             free, level straight edge from the last state to it.
         """
-        states, parents = tree
-        near = int(np.argmin(self.space.distance(np.asarray(states), target[None, :])))
-        index, current = near, states[near]
+        near = int(np.argmin(self.space.distance(tree.states, target[None, :])))
+        index, current = near, tree.states[near].copy()
         added = -1
         remaining = float(self.space.distance(current, target))
         while True:
@@ -239,28 +242,16 @@ class LevelPlanner:
             stalled = after > remaining - MIN_PROGRESS * self.options.step
             if stalled or not self.edges.segment_free(current, stepped, level):
                 return added, False
-            states.append(stepped)
-            parents.append(index)
-            index = added = len(states) - 1
+            index = added = tree.add(stepped, index)
             current, remaining = stepped, after
 
     @staticmethod
     def _failed(
         status: PlanningStatus,
         iterations: int,
-        trees: tuple[tuple[list[FloatArray], list[int]], ...],
+        trees: tuple[SearchTree, SearchTree],
     ) -> JointPath:
-        sizes = (len(trees[0][0]), len(trees[1][0]))
+        sizes = (len(trees[0]), len(trees[1]))
         word = 'time budget exhausted' if status is PlanningStatus.TIMEOUT else 'no level path'
         msg = f'{word} after {iterations} iterations (trees of {sizes[0]} and {sizes[1]})'
         return JointPath(status, message=msg, iterations=iterations, tree_sizes=sizes)
-
-
-def _branch(tree: tuple[list[FloatArray], list[int]], index: int) -> list[FloatArray]:
-    """The states from the tree's root to `index`, root first."""
-    states, parents = tree
-    branch = [states[index]]
-    while index != 0:
-        index = parents[index]
-        branch.append(states[index])
-    return branch[::-1]
