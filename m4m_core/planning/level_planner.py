@@ -142,8 +142,8 @@ class LevelPlanner:
     def project(self, q: FloatArray) -> FloatArray | None:
         """`q` moved onto the constraint (tilt within half the tolerance), or None.
 
-        A state already within half the tolerance is returned unchanged; so are the two ends
-        of a query, which need only be within the tolerance.
+        A state already within half the tolerance is returned unchanged. A query's start and
+        goal are never projected: they need only be within the tolerance.
         """
         options = self.options
         target = 0.5 * options.tolerance
