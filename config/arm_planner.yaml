@@ -11,6 +11,8 @@ arm_planner:
     push.start_clearance: 0.01      # m: push starts nearer an object are redrawn (reference 1 cm)
     push.start_draws: 20            # draws per sample until a push start is clear
     push.approach_speed_fraction: 0.3  # of the velocity limits; push and retreat use 0.1
+    push.partial_pushes: true       # keep the part of a push the arm can follow (not in the paper)
+    push.min_partial_advance: 0.03  # m a partial push's tool must go past the stand-off
     ngr.resolution: 0.01            # m (reference: 1 cm voxels)
     ngr.bounds_min: [0.25, -1.0, 0.70]
     ngr.bounds_max: [1.15, 0.0, 1.15]

@@ -15,7 +15,9 @@ Given the path of a movable object from the MAPF solution, the planner
 5. follows each segment (x_push^{i-1}, x_push^i) in Cartesian steps of ~1 cm, each solved by damped
    least squares from the previous configuration with the tool's orientation held (the
    reference's Jacobian controller), checking only the immovable world (touching movables is
-   the point of a push);
+   the point of a push); where the arm cannot follow it to the end, the paper has no push, and
+   with ``partial_pushes`` (our addition) the longest prefix it can follow is kept if it goes
+   far enough past the stand-off to move the object;
 6. appends the retreat, the push configurations in reverse, so the tool backs out to x_push^0.
 
 The tool frame (`m4m_core.robot.pr2.TOOL_FRAME`) keeps one orientation during the push. The paper
@@ -182,6 +184,15 @@ class PushOptions:
         start_draws: push-point draws per sample until one has a clear start (>= 1).
         require_contact: reject pushes whose arm motion never touches the pushed object
             (reference §6.7).
+        partial_pushes: when no start of a sample can follow the whole push (the arm's reach
+            ends, IK changes branch, or the arm would touch the immovable world), keep the
+            longest prefix it can follow, if it goes at least ``standoff +
+            min_partial_advance`` along the push points (our addition; the paper and the
+            reference reject such a push). A push the arm can follow to its end is always
+            preferred. The M4M loop replans from wherever the partial push leaves the objects.
+        min_partial_advance: how far a partial push's tool must go beyond the stand-off, so
+            that it moves the object, metres (> 0). The simulation still requires the object
+            to move (`m4m_core.sim.validator.ExecutionOptions.min_push_displacement`).
     """
 
     sigma: float = 0.025
@@ -204,6 +215,8 @@ class PushOptions:
     start_clearance: float = 0.01
     start_draws: int = 20
     require_contact: bool = True
+    partial_pushes: bool = True
+    min_partial_advance: float = 0.03
 
     def __post_init__(self) -> None:
         non_negative = {
@@ -216,6 +229,7 @@ class PushOptions:
             'shortcut_resolution': self.shortcut_resolution,
             'cartesian_step': self.cartesian_step,
             'max_joint_step': self.max_joint_step,
+            'min_partial_advance': self.min_partial_advance,
         }
         for name, value in non_negative.items():
             if not (math.isfinite(value) and value >= 0):
@@ -293,6 +307,8 @@ class PushCandidate:
         push_end: index of the last push configuration (the retreat follows).
         push_points: tool positions x_push^0..x_push^n in the planning frame, metres.
         goal_xy: where the MAPF path wants the object's centre, metres.
+        complete: the tool reaches the last push point; False for a partial push
+            (`PushOptions.partial_pushes`), which stops short.
     """
 
     object_id: int
@@ -302,6 +318,7 @@ class PushCandidate:
     push_end: int
     push_points: tuple[tuple[float, float, float], ...]
     goal_xy: XY
+    complete: bool = True
 
     @property
     def final_configuration(self) -> JointArray:
@@ -616,41 +633,50 @@ def _sample_push(
     )
     failure = PushFailure.START_IK
     free = _free_starts(starts, all_objects, closed)
+    chosen: _FollowedPush | None = None
     for q_push0 in free[: options.start_candidates]:
-        push = _follow_segments(points, q_push0, immovable, ports, options)
-        if push is None:
+        followed = _follow_segments(points, q_push0, immovable, ports, options)
+        if followed is None:
             failure = PushFailure.PUSH_IK
             continue
-        if options.require_contact and not _touches(scene, object_id, push, world):
+        if options.require_contact and not _touches(scene, object_id, followed.states, world):
             failure = PushFailure.NO_CONTACT
             continue
-        # The first start that passes every check is planned to; others are not tried.
-        if deadline.expired:
-            return PushFailure.TIMEOUT
-        start = np.asarray(q_start, dtype=np.float64)
-        approach = ports.joint_planner.plan(
-            start, q_push0, all_objects, deadline, rng, options.approach_iterations
-        )
-        if approach.status is not PlanningStatus.SUCCESS:
-            return PushFailure.TIMEOUT if deadline.expired else PushFailure.APPROACH
-        approach_states = approach.as_array()
-        # The planner may shift continuous joints by 2π at the goal; push from where it ends.
-        push = push + (approach_states[-1] - q_push0)
-        waypoints = np.vstack([approach_states, push[1:], push[-2::-1]])
-        approach_end = len(approach_states) - 1
-        fractions = [options.approach_speed_fraction] * approach_end
-        fractions += [ports.timing.speed_fraction] * (len(waypoints) - 1 - approach_end)
-        trajectory, _ = profile(waypoints, ports.timing, fractions)
-        return PushCandidate(
-            object_id=object_id,
-            trajectory=trajectory,
-            waypoints=waypoints,
-            approach_end=approach_end,
-            push_end=approach_end + len(push) - 1,
-            push_points=points,
-            goal_xy=corners[-1],
-        )
-    return failure
+        if followed.complete:
+            chosen = followed
+            break
+        if chosen is None or followed.travelled > chosen.travelled:
+            chosen = followed
+    if chosen is None:
+        return failure
+    # The first complete push is planned to, else the longest partial one; others are not.
+    if deadline.expired:
+        return PushFailure.TIMEOUT
+    start = np.asarray(q_start, dtype=np.float64)
+    q_push0 = chosen.states[0]
+    approach = ports.joint_planner.plan(
+        start, q_push0, all_objects, deadline, rng, options.approach_iterations
+    )
+    if approach.status is not PlanningStatus.SUCCESS:
+        return PushFailure.TIMEOUT if deadline.expired else PushFailure.APPROACH
+    approach_states = approach.as_array()
+    # The planner may shift continuous joints by 2π at the goal; push from where it ends.
+    push = chosen.states + (approach_states[-1] - q_push0)
+    waypoints = np.vstack([approach_states, push[1:], push[-2::-1]])
+    approach_end = len(approach_states) - 1
+    fractions = [options.approach_speed_fraction] * approach_end
+    fractions += [ports.timing.speed_fraction] * (len(waypoints) - 1 - approach_end)
+    trajectory, _ = profile(waypoints, ports.timing, fractions)
+    return PushCandidate(
+        object_id=object_id,
+        trajectory=trajectory,
+        waypoints=waypoints,
+        approach_end=approach_end,
+        push_end=approach_end + len(push) - 1,
+        push_points=points,
+        goal_xy=corners[-1],
+        complete=chosen.complete,
+    )
 
 
 def _preferred_starts(
@@ -700,19 +726,37 @@ def _touches(scene: Scene, object_id: int, push: JointArray, world: CollisionWor
     return bool(np.any(target_only.in_collision(push)))
 
 
+@dataclass(frozen=True, slots=True)
+class _FollowedPush:
+    """The push configurations an arm can follow from a push start.
+
+    Attributes:
+        states: (m, 7) configurations from the push start, radians.
+        travelled: the tool's path length along them, metres.
+        complete: they reach the last push point.
+    """
+
+    states: JointArray
+    travelled: float
+    complete: bool
+
+
 def _follow_segments(
     points: Sequence[tuple[float, float, float]],
     q_push0: JointArray,
     immovable: ArmCollisionChecker,
     ports: PushPorts,
     options: PushOptions,
-) -> JointArray | None:
-    """Cartesian straight lines through the push points; configurations (m, 7), or None.
+) -> _FollowedPush | None:
+    """Cartesian straight lines through the push points, as far as the arm can follow them.
 
     The tool keeps its push-start orientation; each step (at most ``cartesian_step``) is
     solved by damped least squares from the previous configuration (the reference's
     Jacobian-based controller, notes §6.6). The push may touch movables but not the immovable
-    world (immovables, the object of interest, the shelf).
+    world (immovables, the object of interest, the shelf): it ends before the first
+    configuration that does, or where IK stops. Such a partial push is returned only with
+    `PushOptions.partial_pushes` and when the tool goes at least ``standoff +
+    min_partial_advance``; None otherwise.
     """
     cartesian = CartesianOptions(
         position_step=options.cartesian_step, max_joint_step=options.max_joint_step
@@ -720,19 +764,31 @@ def _follow_segments(
     orientation = ports.kinematics.fk(q_push0, TOOL_FRAME)[:3, :3]
     states = [q_push0[None, :]]
     q = q_push0
+    complete = True
     for point in points[1:]:
         target = np.eye(4)
         target[:3, :3] = orientation
         target[:3, 3] = point
         line = straight_line(ports.kinematics, q, target, TOOL_FRAME, ports.space, cartesian)
-        if not line.reached:
-            return None
         states.append(line.states[1:])
+        if not line.reached:
+            complete = False
+            break
         q = line.states[-1]
     path = np.vstack(states)
-    if bool(np.any(immovable.in_collision(path))):
+    touching = np.asarray(immovable.in_collision(path), dtype=bool)
+    if touching.any():
+        complete = False
+        path = path[: int(np.argmax(touching))]
+    if len(path) < 2:
         return None
-    return path
+    tool = ports.kinematics.fk(path, TOOL_FRAME)[:, :3, 3]
+    travelled = float(np.sum(np.linalg.norm(np.diff(tool, axis=0), axis=1)))
+    if not complete and not (
+        options.partial_pushes and travelled >= options.standoff + options.min_partial_advance
+    ):
+        return None
+    return _FollowedPush(path, travelled, complete)
 
 
 class FclObjectCollision:

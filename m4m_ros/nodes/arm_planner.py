@@ -8,7 +8,8 @@ uses (`m4m_core.planning.m4m.default_ports`):
   Algorithm 1) or every object (``true``); with ``compute_ngr`` also the negative goal region
   swept along the trajectory (`NgrFromRetrieval`, paper §IV).
 - ``~/plan_push`` (``m4m_msgs/PlanPush``): `PushPlanner.plan_push` along an object's MAPF path,
-  up to ``max_candidates`` candidates (each a further call with the same generator).
+  up to ``max_candidates`` candidates (each a further call with the same generator), each
+  marked ``complete`` or not (a partial push, `PushOptions.partial_pushes`).
 
 All randomness comes from ``numpy.random.default_rng(request.seed)``: the same request gives the
 same answer. Malformed requests (bad scene, joint vector, budget, path) are answered with
@@ -229,6 +230,7 @@ class ArmPlannerNode(Node):
         rng = np.random.default_rng(request.seed)
         failures: list[str] = []
         candidates: list[JointTrajectoryMsg] = []
+        complete: list[bool] = []
         while len(candidates) < wanted and not deadline.expired:
             planned = self._push.plan_push(scene, object_id, xy, q, rng, deadline)
             if planned.candidate is None:
@@ -237,7 +239,9 @@ class ArmPlannerNode(Node):
                     break
                 continue
             candidates.append(trajectory_to_msg(planned.candidate.trajectory))
+            complete.append(planned.candidate.complete)
         response.candidates = candidates
+        response.complete = complete
         if candidates:
             response.error_code = PlanPush.Response.SUCCESS
             return

@@ -418,6 +418,7 @@ class RemotePushPlanner:
             push_end=len(trajectory.points) - 1,
             push_points=(),
             goal_xy=path[-1],
+            complete=bool(response.complete[0]),
         )
         return PushPlanResult(object_id, candidate)
 

@@ -37,6 +37,7 @@ from m4m_core.robot.pr2 import HOME_ARM_POSITIONS, TOOL_FRAME
 from m4m_core.scene.library import load_reference_scene
 from m4m_core.scene.model import ObjectKind, Scene, SceneObject, Shape
 from m4m_core.scene.shelf import FLOOR_TOP_Z, shelf_part_poses
+from m4m_core.sim.validator import Validator
 
 TOOL_RADIUS = 0.02
 
@@ -365,6 +366,10 @@ def test_plan_push_is_a_function_of_the_generator_state() -> None:
     assert other is not None and not np.array_equal(a.waypoints, other.waypoints)
 
 
+# The paper's and the reference's PlanPush: a push the arm cannot follow to its end is rejected.
+WHOLE_PUSHES_ONLY = replace(TOY_OPTIONS, partial_pushes=False)
+
+
 def test_a_push_through_an_immovable_is_rejected() -> None:
     # An obstacle right behind the target location: the tool would have to pass through it.
     scene = toy_scene(box(7, ObjectKind.IMMOVABLE, 0.75, -0.33, half=0.03))
@@ -375,7 +380,7 @@ def test_a_push_through_an_immovable_is_rejected() -> None:
         path,
         HOME,
         ports(),
-        replace(TOY_OPTIONS, sigma=0.0, shortcut=False),
+        replace(WHOLE_PUSHES_ONLY, sigma=0.0, shortcut=False),
         np.random.default_rng(0),
         Deadline(10),
     )
@@ -389,7 +394,14 @@ def test_an_unreachable_push_end_is_reported() -> None:
     path = straight_path((0.75, -0.5), (1.05, -0.5))  # the toy arm reaches x <= 1.0
     path_back = straight_path((0.75, -0.5), (0.5, -0.5))
     assert plan_push(
-        scene, 10, path_back, HOME, ports(), TOY_OPTIONS, np.random.default_rng(0), Deadline(10)
+        scene,
+        10,
+        path_back,
+        HOME,
+        ports(),
+        WHOLE_PUSHES_ONLY,
+        np.random.default_rng(0),
+        Deadline(10),
     ).found
     result = plan_push(
         scene,
@@ -397,11 +409,68 @@ def test_an_unreachable_push_end_is_reported() -> None:
         path,
         HOME,
         ports(),
-        replace(TOY_OPTIONS, sigma=0.0),
+        replace(WHOLE_PUSHES_ONLY, sigma=0.0),
         np.random.default_rng(0),
         Deadline(10),
     )
     assert not result.found and PushFailure.PUSH_IK in result.failures
+
+
+def _push_tool_positions(cand: PushCandidate) -> NDArray[np.float64]:
+    return _tool_positions(cand)[cand.approach_end : cand.push_end + 1]
+
+
+def test_a_push_the_arm_can_follow_to_its_end_is_complete() -> None:
+    path = straight_path((0.75, -0.5), (0.5, -0.5))
+    cand = plan_push(
+        toy_scene(), 10, path, HOME, ports(), TOY_OPTIONS, np.random.default_rng(0), Deadline(10)
+    ).candidate
+    assert cand is not None and cand.complete
+    assert _push_tool_positions(cand)[-1] == pytest.approx(cand.push_points[-1], abs=1e-4)
+
+
+def test_a_push_into_an_immovable_stops_short_of_it_as_a_partial_push() -> None:
+    scene = toy_scene(box(7, ObjectKind.IMMOVABLE, 0.75, -0.33, half=0.03))
+    path = straight_path((0.75, -0.5), (0.75, -0.3))
+    options = replace(TOY_OPTIONS, sigma=0.0, shortcut=False)
+    cand = plan_push(
+        scene, 10, path, HOME, ports(), options, np.random.default_rng(0), Deadline(10)
+    ).candidate
+    assert cand is not None and not cand.complete
+    # It never touches the immovable, goes as far as the next 1 cm step would not, and pushes
+    # the movable on the way; the retreat still brings the tool back to the push start.
+    immovables = frozenset(o.id for o in scene.immovables)
+    assert not np.any(PointChecker(scene, immovables).in_collision(cand.waypoints))
+    push = _push_tool_positions(cand)
+    lower_y = scene[7].world_aabb()[0][1]
+    assert lower_y - TOOL_RADIUS - 0.0105 <= push[-1, 1] < lower_y - TOOL_RADIUS
+    assert np.any(PointChecker(scene, frozenset({10})).in_collision(cand.waypoints))
+    assert np.allclose(cand.waypoints[-1], cand.waypoints[cand.approach_end])
+
+
+def test_a_partial_push_ends_where_the_arm_stops_reaching() -> None:
+    path = straight_path((0.75, -0.5), (1.05, -0.5))  # the toy arm reaches x <= 1.0
+    options = replace(TOY_OPTIONS, sigma=0.0)
+    cand = plan_push(
+        toy_scene(), 10, path, HOME, ports(), options, np.random.default_rng(0), Deadline(10)
+    ).candidate
+    assert cand is not None and not cand.complete
+    push = _push_tool_positions(cand)
+    assert 1.0 - 0.0105 <= push[-1, 0] <= 1.0
+    assert np.all(cand.waypoints[:, 0] <= 1.0)
+
+
+def test_a_partial_push_must_go_past_the_standoff_by_the_minimum_advance() -> None:
+    # The tool starts 5 cm behind the box (x 0.66) and can reach x 1.0: 34 cm of travel.
+    path = straight_path((0.75, -0.5), (1.05, -0.5))
+    for advance, found in ((0.25, True), (0.30, False)):
+        options = replace(TOY_OPTIONS, sigma=0.0, min_partial_advance=advance)
+        result = plan_push(
+            toy_scene(), 10, path, HOME, ports(), options, np.random.default_rng(0), Deadline(10)
+        )
+        assert result.found is found, advance
+        if not found:
+            assert set(result.failures) == {PushFailure.PUSH_IK}
 
 
 def test_a_path_that_does_not_move_is_degenerate() -> None:
@@ -443,6 +512,7 @@ def test_an_expired_deadline_stops_sampling() -> None:
         ('tool_pitches', ()),
         ('standoff', math.nan),
         ('approach_speed_fraction', 0.0),
+        ('min_partial_advance', 0.0),
     ],
 )
 def test_bad_options_name_the_field(field: str, value: object) -> None:
@@ -551,3 +621,34 @@ def test_a_pr2_push_is_the_same_with_its_start_ik_solved_together_or_one_at_a_ti
     # The push starts at the first push point.
     tool = together.kinematics.fk(a.waypoints[a.approach_end], TOOL_FRAME)
     assert np.allclose(tool[:3, 3], a.push_points[0], atol=1e-3)
+
+
+def test_a_pr2_push_beyond_reach_is_cut_short_and_still_moves_the_object_in_simulation() -> None:
+    # Level-3 problem 300019: CBS sends object 11 (a box at the shelf's right, x 0.63 m) 11 cm
+    # deeper, beyond where the right arm reaches at push height; the whole push never exists.
+    scene = load_reference_scene('300019')
+    x, y, _ = scene[11].pose.position
+    path = straight_path((x, y), (x + 0.11, y))
+    home = np.array(HOME_ARM_POSITIONS)
+    push_ports = default_push_ports()
+    whole = PushOptions(partial_pushes=False, samples=6)
+    result = plan_push(
+        scene, 11, path, home, push_ports, whole, np.random.default_rng(0), Deadline(120)
+    )
+    assert not result.found
+    assert PushFailure.PUSH_IK in result.failures
+    partial = replace(whole, partial_pushes=True)
+    cand = plan_push(
+        scene, 11, path, home, push_ports, partial, np.random.default_rng(0), Deadline(120)
+    ).candidate
+    assert cand is not None and not cand.complete
+    tool = push_ports.kinematics.fk(
+        cand.waypoints[cand.approach_end : cand.push_end + 1], TOOL_FRAME
+    )
+    travelled = np.sum(np.linalg.norm(np.diff(tool[:, :3, 3], axis=0), axis=1))
+    assert travelled >= partial.standoff + partial.min_partial_advance
+    with Validator(scene) as validator:
+        outcome = validator.simulate_push({}, home.tolist(), cand.trajectory, 11)
+    assert outcome.valid, outcome.violations
+    moved = np.subtract(outcome.poses[11].position, scene[11].pose.position)
+    assert moved[0] > 0.01  # deeper into the shelf, the way CBS wanted it

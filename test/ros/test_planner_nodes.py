@@ -50,7 +50,11 @@ from m4m_core.planning.m4m import M4MOptions  # noqa: E402
 from m4m_core.robot.pr2 import ARM_JOINTS, HOME_ARM_POSITIONS  # noqa: E402
 from m4m_core.scene.library import load_reference_scene  # noqa: E402
 from m4m_ros.conversions import scene_to_msg  # noqa: E402
-from m4m_ros.nodes.planner import NODE_EXCLUDED_OPTIONS, PlannerNodeOptions  # noqa: E402
+from m4m_ros.nodes.planner import (  # noqa: E402
+    NODE_EXCLUDED_OPTIONS,
+    PlannerNodeOptions,
+    path_to_msg,
+)
 from m4m_ros.qos import LATCHED  # noqa: E402
 
 DOMAIN_ID = 17  # distinct per ROS test module (see test/ros/README.md)
@@ -251,6 +255,28 @@ def test_malformed_trajectories_get_invalid_input_naming_the_field(client: Clien
         assert response.error_code == ValidateTrajectories.Response.INVALID_INPUT, word
         assert 'candidates[0]' in response.error_message, response.error_message
         assert list(response.outcomes) == []
+
+
+def test_plan_push_says_which_candidates_stop_short(client: Client) -> None:
+    # 100000's object 11 pushed 5 cm deeper is within reach; 300019's object 11, 11 cm deeper,
+    # is not: the arm_planner answers with the part it can follow (a partial push).
+    for scene_id, distance, complete in (('100000', 0.05, True), ('300019', 0.11, False)):
+        scene = load_reference_scene(scene_id)
+        x, y, _ = scene[11].pose.position
+        steps = round(distance / 0.01)
+        path = [(x + distance * k / steps, y) for k in range(steps + 1)]
+        request = PlanPush.Request(
+            scene=scene_to_msg(scene),
+            object_id=11,
+            path=path_to_msg(11, path),
+            max_candidates=1,
+            time_budget=60.0,
+            seed=0,
+        )
+        response = client.call(PlanPush, '/arm_planner/plan_push', request, timeout=90.0)
+        assert response.error_code == PlanPush.Response.SUCCESS, response.error_message
+        assert len(response.candidates) == 1
+        assert list(response.complete) == [complete], scene_id
 
 
 def test_malformed_planning_requests_get_codes_and_the_nodes_keep_serving(
