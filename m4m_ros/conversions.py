@@ -564,7 +564,7 @@ def statistics_to_msg(stats: M4MStats) -> PlanningStatistics:
 def statistics_from_msg(msg: PlanningStatistics) -> M4MStats:
     """Core `M4MStats`; the fields the message lacks are 0.
 
-    Those are ``retrieval_calls``, ``pushes_planned`` and ``pushes_probed``.
+    Those are ``retrieval_calls``, ``pushes_planned``, ``pushes_probed`` and ``pushes_undone``.
     """
     from m4m_core.planning.m4m import M4MStats
 

@@ -233,6 +233,12 @@ class M4MOptions:
             are forbidden too, each with a cone of half-angle π / ``probe_directions``, so CBS
             learns which moves the arm can make (`_blocked_headings`). Our addition.
         probe_distance: length of each probe's straight move, metres (> 0).
+        max_undone_pushes: when CBS finds no solution after a committed push (the push left
+            the objects where CBS cannot clear the NGR), the last push is undone: the scene,
+            the arm and the plan return to before it, and CBS replans with that push's
+            direction of motion forbidden for the pushed object. At most this many pushes are
+            undone per run (>= 0; 0: the paper, whose loop has no undo, ends with the MAPF
+            failure). Our addition.
         push: PlanPush parameters.
         start_q: the arm's start configuration, radians (default the home configuration).
     """
@@ -251,6 +257,7 @@ class M4MOptions:
     forbidden_half_angle: float = math.radians(45.0)
     probe_directions: int = 8
     probe_distance: float = 0.05
+    max_undone_pushes: int = 8
     push: PushOptions = field(default_factory=PushOptions)
     start_q: tuple[float, ...] = HOME_ARM_POSITIONS
 
@@ -301,6 +308,9 @@ class M4MOptions:
             distance = self.probe_distance
             msg = f'M4MOptions.probe_distance must be a finite number > 0 m, got {distance}'
             raise ValueError(msg)
+        if self.max_undone_pushes < 0:
+            msg = f'M4MOptions.max_undone_pushes must be >= 0, got {self.max_undone_pushes}'
+            raise ValueError(msg)
         if len(self.start_q) != len(HOME_ARM_POSITIONS) or not all(
             math.isfinite(v) for v in self.start_q
         ):
@@ -324,6 +334,8 @@ class M4MStats:
         pushes_probed: PlanPush calls made to probe directions (`M4MOptions.probe_directions`).
         pushes_simulated: push simulations completed.
         pushes_committed: pushes in the plan.
+        pushes_undone: committed pushes undone because CBS found no solution after them
+            (`M4MOptions.max_undone_pushes`); they are not in the plan.
         iterations: iterations of the outer loop.
     """
 
@@ -338,6 +350,7 @@ class M4MStats:
     pushes_probed: int = 0
     pushes_simulated: int = 0
     pushes_committed: int = 0
+    pushes_undone: int = 0
     iterations: int = 0
 
     def to_dict(self) -> dict[str, float | int]:
@@ -427,6 +440,7 @@ class _Run:
             'pushes_planned': 0,
             'pushes_probed': 0,
             'pushes_simulated': 0,
+            'pushes_undone': 0,
             'iterations': 0,
         }
         self.last_failure = ''
@@ -435,6 +449,9 @@ class _Run:
         self.mapf_results: list[MapfResult] = []
         self.scenes: list[Scene] = [scene]
         self.pushes: list[PushCandidate] = []
+        self.moves: list[tuple[JointArray, int, float]] = []
+        """Per committed push: the arm state before it, the pushed object and the direction of
+        motion CBS asked for (radians), to undo it."""
         self.out_of_time = False
         """Set when a simulation was not started because it would end after the deadline: the
         run then ends as TIMEOUT, so that what it returns never depends on the machine's speed."""
@@ -484,6 +501,8 @@ class _Run:
             self.last_failure = f'stage SimulatePush, object {object_id}: {validation.describe()}'
             return False
         chosen = candidates[validation.chosen]
+        heading = math.atan2(path[-1][1] - path[0][1], path[-1][0] - path[0][0])
+        self.moves.append((self.q, object_id, heading))
         self.steps.append(PlanStep(StepKind.PUSH, chosen.trajectory, object_id=object_id))
         known = {oid: pose for oid, pose in outcome.poses.items() if oid in self.scene}
         self.scene = self.scene.with_poses(known)
@@ -491,6 +510,20 @@ class _Run:
         self.scenes.append(self.scene)
         self.pushes.append(chosen)
         return True
+
+    def undo_push(self) -> tuple[int, float]:
+        """Drop the last committed push: scene, arm state and plan return to before it.
+
+        Returns:
+            The object it pushed and the direction of motion CBS had asked for, radians.
+        """
+        self.steps.pop()
+        self.pushes.pop()
+        self.scenes.pop()
+        self.scene = self.scenes[-1]
+        self.q, object_id, heading = self.moves.pop()
+        self.counts['pushes_undone'] += 1
+        return object_id, heading
 
     # Results ------------------------------------------------------------------------------
 
@@ -647,6 +680,9 @@ def _m4m_loop(run: _Run, goal_region: GoalRegion, every_id: frozenset[int]) -> M
     answers: dict[_Restriction, MapfResult] = {}
     probes: dict[int, tuple[float, ...]] = {}
     failed_rounds = 0
+    dead_ends: list[dict[int, list[float]]] = [{}]
+    """Per committed push and before the first: the moves undone from that scene (object id ->
+    directions of motion), forbidden whenever CBS replans there."""
     while not run.deadline.expired:
         run.counts['iterations'] += 1
         if replan:
@@ -657,6 +693,16 @@ def _m4m_loop(run: _Run, goal_region: GoalRegion, every_id: frozenset[int]) -> M
                 break
         if replan or mapf is None:
             mapf = _cbs_without(run, goal_region, forbidden, answers, probes)
+            if not mapf and _can_undo(run, mapf):
+                dead_ends.pop()
+                object_id, heading = run.undo_push()
+                dead_ends[-1].setdefault(object_id, []).append(heading)
+                forbidden = {agent: list(h) for agent, h in dead_ends[-1].items()}
+                answers.clear()
+                probes.clear()
+                failed_rounds = 0
+                replan, mapf = False, None
+                continue
             if not mapf:
                 return _mapf_failure(run, mapf)
             replan = False
@@ -680,6 +726,7 @@ def _m4m_loop(run: _Run, goal_region: GoalRegion, every_id: frozenset[int]) -> M
         if run.out_of_time:
             break
         if replan:
+            dead_ends.append({})
             forbidden.clear()
             answers.clear()
             probes.clear()
@@ -691,6 +738,19 @@ def _m4m_loop(run: _Run, goal_region: GoalRegion, every_id: frozenset[int]) -> M
             failed_rounds = 0
             mapf = None
     return run.timeout('M4M loop')
+
+
+def _can_undo(run: _Run, mapf: MapfResult) -> bool:
+    """Undo the last push after this CBS failure (`M4MOptions.max_undone_pushes`)?
+
+    Not when the deadline ended CBS, nor for invalid input, which no push causes.
+    """
+    return (
+        bool(run.moves)
+        and run.counts['pushes_undone'] < run.options.max_undone_pushes
+        and mapf.status is not MapfStatus.INVALID_INPUT
+        and not run.deadline.expired
+    )
 
 
 def _forbid_failed_moves(

@@ -503,6 +503,69 @@ def test_cbs_failure_is_mapf_failed_naming_the_object() -> None:
     assert 'CBS' in result.message and 'object 11' in result.message
 
 
+class DeadEndMapf(CompassMapf):
+    """`CompassMapf` with no solution once 11 is above the NGR while 12 is still inside it."""
+
+    def __init__(self) -> None:
+        super().__init__(('+y', '-y'))
+        self.failures = 0
+
+    def solve(self, scene: Scene, goal_region: GoalRegion, deadline: Deadline) -> MapfResult:
+        if scene[11].pose.position[1] > NGR_Y[1] and inside(scene[12].pose):
+            self.failures += 1
+            return MapfResult(MapfStatus.NO_SOLUTION, 'toy: 12 boxed in', failed_agent=12)
+        return super().solve(scene, goal_region, deadline)
+
+
+DEAD_END_SCENE = ((11, 0.75, -0.5), (12, 0.68, -0.45))
+
+
+def test_a_push_after_which_cbs_has_no_solution_is_undone_and_its_direction_forbidden() -> None:
+    mapf = DeadEndMapf()
+    ports, _ = toy_ports(mapf=mapf)
+    result = plan_m4m(toy_scene(*DEAD_END_SCENE), ports, M4MOptions(budget=10, seed=0))
+    assert result.status is PlanningStatus.SUCCESS, result.message
+    # 11 pushed +y leaves 12 boxed in: that push is undone, and CBS sends 11 the other way.
+    assert mapf.failures == 1
+    assert mapf.goals == [{11: '+y', 12: '+y'}, {11: '-y', 12: '+y'}, {12: '+y'}]
+    assert [s.object_id for s in result.plan.steps] == [11, 12, None]
+    assert result.stats.pushes_undone == 1 and result.stats.pushes_committed == 2
+    # The plan starts from the start state again; every step starts where the last one ended.
+    steps = result.plan.steps
+    assert steps[0].trajectory.arm_positions(0) == pytest.approx(HOME_ARM_POSITIONS)
+    for before, after in itertools.pairwise(steps):
+        assert after.trajectory.arm_positions(0) == before.trajectory.arm_positions(-1)
+    assert result.poses[11].position[1] < NGR_Y[0]
+    assert not inside(result.poses[12])
+    assert [p.object_id for p in result.trace.pushes] == [11, 12]
+    assert len(result.trace.scenes) == 3
+    assert result.trace.scenes[1][11].pose.position[1] < NGR_Y[0]
+
+
+def test_without_undo_a_dead_end_push_ends_in_mapf_failure() -> None:
+    ports, _ = toy_ports(mapf=DeadEndMapf())
+    options = M4MOptions(budget=10, seed=0, max_undone_pushes=0)
+    result = plan_m4m(toy_scene(*DEAD_END_SCENE), ports, options)
+    assert result.status is PlanningStatus.MAPF_FAILED
+    assert 'object 12' in result.message and '12 boxed in' in result.message
+    assert [s.object_id for s in result.plan.steps] == [11]
+    assert result.stats.pushes_undone == 0
+
+
+def test_pushes_are_undone_at_most_max_undone_pushes_times() -> None:
+    # 11 can only be pushed +y, into the dead end, and 12 not at all: undone once, then MAPF
+    # failure.
+    mapf = DeadEndMapf()
+    planner = DirectionalPushPlanner({11: [COMPASS['+y']]})
+    ports, _ = toy_ports(mapf=mapf, push_planner=planner)
+    options = M4MOptions(budget=10, seed=0, max_undone_pushes=1, replan_after=2)
+    result = plan_m4m(toy_scene(*DEAD_END_SCENE), ports, options)
+    assert result.status is PlanningStatus.MAPF_FAILED, result.message
+    assert result.stats.pushes_undone == 1
+    assert mapf.failures == 2
+    assert [s.object_id for s in result.plan.steps] == [11]
+
+
 @pytest.mark.parametrize(
     'status',
     [PlanningStatus.NO_GRASP, PlanningStatus.NO_RETRIEVAL_PATH, PlanningStatus.INVALID_INPUT],
@@ -571,6 +634,7 @@ def test_m4m_hat_times_out_when_pushes_keep_failing() -> None:
         ('probe_directions', -1),
         ('probe_distance', 0.0),
         ('probe_distance', math.nan),
+        ('max_undone_pushes', -1),
     ],
 )
 def test_bad_options_name_the_field(field: str, value: object) -> None:

@@ -316,10 +316,11 @@ def test_statistics_round_trip_of_the_sent_fields() -> None:
         pushes_probed=16,
         pushes_simulated=17,
         pushes_committed=2,
+        pushes_undone=1,
         iterations=3,
     )
     msg = conv.statistics_to_msg(stats)
     assert (msg.planning_time, msg.cbs_calls, msg.pushes_committed) == (12.5, 4, 2)
     assert conv.statistics_from_msg(msg) == replace(
-        stats, retrieval_calls=0, pushes_planned=0, pushes_probed=0
+        stats, retrieval_calls=0, pushes_planned=0, pushes_probed=0, pushes_undone=0
     )
