@@ -449,9 +449,12 @@ class _Run:
         self.mapf_results: list[MapfResult] = []
         self.scenes: list[Scene] = [scene]
         self.pushes: list[PushCandidate] = []
-        self.moves: list[tuple[JointArray, int, float]] = []
-        """Per committed push: the arm state before it, the pushed object and the direction of
-        motion CBS asked for (radians), to undo it."""
+        self.moves: list[tuple[JointArray, int, float, dict[int, list[float]]]] = []
+        """Per committed push, to undo it: the arm state before it, the pushed object, the
+        direction of motion CBS asked for (radians), and ``undone`` of the scene before it."""
+        self.undone: dict[int, list[float]] = {}
+        """The moves undone from the current scene (object id -> directions of motion, radians),
+        forbidden whenever CBS replans here."""
         self.out_of_time = False
         """Set when a simulation was not started because it would end after the deadline: the
         run then ends as TIMEOUT, so that what it returns never depends on the machine's speed."""
@@ -502,7 +505,8 @@ class _Run:
             return False
         chosen = candidates[validation.chosen]
         heading = math.atan2(path[-1][1] - path[0][1], path[-1][0] - path[0][0])
-        self.moves.append((self.q, object_id, heading))
+        self.moves.append((self.q, object_id, heading, self.undone))
+        self.undone = {}
         self.steps.append(PlanStep(StepKind.PUSH, chosen.trajectory, object_id=object_id))
         known = {oid: pose for oid, pose in outcome.poses.items() if oid in self.scene}
         self.scene = self.scene.with_poses(known)
@@ -511,19 +515,18 @@ class _Run:
         self.pushes.append(chosen)
         return True
 
-    def undo_push(self) -> tuple[int, float]:
-        """Drop the last committed push: scene, arm state and plan return to before it.
+    def undo_push(self) -> None:
+        """Drop the last committed push; its move joins ``undone`` of the scene before it.
 
-        Returns:
-            The object it pushed and the direction of motion CBS had asked for, radians.
+        The scene, the arm state and the plan return to what they were before the push.
         """
         self.steps.pop()
         self.pushes.pop()
         self.scenes.pop()
         self.scene = self.scenes[-1]
-        self.q, object_id, heading = self.moves.pop()
+        self.q, object_id, heading, self.undone = self.moves.pop()
+        self.undone.setdefault(object_id, []).append(heading)
         self.counts['pushes_undone'] += 1
-        return object_id, heading
 
     # Results ------------------------------------------------------------------------------
 
@@ -680,9 +683,6 @@ def _m4m_loop(run: _Run, goal_region: GoalRegion, every_id: frozenset[int]) -> M
     answers: dict[_Restriction, MapfResult] = {}
     probes: dict[int, tuple[float, ...]] = {}
     failed_rounds = 0
-    dead_ends: list[dict[int, list[float]]] = [{}]
-    """Per committed push and before the first: the moves undone from that scene (object id ->
-    directions of motion), forbidden whenever CBS replans there."""
     while not run.deadline.expired:
         run.counts['iterations'] += 1
         if replan:
@@ -694,10 +694,8 @@ def _m4m_loop(run: _Run, goal_region: GoalRegion, every_id: frozenset[int]) -> M
         if replan or mapf is None:
             mapf = _cbs_without(run, goal_region, forbidden, answers, probes)
             if not mapf and _can_undo(run, mapf):
-                dead_ends.pop()
-                object_id, heading = run.undo_push()
-                dead_ends[-1].setdefault(object_id, []).append(heading)
-                forbidden = {agent: list(h) for agent, h in dead_ends[-1].items()}
+                run.undo_push()
+                forbidden = {agent: list(h) for agent, h in run.undone.items()}
                 answers.clear()
                 probes.clear()
                 failed_rounds = 0
@@ -726,7 +724,6 @@ def _m4m_loop(run: _Run, goal_region: GoalRegion, every_id: frozenset[int]) -> M
         if run.out_of_time:
             break
         if replan:
-            dead_ends.append({})
             forbidden.clear()
             answers.clear()
             probes.clear()
