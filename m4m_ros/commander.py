@@ -26,10 +26,11 @@ import time
 from typing import Any
 
 from m4m_msgs.action import Retrieve
-from rclpy.action import ActionClient  # type: ignore[attr-defined]
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+
+from m4m_ros.action_client import LockedActionClient
 
 DEFAULT_ACTION = '/retrieve'
 """The planner's Retrieve action."""
@@ -51,7 +52,7 @@ class M4MCommander:
         context: Context | None = None,
     ) -> None:
         self._node = Node(node_name, context=context)
-        self._client = ActionClient(self._node, Retrieve, action_name)  # type: ignore[no-untyped-call]
+        self._client = LockedActionClient(self._node, Retrieve, action_name)
         self._executor = SingleThreadedExecutor(context=context)
         self._executor.add_node(self._node)
         self._thread = threading.Thread(target=self._executor.spin, daemon=True)
@@ -106,7 +107,7 @@ class M4MCommander:
             seed=int(seed),
             execute=bool(execute),
         )
-        future = self._client.send_goal_async(goal, feedback_callback=self._on_feedback)  # type: ignore[no-untyped-call]
+        future = self._client.send_goal_async(goal, feedback_callback=self._on_feedback)
         if not _wait(future, timeout):
             return self._fail(Retrieve.Result.NODE_UNAVAILABLE, 'the goal was not answered')
         handle = future.result()

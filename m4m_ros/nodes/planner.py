@@ -56,7 +56,7 @@ from m4m_msgs.srv import (
     RetrieveObject,
     ValidateTrajectories,
 )
-from rclpy.action import ActionClient, ActionServer, CancelResponse  # type: ignore[attr-defined]
+from rclpy.action import ActionServer, CancelResponse  # type: ignore[attr-defined]
 from rclpy.action.server import ServerGoalHandle
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.client import Client
@@ -90,6 +90,7 @@ from m4m_core.planning.push_validation import (
 from m4m_core.planning.status import PlanningStatus
 from m4m_core.scene.model import ObjectKind, Scene
 from m4m_core.sim.validator import PushOutcome, PushStatus, SimulationReport, Validator
+from m4m_ros.action_client import LockedActionClient
 from m4m_ros.conversions import (
     MessageError,
     mapf_path_from_msg,
@@ -702,7 +703,7 @@ class PlannerNode(Node):
             callback_group=self._group,
         )
         self._markers = self.create_publisher(MarkerArray, '~/markers', LATCHED)
-        self._execute = ActionClient(  # type: ignore[no-untyped-call]
+        self._execute = LockedActionClient(
             self, ExecutePlan, wiring.execute_action, callback_group=self._group
         )
         self._server = ActionServer(  # type: ignore[no-untyped-call]
@@ -947,7 +948,7 @@ class PlannerNode(Node):
                 'retrieve, stage execution: the ExecutePlan action is not available'
             )
             return
-        goal_future = self._execute.send_goal_async(ExecutePlan.Goal(plan=result.plan))  # type: ignore[no-untyped-call]
+        goal_future = self._execute.send_goal_async(ExecutePlan.Goal(plan=result.plan))
         handle = self._wait(goal_future, progress, remote.discovery * 2, 'ExecutePlan goal')
         if handle is None or not handle.accepted:
             result.error_code = R.EXECUTION_FAILED

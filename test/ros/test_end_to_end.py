@@ -29,7 +29,6 @@ pytest.importorskip('m4m_msgs')
 from m4m_msgs.action import Retrieve  # noqa: E402
 from m4m_msgs.msg import Scene as SceneMsg  # noqa: E402
 from node_processes import stop_node, wait_for  # noqa: E402
-from rclpy.action import ActionClient  # type: ignore[attr-defined]  # noqa: E402
 from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
@@ -39,6 +38,7 @@ from test_planner_nodes import ros_env, start_node  # noqa: E402
 from m4m_core.plan.io import read_plan  # noqa: E402
 from m4m_core.scene.library import load_reference_scene, save_scene  # noqa: E402
 from m4m_core.scene.model import ObjectKind, Scene, Shape  # noqa: E402
+from m4m_ros.action_client import LockedActionClient  # noqa: E402
 from m4m_ros.conversions import plan_from_msg, scene_from_msg  # noqa: E402
 from m4m_ros.qos import LATCHED  # noqa: E402
 
@@ -75,7 +75,7 @@ class Client:
         self.context = Context()
         rclpy.init(context=self.context, domain_id=DOMAIN_ID)
         self.node = Node('end_to_end_client', context=self.context)
-        self.action = ActionClient(self.node, Retrieve, '/retrieve')  # type: ignore[no-untyped-call]
+        self.action = LockedActionClient(self.node, Retrieve, '/retrieve')
         self.scene: SceneMsg | None = None
         self.status: dict[str, Any] = {}
         self.node.create_subscription(SceneMsg, '/scene_ingestion/scene', self._on_scene, LATCHED)
@@ -99,7 +99,7 @@ class Client:
 
     def retrieve(self, goal: Retrieve.Goal, timeout: float) -> Retrieve.Result:
         assert self.action.wait_for_server(timeout_sec=TIMEOUT)  # type: ignore[no-untyped-call]
-        future = self.action.send_goal_async(goal)  # type: ignore[no-untyped-call]
+        future = self.action.send_goal_async(goal)
         assert wait_for(future.done)
         handle = future.result()
         assert handle is not None and handle.accepted

@@ -25,7 +25,6 @@ from m4m_msgs.action import ExecutePlan  # noqa: E402
 from m4m_msgs.msg import Plan as PlanMsg  # noqa: E402
 from m4m_msgs.msg import PlanStep as PlanStepMsg  # noqa: E402
 from node_processes import stop_node, wait_for  # noqa: E402
-from rclpy.action import ActionClient  # type: ignore[attr-defined]  # noqa: E402
 from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
@@ -40,6 +39,7 @@ from m4m_core.planning.retrieval import RetrievalPlannerImpl  # noqa: E402
 from m4m_core.robot.kinematics import default_arm  # noqa: E402
 from m4m_core.robot.pr2 import ARM_JOINTS, HOME_ARM_POSITIONS  # noqa: E402
 from m4m_core.scene.library import load_reference_scene  # noqa: E402
+from m4m_ros.action_client import LockedActionClient  # noqa: E402
 from m4m_ros.conversions import plan_to_msg  # noqa: E402
 
 DOMAIN_ID = 15  # distinct per ROS test module (see test/ros/README.md)
@@ -87,9 +87,7 @@ class Client:
         self.context = Context()
         rclpy.init(context=self.context, domain_id=DOMAIN_ID)
         self.node = Node('executor_test_client', context=self.context)
-        self.action = ActionClient(  # type: ignore[no-untyped-call]
-            self.node, ExecutePlan, '/execute_plan'
-        )
+        self.action = LockedActionClient(self.node, ExecutePlan, '/execute_plan')
         self.reset_client = self.node.create_client(Trigger, '/sim_pr2/reset')
         self.states: list[tuple[float, JointState]] = []
         self.lock = threading.Lock()
@@ -124,7 +122,7 @@ class Client:
 
     def send(self, plan: PlanMsg) -> Run:
         run = Run()
-        future = self.action.send_goal_async(  # type: ignore[no-untyped-call]
+        future = self.action.send_goal_async(
             ExecutePlan.Goal(plan=plan),
             feedback_callback=lambda f: run.feedback.append(f.feedback),
         )

@@ -40,7 +40,6 @@ from node_processes import stop_node, wait_for  # noqa: E402
 from rcl_interfaces.msg import Parameter as ParameterMsg  # noqa: E402
 from rcl_interfaces.msg import ParameterType, ParameterValue  # noqa: E402
 from rcl_interfaces.srv import DescribeParameters, ListParameters, SetParameters  # noqa: E402
-from rclpy.action import ActionClient  # type: ignore[attr-defined]  # noqa: E402
 from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
@@ -49,6 +48,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E
 from m4m_core.planning.m4m import M4MOptions  # noqa: E402
 from m4m_core.robot.pr2 import ARM_JOINTS, HOME_ARM_POSITIONS  # noqa: E402
 from m4m_core.scene.library import load_reference_scene  # noqa: E402
+from m4m_ros.action_client import LockedActionClient  # noqa: E402
 from m4m_ros.conversions import scene_to_msg  # noqa: E402
 from m4m_ros.nodes.planner import (  # noqa: E402
     NODE_EXCLUDED_OPTIONS,
@@ -109,7 +109,7 @@ class Client:
         rclpy.init(context=self.context, domain_id=domain_id)
         self.node = Node('planner_test_client', context=self.context)
         self.scene_pub = self.node.create_publisher(SceneMsg, '/scene_ingestion/scene', LATCHED)
-        self.action = ActionClient(self.node, Retrieve, '/retrieve')  # type: ignore[no-untyped-call]
+        self.action = LockedActionClient(self.node, Retrieve, '/retrieve')
         self.clients: dict[str, Any] = {}
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
@@ -144,7 +144,7 @@ class Client:
         request = Retrieve.Goal(
             object_id=object_id, algorithm=algorithm, time_budget=budget, seed=seed
         )
-        future = self.action.send_goal_async(  # type: ignore[no-untyped-call]
+        future = self.action.send_goal_async(
             request, feedback_callback=lambda f: goal.feedback.append(f.feedback)
         )
         assert wait_for(future.done)
