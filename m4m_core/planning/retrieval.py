@@ -97,6 +97,12 @@ class RetrievalOptions:
         joint_planner: RRT-Connect options (approach and return home).
         cartesian: step sizes and tolerances of the straight retreat.
         timing: time profiling of the output trajectory.
+        transit_speed_fraction: fraction of the joint velocity limits the two transits are
+            timed at, in (0, 1]: the approach (from the start to the pre-grasp) and the return
+            home from in front of the shelf (`return_home`). Both are planned clear of the
+            obstacles the call is given, so they run faster than the move in, the grasp, the
+            lift and the extraction, which are timed by `timing` (10 %, the reference's single
+            speed), as the push planner's approach does (`PushOptions.approach_speed_fraction`).
         max_grasps: grasp candidates tried before giving up (>= 1; reference 20 retries).
         approach_iterations: RRT-Connect iterations of each approach search (>= 1; the
             staging search and the direct one each get this many). The reference limited the
@@ -152,6 +158,7 @@ class RetrievalOptions:
     joint_planner: JointPlannerOptions = field(default_factory=JointPlannerOptions)
     cartesian: CartesianOptions = field(default_factory=CartesianOptions)
     timing: TimingOptions = field(default_factory=TimingOptions)
+    transit_speed_fraction: float = 0.3
     max_grasps: int = 20
     approach_iterations: int = 300
     home_iterations: int = 1200
@@ -178,6 +185,9 @@ class RetrievalOptions:
                 'approach_iterations, home_iterations and level_iterations must be >= 1, got '
                 f'{self.approach_iterations}, {self.home_iterations} and {self.level_iterations}'
             )
+            raise ValueError(msg)
+        if not 0 < self.transit_speed_fraction <= 1:
+            msg = f'transit_speed_fraction must be in (0, 1], got {self.transit_speed_fraction}'
             raise ValueError(msg)
         if self.grasp_seed < 0:
             msg = f'grasp_seed must be >= 0, got {self.grasp_seed}'
@@ -330,6 +340,7 @@ class _LevelCandidate:
         number: the grasp's position among the grasps tried, from 1.
         grasp: the grasp.
         closed: the approach and the move in up to the opening state, rad (n, 7).
+        approach_end: index in `closed` of the approach's last state (the pre-grasp).
         carry: the checker of the carried states.
         failure: why the straight retreats failed.
     """
@@ -337,6 +348,7 @@ class _LevelCandidate:
     number: int
     grasp: GraspCandidate
     closed: FloatArray
+    approach_end: int
     carry: ArmCollisionChecker
     failure: _Failure
 
@@ -567,9 +579,10 @@ class RetrievalPlannerImpl:
         retreat = self._retreat(scene, grasp, carry, held_at, finish_at_home=ends_home)
         if isinstance(retreat, _Failure):
             if ends_home and options.level_extraction and not retreat.movables_in_the_way:
-                return _LevelCandidate(number, grasp, closed, carry, retreat)
+                return _LevelCandidate(number, grasp, closed, len(approach) - 1, carry, retreat)
             return retreat
         carried = [move_in[-1:], np.asarray(grasp.lift)[1:], retreat[1:]]
+        home_start = sum(len(part) for part in carried) - 1
         if ends_home:
             to_home = self.joint_planner.plan(
                 retreat[-1], home, carry, deadline, rng, options.home_iterations
@@ -577,7 +590,7 @@ class RetrievalPlannerImpl:
             if to_home.status is not PlanningStatus.SUCCESS:
                 return _Failure('return home with the object', to_home.message)
             carried.append(to_home.as_array()[1:])
-        return self._timed(closed, np.vstack(carried))
+        return self._timed(closed, len(approach) - 1, np.vstack(carried), home_start)
 
     def _level_extraction(
         self, candidate: _LevelCandidate, deadline: Deadline, rng: np.random.Generator
@@ -592,7 +605,7 @@ class RetrievalPlannerImpl:
             return _Failure('level extraction home', level.message)
         move_in = np.asarray(grasp.approach)
         carried = np.vstack([move_in[-1:], np.asarray(grasp.lift)[1:], level.as_array()[1:]])
-        return self._timed(candidate.closed, carried)
+        return self._timed(candidate.closed, candidate.approach_end, carried, len(carried) - 1)
 
     def _carry_checker(
         self, scene: Scene, obstacles: frozenset[int], grasp: GraspCandidate, held: Attachment
@@ -616,20 +629,28 @@ class RetrievalPlannerImpl:
             world = self._held_worlds[angle] = collision.with_finger_angle(angle, 0.0)
         return _BothCheckers(closed, world.checker(scene, obstacles, held))
 
-    def _timed(self, closed: FloatArray, carried: FloatArray) -> tuple[JointTrajectory, int]:
+    def _timed(
+        self, closed: FloatArray, approach_end: int, carried: FloatArray, home_start: int
+    ) -> tuple[JointTrajectory, int]:
         """The timed trajectory and its opening index.
 
-        `closed` (approach and move in, up to the opening state) and `carried` (grasp state,
-        lift, extraction) are unwrapped together and densified separately; the open-gripper
-        segment between them stays one segment.
+        `closed` (approach up to its state `approach_end`, then the move in up to the opening
+        state) and `carried` (grasp state, lift, extraction, from its state `home_start` the
+        return home) are unwrapped together and densified separately; the open-gripper
+        segment between them stays one segment. The approach and the return home are timed
+        at `RetrievalOptions.transit_speed_fraction`, the rest by `timing`.
         """
         waypoints = self.space.unwrap(np.vstack([closed, carried]))
         closed, carried = waypoints[: len(closed)], waypoints[len(closed) :]
         timing = self.options.timing
-        before, _ = densify(closed, timing.max_waypoint_step, self.space)
-        after, _ = densify(carried, timing.max_waypoint_step, self.space)
+        before, index = densify(closed, timing.max_waypoint_step, self.space)
+        after, after_index = densify(carried, timing.max_waypoint_step, self.space)
         dense = np.vstack([before, after])
-        times = np.concatenate([[0.0], np.cumsum(segment_durations(dense, timing))])
+        fractions = np.full(len(dense) - 1, timing.speed_fraction)
+        fractions[: index[approach_end]] = self.options.transit_speed_fraction
+        fractions[len(before) + after_index[home_start] :] = self.options.transit_speed_fraction
+        durations = segment_durations(dense, timing, speed_fractions=fractions)
+        times = np.concatenate([[0.0], np.cumsum(durations)])
         trajectory = JointTrajectory.from_arrays(times.tolist(), dense.tolist(), ARM_JOINTS)
         return trajectory, len(before) - 1
 

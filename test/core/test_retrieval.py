@@ -16,7 +16,12 @@ from m4m_core.plan.model import Plan, PlanStep, StepKind
 from m4m_core.planning.adapters import ArmCollisionWorld, NumericIK
 from m4m_core.planning.cartesian import PoseJacobianKinematics, rotation_vector, straight_line
 from m4m_core.planning.joint_planner import JointSpace
-from m4m_core.planning.retrieval import RetrievalOptions, RetrievalPlannerImpl, RetrievalResult
+from m4m_core.planning.retrieval import (
+    SHELF_FRONT_X,
+    RetrievalOptions,
+    RetrievalPlannerImpl,
+    RetrievalResult,
+)
 from m4m_core.planning.status import PlanningStatus
 from m4m_core.planning.trajectory import TimingOptions
 from m4m_core.robot.kinematics import default_arm
@@ -26,6 +31,7 @@ from m4m_core.scene.model import Scene
 from m4m_core.sim.validator import Validator, distance_to_object
 
 HOME = np.array(HOME_ARM_POSITIONS)
+VELOCITY_LIMITS = np.array([lim.velocity for lim in ARM_LIMITS])
 SCENES = ('000002', '000010', '000021')
 
 
@@ -56,7 +62,7 @@ def positions(result: RetrievalResult) -> np.ndarray:
 
 @pytest.mark.parametrize('scene_id', SCENES)
 def test_retrieval_succeeds_from_home_and_respects_limits(results, scene_id: str) -> None:  # type: ignore[no-untyped-def]
-    _scene, result = results[scene_id]
+    scene, result = results[scene_id]
     assert result.status is PlanningStatus.SUCCESS, result.message
     assert result.trajectory is not None
     assert result.trajectory.joint_names == ARM_JOINTS
@@ -66,11 +72,24 @@ def test_retrieval_succeeds_from_home_and_respects_limits(results, scene_id: str
     # Returned home at the end (continuous joints modulo 2π).
     end = JointSpace.pr2_right_arm().difference(q[-1], HOME)
     assert np.abs(end).max() < 1e-6
-    # Timing: no joint exceeds 10 % of its velocity limit (plus rounding).
+    # Timing: no joint exceeds 30 % of its velocity limit (plus rounding) on the transits, the
+    # approach to the pre-grasp and the return home from in front of the shelf, and 10 % on
+    # the rest; both transits go faster than 10 % somewhere (the 2° waypoints' 0.05 s floor
+    # caps them at about 20 %).
+    assert result.grasp is not None
+    at_pregrasp = np.abs(JointSpace.pr2_right_arm().difference(q, result.grasp.q_pregrasp))
+    pregrasp = int(np.flatnonzero(at_pregrasp.max(axis=1) < 1e-9)[0])
     times = np.array([p.time_from_start for p in result.trajectory.points])
-    speeds = np.abs(np.diff(q, axis=0)) / np.diff(times)[:, None]
-    limits = np.array([lim.velocity for lim in ARM_LIMITS]) * TimingOptions().speed_fraction
-    assert (speeds <= limits * (1 + 1e-6)).all()
+    ratios = (np.abs(np.diff(q, axis=0)) / np.diff(times)[:, None] / VELOCITY_LIMITS).max(axis=1)
+    slow, transit = TimingOptions().speed_fraction, RetrievalOptions().transit_speed_fraction
+    assert transit == pytest.approx(0.3)
+    assert ratios.max() <= transit * (1 + 1e-6)
+    fast = np.flatnonzero(ratios > slow * (1 + 1e-6))
+    assert fast[0] < pregrasp and fast[-1] > result.attach_index
+    arm = default_arm()
+    held = np.linalg.inv(arm.fk(q[result.attach_index], GRASP_FRAME)) @ scene.ooi.pose.matrix()
+    ooi_x = np.array([(arm.fk(q[k], GRASP_FRAME) @ held)[0, 3] for k in fast])
+    assert np.all((fast < pregrasp) | ((fast > result.attach_index) & (ooi_x < SHELF_FRONT_X)))
 
 
 OPEN = 0.5
