@@ -7,6 +7,7 @@ planner:
     candidates_per_push: 1
     simulate_final: true
     retrieval_attempts: 2
+    reuse_simple_retrieval: true    # π̂ as the retrieval when every movable is outside its NGR
     clear_retrieval_rounds: 2
     replan_after: 20                # failed loop iterations before CBS replans (0: never)
     forbidden_half_angle: 0.7853981633974483  # rad, cone of a failed direction (probes off)

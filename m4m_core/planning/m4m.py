@@ -214,6 +214,14 @@ class M4MOptions:
             did not at HEAD); a plan then succeeds only if it replays without violation.
         retrieval_attempts: retrievals planned per final attempt while the simulation rejects
             them (>= 1).
+        reuse_simple_retrieval: while no push is committed (the arm at its start), the first
+            final attempt takes π̂ itself as PlanRetrieval(O_I ∪ O_M) when every movable object
+            is outside its NGR, which holds the arm's conservative sphere model and the carried
+            OoI along π̂, so π̂ then misses the movables too. With ``simulate_final`` the plan is
+            simulated as any other, and a π̂ that fails there is replanned. Unlike a planned
+            retrieval, π̂ keeps no clearance from the movables beyond the NGR's (the planner
+            pads the arm by 5 mm), and the open fingers are not part of the default NGR, which
+            only the simulation then checks. False: Algorithm 1's call. Our addition.
         clear_retrieval_rounds: when CBS moves no object (every movable is outside the NGR)
             but the final retrieval failed, it is tried again this many more rounds before the
             run ends with NO_RETRIEVAL_PATH (>= 0). Algorithm 1 does not cover this case (it
@@ -252,6 +260,7 @@ class M4MOptions:
     selection: Selection = 'first'
     simulate_final: bool = True
     retrieval_attempts: int = 2
+    reuse_simple_retrieval: bool = True
     clear_retrieval_rounds: int = 2
     replan_after: int = 20
     forbidden_half_angle: float = math.radians(45.0)
@@ -640,10 +649,11 @@ def _final_retrieval(run: _Run, every_id: frozenset[int]) -> RetrievalAttempt | 
     also simulated, and a retrieval that violates a constraint or fails to extract the OoI is
     replanned, up to `M4MOptions.retrieval_attempts` times.
     """
-    for _ in range(run.options.retrieval_attempts):
+    for number in range(run.options.retrieval_attempts):
         if run.deadline.expired:
             return None
-        attempt = run.retrieve(every_id)
+        reused = run.simple if number == 0 and _simple_retrieval_clears_the_movables(run) else None
+        attempt = reused if reused is not None else run.retrieve(every_id)
         if attempt.status is not PlanningStatus.SUCCESS or attempt.trajectory is None:
             run.last_failure = f'stage PlanRetrieval(O_I ∪ O_M): {attempt.message}'
             return None
@@ -666,6 +676,16 @@ def _final_retrieval(run: _Run, every_id: frozenset[int]) -> RetrievalAttempt | 
             f'does not replay: {found or "the OoI was not extracted"}'
         )
     return None
+
+
+def _simple_retrieval_clears_the_movables(run: _Run) -> bool:
+    """Is π̂ a retrieval among every object (`M4MOptions.reuse_simple_retrieval`)?"""
+    if not run.options.reuse_simple_retrieval or run.steps or run.simple is None:
+        return False
+    region = run.goal_region
+    return region is not None and all(
+        region.is_outside(o.id, o.pose) for o in run.scene.movables if o.id != run.scene.ooi_id
+    )
 
 
 def _moving_objects(run: _Run, mapf: MapfResult) -> list[int]:

@@ -68,7 +68,7 @@ from m4m_core.geometry import Pose
 from m4m_core.mapf.cbs import MapfResult, MapfStatus
 from m4m_core.mapf.ports import GoalRegion
 from m4m_core.mapf.problem import cell_of
-from m4m_core.plan.model import JointTrajectory, PlanStep, StepKind
+from m4m_core.plan.model import JointTrajectory, Plan, PlanStep, StepKind
 from m4m_core.planning.m4m import (
     M4MOptions,
     M4MPorts,
@@ -252,7 +252,7 @@ class RemoteRetrieval:
     def __init__(self, remote: Remote, client: Client) -> None:
         self.remote = remote
         self.client = client
-        self.last_success: RemoteRetrievalAttempt | None = None
+        self.successes: list[RemoteRetrievalAttempt] = []
         self.calls = 0
 
     def plan_retrieval(
@@ -294,8 +294,13 @@ class RemoteRetrieval:
             int(response.grasp_index),
             response.ngr if response.ngr.occupied_indices else None,
         )
-        self.last_success = attempt
+        self.successes.append(attempt)
         return attempt
+
+    def grasp_candidate(self, plan: Plan) -> int:
+        """The grasp candidate of the plan's retrieval, π̂ included (-1 if it has none)."""
+        retrieval = plan.steps[-1].trajectory if plan.steps else None
+        return next((a.grasp_candidate for a in self.successes if a.trajectory is retrieval), -1)
 
     def goal_region(self, scene: Scene, retrieval: RetrievalAttempt) -> GoalRegion:
         """The NGR computed by the arm_planner along π̂."""
@@ -934,7 +939,7 @@ class PlannerNode(Node):
     ) -> None:
         result.error_code = _STATUS_CODES.get(outcome.status, R.INTERNAL_ERROR)
         result.error_message = '' if outcome.succeeded else f'retrieve: {outcome.message}'
-        grasp = retrieval.last_success.grasp_candidate if retrieval.last_success else -1
+        grasp = retrieval.grasp_candidate(outcome.plan)
         result.plan = plan_to_msg(outcome.plan, ooi_id=scene.ooi_id, grasp_candidate=grasp)
         result.statistics = statistics_to_msg(outcome.stats)
 

@@ -486,7 +486,8 @@ def test_an_unblocked_retrieval_that_fails_is_retried_a_bounded_number_of_rounds
     # it is retried `clear_retrieval_rounds` (2) more times, then the run ends at once.
     retrieval = ToyRetrieval(unlucky_final=unlucky)
     ports, parts = toy_ports(retrieval=retrieval)
-    result = plan_m4m(toy_scene((13, 0.7, -0.2)), ports, M4MOptions(budget=10))
+    options = M4MOptions(budget=10, reuse_simple_retrieval=False)
+    result = plan_m4m(toy_scene((13, 0.7, -0.2)), ports, options)
     assert result.succeeded is succeeds
     assert result.stats.pushes_committed == 0
     assert len(retrieval.calls) == 1 + min(unlucky + 1, 3)  # π̂, then 1 + 2 rounds at most
@@ -642,13 +643,37 @@ def test_bad_options_name_the_field(field: str, value: object) -> None:
         M4MOptions(**{field: value})  # type: ignore[arg-type]
 
 
-def test_a_retrieval_that_does_not_replay_is_replanned() -> None:
+@pytest.mark.parametrize('reuse', [False, True])
+def test_a_retrieval_that_does_not_replay_is_replanned(reuse: bool) -> None:
+    # Reused or planned, the first retrieval is rejected by the simulation and replanned.
     validation = ToyValidation(reject_final=1)
     ports, parts = toy_ports(push_validation=validation)
-    result = plan_m4m(toy_scene((13, 0.7, -0.2)), ports, M4MOptions(budget=5))
+    options = M4MOptions(budget=5, reuse_simple_retrieval=reuse)
+    result = plan_m4m(toy_scene((13, 0.7, -0.2)), ports, options)
     assert result.succeeded
     assert validation.replayed == [1, 1]  # the plan is just the retrieval, simulated twice
-    assert len(parts['retrieval'].calls) == 3  # type: ignore[attr-defined]
+    assert parts['retrieval'].calls == [  # type: ignore[attr-defined]
+        frozenset({OOI}),
+        *[frozenset({OOI, 13})] * (1 if reuse else 2),
+    ]
+
+
+def test_pi_hat_is_the_retrieval_when_every_movable_is_outside_its_ngr() -> None:
+    # The planned retrievals among every object would all fail; π̂ misses 13 (outside the NGR).
+    retrieval = ToyRetrieval(unlucky_final=10)
+    validation = ToyValidation()
+    ports, _ = toy_ports(retrieval=retrieval, push_validation=validation)
+    result = plan_m4m(toy_scene((13, 0.7, -0.2)), ports, M4MOptions(budget=5))
+    assert result.succeeded, result.message
+    assert retrieval.calls == [frozenset({OOI})]  # π̂ only
+    assert validation.replayed == [1]  # and simulated as any retrieval
+    assert result.stats.retrieval_calls == 1
+    off = plan_m4m(
+        toy_scene((13, 0.7, -0.2)),
+        toy_ports(retrieval=ToyRetrieval(unlucky_final=10))[0],
+        M4MOptions(budget=5, reuse_simple_retrieval=False),
+    )
+    assert off.status is PlanningStatus.NO_RETRIEVAL_PATH
 
 
 def test_retrievals_that_never_replay_end_without_success_naming_the_ooi() -> None:
