@@ -652,7 +652,7 @@ def _final_retrieval(run: _Run, every_id: frozenset[int]) -> RetrievalAttempt | 
     for number in range(run.options.retrieval_attempts):
         if run.deadline.expired:
             return None
-        reused = run.simple if number == 0 and _simple_retrieval_clears_the_movables(run) else None
+        reused = _reusable_simple_retrieval(run) if number == 0 else None
         attempt = reused if reused is not None else run.retrieve(every_id)
         if attempt.status is not PlanningStatus.SUCCESS or attempt.trajectory is None:
             run.last_failure = f'stage PlanRetrieval(O_I ∪ O_M): {attempt.message}'
@@ -678,14 +678,13 @@ def _final_retrieval(run: _Run, every_id: frozenset[int]) -> RetrievalAttempt | 
     return None
 
 
-def _simple_retrieval_clears_the_movables(run: _Run) -> bool:
-    """Is π̂ a retrieval among every object (`M4MOptions.reuse_simple_retrieval`)?"""
-    if not run.options.reuse_simple_retrieval or run.steps or run.simple is None:
-        return False
+def _reusable_simple_retrieval(run: _Run) -> RetrievalAttempt | None:
+    """π̂, if it is a retrieval among every object (`M4MOptions.reuse_simple_retrieval`)."""
     region = run.goal_region
-    return region is not None and all(
-        region.is_outside(o.id, o.pose) for o in run.scene.movables if o.id != run.scene.ooi_id
-    )
+    if not run.options.reuse_simple_retrieval or run.steps or region is None:
+        return None
+    clear = all(region.is_outside(o.id, o.pose) for o in run.scene.movables)
+    return run.simple if clear else None
 
 
 def _moving_objects(run: _Run, mapf: MapfResult) -> list[int]:

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import signal
 import subprocess
+import threading
 import time
 from collections.abc import Callable
+from typing import Any
 
 WAIT_TIMEOUT = 30.0
 """Default for `wait_for`, seconds (discovery alone can take 2-3 s on a loaded machine)."""
@@ -40,3 +42,44 @@ def wait_for(condition: Callable[[], bool], timeout: float = WAIT_TIMEOUT) -> bo
             return True
         time.sleep(0.01)
     return False
+
+
+class SpinningNode:
+    """A test-side node in a context of its own, spun by an executor in a background thread.
+
+    Create the node's publishers, subscriptions and clients on `node`, then `start`; `close`
+    stops the thread and shuts the context down.
+
+    Args:
+        name: the node's name.
+        domain_id: the test module's ROS domain.
+        executor: the executor class (default rclpy's SingleThreadedExecutor).
+    """
+
+    def __init__(self, name: str, domain_id: int, executor: Any = None) -> None:
+        # Imported here: the modules that import this one without rclpy do not use the class.
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.node import Node
+
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = Node(name, context=self.context)
+        kind = SingleThreadedExecutor if executor is None else executor
+        self.executor = kind(context=self.context)
+        self.executor.add_node(self.node)
+        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+
+    def start(self) -> None:
+        """Start spinning."""
+        self.thread.start()
+
+    def close(self) -> None:
+        """Stop spinning, destroy the node and shut its context down."""
+        import rclpy
+
+        self.executor.shutdown()
+        self.thread.join(timeout=5.0)
+        self.node.destroy_node()  # type: ignore[no-untyped-call]
+        rclpy.try_shutdown(context=self.context)  # type: ignore[attr-defined]

@@ -8,7 +8,6 @@ as in `M4MCommander` and in the planner node. rclpy's own ActionClient then lose
 
 from __future__ import annotations
 
-import threading
 import time
 from collections.abc import Iterator
 from typing import Any
@@ -20,12 +19,10 @@ pytest.importorskip('m4m_msgs')
 
 from m4m_msgs.action import ExecutePlan  # noqa: E402
 from m4m_msgs.msg import Plan as PlanMsg  # noqa: E402
-from node_processes import wait_for  # noqa: E402
+from node_processes import SpinningNode, wait_for  # noqa: E402
 from rclpy.action import ActionClient, ActionServer, CancelResponse  # type: ignore[attr-defined]  # noqa: E402
 from rclpy.callback_groups import ReentrantCallbackGroup  # noqa: E402
-from rclpy.context import Context  # noqa: E402
-from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor  # noqa: E402
-from rclpy.node import Node  # noqa: E402
+from rclpy.executors import MultiThreadedExecutor  # noqa: E402
 
 from m4m_ros.action_client import LockedActionClient  # noqa: E402
 
@@ -61,27 +58,6 @@ class SlowToRecord:
         return self._handle.__exit__(*exc)
 
 
-class Spinning:
-    """A node in its own context, spun by ``executor`` in a background thread."""
-
-    def __init__(self, name: str, executor: Any) -> None:
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=DOMAIN_ID)
-        self.node = Node(name, context=self.context)
-        self.executor = executor(context=self.context)
-        self.executor.add_node(self.node)
-        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
-
-    def start(self) -> None:
-        self.thread.start()
-
-    def close(self) -> None:
-        self.executor.shutdown()
-        self.thread.join(timeout=5.0)
-        self.node.destroy_node()  # type: ignore[no-untyped-call]
-        rclpy.try_shutdown(context=self.context)
-
-
 def _execute(goal_handle: Any) -> Any:
     """Succeed at once, or, for scene 'hold', run until canceled."""
     if goal_handle.request.plan.scene_name == 'hold':
@@ -97,7 +73,7 @@ def _execute(goal_handle: Any) -> Any:
 
 @pytest.fixture(scope='module')
 def server() -> Iterator[None]:
-    spinning = Spinning('race_test_server', MultiThreadedExecutor)
+    spinning = SpinningNode('race_test_server', DOMAIN_ID, MultiThreadedExecutor)
     ActionServer(  # type: ignore[no-untyped-call]
         spinning.node,
         ExecutePlan,
@@ -111,8 +87,8 @@ def server() -> Iterator[None]:
     spinning.close()
 
 
-def _client(kind: type[Any]) -> tuple[Spinning, Any]:
-    spinning = Spinning(f'race_test_{kind.__name__.lower()}', SingleThreadedExecutor)
+def _client(kind: type[Any]) -> tuple[SpinningNode, Any]:
+    spinning = SpinningNode(f'race_test_{kind.__name__.lower()}', DOMAIN_ID)
     client = kind(spinning.node, ExecutePlan, ACTION)
     assert client.wait_for_server(timeout_sec=30.0)
     client._client_handle = SlowToRecord(client._client_handle)

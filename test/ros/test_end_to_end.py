@@ -14,7 +14,6 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-import threading
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -28,10 +27,7 @@ pytest.importorskip('m4m_msgs')
 
 from m4m_msgs.action import Retrieve  # noqa: E402
 from m4m_msgs.msg import Scene as SceneMsg  # noqa: E402
-from node_processes import stop_node, wait_for  # noqa: E402
-from rclpy.context import Context  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
-from rclpy.node import Node  # noqa: E402
+from node_processes import SpinningNode, stop_node, wait_for  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 from test_planner_nodes import ros_env, start_node  # noqa: E402
 
@@ -68,34 +64,23 @@ def write_database(scene: Scene, path: Path) -> None:
     path.write_text(yaml.safe_dump({'classes': classes}))
 
 
-class Client:
+class Client(SpinningNode):
     """Retrieve client plus subscribers of the ingested scene and sim_pr2's status."""
 
     def __init__(self) -> None:
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=DOMAIN_ID)
-        self.node = Node('end_to_end_client', context=self.context)
+        super().__init__('end_to_end_client', DOMAIN_ID)
         self.action = LockedActionClient(self.node, Retrieve, '/retrieve')
         self.scene: SceneMsg | None = None
         self.status: dict[str, Any] = {}
         self.node.create_subscription(SceneMsg, '/scene_ingestion/scene', self._on_scene, LATCHED)
         self.node.create_subscription(String, '/sim_pr2/status', self._on_status, LATCHED)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
-        self.thread.start()
+        self.start()
 
     def _on_scene(self, msg: SceneMsg) -> None:
         self.scene = msg
 
     def _on_status(self, msg: String) -> None:
         self.status = json.loads(msg.data)
-
-    def close(self) -> None:
-        self.executor.shutdown()
-        self.thread.join(timeout=5.0)
-        self.node.destroy_node()  # type: ignore[no-untyped-call]
-        rclpy.try_shutdown(context=self.context)
 
     def retrieve(self, goal: Retrieve.Goal, timeout: float) -> Retrieve.Result:
         assert self.action.wait_for_server(timeout_sec=TIMEOUT)  # type: ignore[no-untyped-call]

@@ -24,10 +24,7 @@ pytest.importorskip('m4m_msgs')
 from m4m_msgs.action import ExecutePlan  # noqa: E402
 from m4m_msgs.msg import Plan as PlanMsg  # noqa: E402
 from m4m_msgs.msg import PlanStep as PlanStepMsg  # noqa: E402
-from node_processes import stop_node, wait_for  # noqa: E402
-from rclpy.context import Context  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
-from rclpy.node import Node  # noqa: E402
+from node_processes import SpinningNode, stop_node, wait_for  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
@@ -80,22 +77,17 @@ class Run:
     handle: object = None
 
 
-class Client:
+class Client(SpinningNode):
     """The test's action client and joint-state monitor, spinning in a background thread."""
 
     def __init__(self) -> None:
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=DOMAIN_ID)
-        self.node = Node('executor_test_client', context=self.context)
+        super().__init__('executor_test_client', DOMAIN_ID)
         self.action = LockedActionClient(self.node, ExecutePlan, '/execute_plan')
         self.reset_client = self.node.create_client(Trigger, '/sim_pr2/reset')
         self.states: list[tuple[float, JointState]] = []
         self.lock = threading.Lock()
         self.node.create_subscription(JointState, '/joint_states', self._on_state, 10)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
-        self.thread.start()
+        self.start()
 
     def _on_state(self, msg: JointState) -> None:
         with self.lock:
@@ -106,12 +98,6 @@ class Client:
             state = self.states[-1][1]
         by_name = dict(zip(state.name, state.position, strict=True))
         return np.array([by_name[n] for n in ARM_JOINTS])
-
-    def close(self) -> None:
-        self.executor.shutdown()
-        self.thread.join(timeout=5.0)
-        self.node.destroy_node()  # type: ignore[no-untyped-call]
-        rclpy.try_shutdown(context=self.context)
 
     def reset(self) -> None:
         assert self.reset_client.wait_for_service(timeout_sec=TIMEOUT)

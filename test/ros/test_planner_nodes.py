@@ -36,13 +36,10 @@ from m4m_msgs.srv import (  # noqa: E402
     RetrieveObject,
     ValidateTrajectories,
 )
-from node_processes import stop_node, wait_for  # noqa: E402
+from node_processes import SpinningNode, stop_node, wait_for  # noqa: E402
 from rcl_interfaces.msg import Parameter as ParameterMsg  # noqa: E402
 from rcl_interfaces.msg import ParameterType, ParameterValue  # noqa: E402
 from rcl_interfaces.srv import DescribeParameters, ListParameters, SetParameters  # noqa: E402
-from rclpy.context import Context  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
-from rclpy.node import Node  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
 
 from m4m_core.planning.m4m import M4MOptions  # noqa: E402
@@ -101,26 +98,15 @@ class Goal:
     finished_at: float = 0.0
 
 
-class Client:
+class Client(SpinningNode):
     """The test's node: scene publisher, service and action clients, spinning in a thread."""
 
     def __init__(self, domain_id: int) -> None:
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = Node('planner_test_client', context=self.context)
+        super().__init__('planner_test_client', domain_id)
         self.scene_pub = self.node.create_publisher(SceneMsg, '/scene_ingestion/scene', LATCHED)
         self.action = LockedActionClient(self.node, Retrieve, '/retrieve')
         self.clients: dict[str, Any] = {}
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
-        self.thread.start()
-
-    def close(self) -> None:
-        self.executor.shutdown()
-        self.thread.join(timeout=5.0)
-        self.node.destroy_node()  # type: ignore[no-untyped-call]
-        rclpy.try_shutdown(context=self.context)
+        self.start()
 
     def publish_scene(self, name: str) -> SceneMsg:
         msg = scene_to_msg(load_reference_scene(name))

@@ -19,10 +19,7 @@ rclpy = pytest.importorskip('rclpy')
 pytest.importorskip('m4m_msgs')
 
 from builtin_interfaces.msg import Duration  # noqa: E402
-from node_processes import stop_node  # noqa: E402
-from rclpy.context import Context  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
-from rclpy.node import Node  # noqa: E402
+from node_processes import SpinningNode, stop_node  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
@@ -50,13 +47,11 @@ def _env(tmp: Path) -> dict[str, str]:
     return env
 
 
-class Probe:
+class Probe(SpinningNode):
     """A test-side node spinning in a background thread, recording what sim_pr2 publishes."""
 
     def __init__(self) -> None:
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=DOMAIN_ID)
-        self.node = Node('sim_pr2_probe', context=self.context)
+        super().__init__('sim_pr2_probe', DOMAIN_ID)
         self.states: list[tuple[float, JointState]] = []
         self.errors: list[str] = []
         self.status: dict[str, Any] = {}
@@ -70,10 +65,7 @@ class Probe:
             JointTrajectory, '/r_gripper_controller/joint_trajectory', 10
         )
         self.reset_client = node.create_client(Trigger, '/sim_pr2/reset')
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(node)
-        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
-        self.thread.start()
+        self.start()
 
     def _on_state(self, msg: JointState) -> None:
         with self.lock:
@@ -86,12 +78,6 @@ class Probe:
     def _on_status(self, msg: String) -> None:
         with self.lock:
             self.status = json.loads(msg.data)
-
-    def close(self) -> None:
-        self.executor.shutdown()
-        self.thread.join(timeout=5.0)
-        self.node.destroy_node()  # type: ignore[no-untyped-call]
-        rclpy.try_shutdown(context=self.context)
 
     def latest(self) -> JointState | None:
         with self.lock:
