@@ -65,7 +65,7 @@ from m4m_core.planning.joint_planner import JointSpace
 from m4m_core.planning.ports import ArmCollisionChecker, ArmKinematics, CollisionWorld
 from m4m_core.planning.retrieval import RetrievalOptions, RetrievalPlannerImpl
 from m4m_core.planning.status import PlanningStatus
-from m4m_core.planning.trajectory import TimingOptions, segment_durations
+from m4m_core.planning.trajectory import TimingOptions, segment_durations, whole_steps
 from m4m_core.robot.kinematics import default_arm
 from m4m_core.robot.pr2 import ARM_JOINTS, ARM_LIMITS, GRASP_FRAME, HOME_ARM_POSITIONS, TOOL_FRAME
 from m4m_core.scene.model import Scene
@@ -437,8 +437,8 @@ class MamoSteering:
         return np.vstack([self.rows[0].q[None, :], *reversed(edges)])
 
     def timed(self, states: FloatArray) -> tuple[float, ...]:
-        """Segment durations of joint states, whole physics steps (see `whole_steps`), s."""
-        return whole_steps(segment_durations(states, self.options.timing))
+        """Segment durations of joint states, whole physics steps (`segment_durations`), s."""
+        return tuple(segment_durations(states, self.options.timing).tolist())
 
     def _movable_checker(self, pose_set: int) -> ArmCollisionChecker:
         checker = self._movable_checkers.get(pose_set)
@@ -469,18 +469,6 @@ class MamoSteering:
             return None
         self.pose_sets.append(dict(report.final_poses))
         return len(self.pose_sets) - 1
-
-
-def whole_steps(durations: Sequence[float] | FloatArray) -> tuple[float, ...]:
-    """Durations (s) rounded up to whole physics steps (1/240 s), at least one step each.
-
-    The validator drives each segment at Δq/Δt for round(Δt·240) steps, open loop; with
-    whole-step durations every segment moves exactly Δq, so plans of hundreds of 1° segments
-    do not drift from their waypoints.
-    """
-    return tuple(
-        max(1, math.ceil(float(d) * STEPS_PER_SECOND - 1e-9)) / STEPS_PER_SECOND for d in durations
-    )
 
 
 def _trajectory(states: FloatArray, durations: Sequence[float]) -> JointTrajectory:
@@ -552,7 +540,7 @@ class MamoGoal:
             path = np.vstack([path, snap])
         tail_rows = np.asarray(tail.positions[1:], dtype=np.float64)
         states = np.vstack([path, tail_rows])
-        durations = steering.timed(path) + whole_steps(tail.durations)
+        durations = steering.timed(path) + tuple(whole_steps(tail.durations).tolist())
         trajectory = _trajectory(states, durations)
         grasp_index = len(path) - 1 + tail.grasp_index
         step = PlanStep(StepKind.RETRIEVE, trajectory, grasp_index=grasp_index)

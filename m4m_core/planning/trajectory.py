@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 from m4m_core.plan.model import JointTrajectory
 from m4m_core.planning.joint_planner import JointSpace
 from m4m_core.robot.pr2 import ARM_JOINTS, ARM_LIMITS
+from m4m_core.sim.world import STEPS_PER_SECOND
 
 FloatArray = NDArray[np.float64]
 
@@ -33,7 +34,8 @@ class TimingOptions:
         max_waypoint_step: largest change of any joint between consecutive output waypoints,
             in rad (> 0; default 2°).
         min_segment_duration: duration given to segments that do not move (e.g. the grasp
-            dwell), and the lower bound of every segment, in seconds (> 0).
+            dwell), in seconds (> 0). Moving segments last whole physics steps instead
+            (`segment_durations`).
     """
 
     speed_fraction: float = 0.1
@@ -88,7 +90,11 @@ def segment_durations(
     velocity_limits: Sequence[float] | None = None,
     speed_fractions: FloatArray | None = None,
 ) -> FloatArray:
-    """(N-1,) durations in seconds: max_j |Δq_j| / (speed_fraction × v_j), floored.
+    """(N-1,) durations in seconds: max_j |Δq_j| / (speed_fraction × v_j), in whole steps.
+
+    A moving segment's duration is rounded up to whole physics steps of the validator
+    (`whole_steps`), so its velocity-controlled execution moves exactly its Δq; one that does
+    not move lasts ``options.min_segment_duration``.
 
     Args:
         waypoints: (N, 7) joint states in rad.
@@ -110,7 +116,18 @@ def segment_durations(
         msg = f'speed_fractions must be {len(steps)} values in (0, 1], got {fractions}'
         raise ValueError(msg)
     durations = np.max(steps / (fractions[:, None] * limits), axis=1, initial=0.0)
-    return np.asarray(np.maximum(durations, options.min_segment_duration), dtype=np.float64)
+    return np.where(durations > 0.0, whole_steps(durations), options.min_segment_duration)
+
+
+def whole_steps(durations: Sequence[float] | FloatArray) -> FloatArray:
+    """Durations (s) rounded up to whole physics steps (1/240 s), at least one step each.
+
+    The validator drives each segment at Δq/Δt for round(Δt·240) steps, open loop; with
+    whole-step durations every segment moves exactly Δq, so plans of hundreds of short
+    segments do not drift from their waypoints.
+    """
+    steps = np.ceil(np.asarray(durations, dtype=np.float64) * STEPS_PER_SECOND - 1e-9)
+    return np.maximum(steps, 1.0) / STEPS_PER_SECOND
 
 
 def profile(

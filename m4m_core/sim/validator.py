@@ -54,6 +54,7 @@ from m4m_core.sim.constraints import (
     Violation,
     ViolationKind,
 )
+from m4m_core.sim.fast_forward import FastForward
 from m4m_core.sim.world import (
     DEFAULT_SOLVER_ITERATIONS,
     DEFAULT_SOLVER_RESIDUAL_THRESHOLD,
@@ -101,6 +102,18 @@ class ExecutionOptions:
         solver_residual_threshold: the solver stops iterating once its residual is below
             this, in (0, 1]; default 1e-7 (PyBullet's default, the reference's physics).
             Larger values are faster but change the physics (`SimWorld`).
+        fast_forward: jump over quiescent stretches instead of simulating them step by step
+            (`m4m_core.sim.fast_forward`, our addition; the reference steps through them);
+            default True.
+        fast_forward_clearance: smallest distance the arm and the held object keep from every
+            other body during a jumped stretch, metres, > 0; default 0.02 (PyBullet creates
+            contact points from 0.02 m on).
+        rest_linear_speed: objects count as at rest below this speed, m/s, > 0; default 1e-3
+            (resting objects creep at about 5e-5 m/s).
+        rest_angular_speed: objects count as at rest below this angular speed, rad/s, > 0;
+            default 1e-2 (resting objects: about 1e-3 rad/s).
+        rest_duration: how long every object must have rested before a jump, seconds, in
+            [1/240, 60] (at least one physics step); default 0.25.
     """
 
     settle_duration: float = 2.0
@@ -116,10 +129,16 @@ class ExecutionOptions:
     solver_iterations: int = DEFAULT_SOLVER_ITERATIONS
     sleeping: bool = False
     solver_residual_threshold: float = DEFAULT_SOLVER_RESIDUAL_THRESHOLD
+    fast_forward: bool = True
+    fast_forward_clearance: float = 0.02
+    rest_linear_speed: float = 1e-3
+    rest_angular_speed: float = 1e-2
+    rest_duration: float = 0.25
 
     def __post_init__(self) -> None:
         bounds = {
             'settle_duration': (0.0, 60.0),
+            'rest_duration': (1.0 / STEPS_PER_SECOND, 60.0),
             'push_finger_position': (0.0, 0.548),
             'grasp_tolerance': (0.0, math.inf),
             'continuity_tolerance': (0.0, math.inf),
@@ -136,6 +155,9 @@ class ExecutionOptions:
             'finger_speed',
             'finger_motion_duration',
             'finger_max_force',
+            'fast_forward_clearance',
+            'rest_linear_speed',
+            'rest_angular_speed',
         ):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
@@ -159,6 +181,11 @@ class ExecutionOptions:
     def settle_steps(self) -> int:
         """Number of physics steps of the settle."""
         return round(self.settle_duration * STEPS_PER_SECOND)
+
+    @property
+    def rest_steps(self) -> int:
+        """Physics steps every object must have rested before a jump (`fast_forward`)."""
+        return max(1, round(self.rest_duration * STEPS_PER_SECOND))
 
     @property
     def finger_steps(self) -> int:
@@ -196,6 +223,8 @@ class SimulationReport:
         steps_executed: physics steps of the sequence (a prefix resumed from a snapshot
             included, so the same whether or not the run resumed).
         stopped_early: the run stopped at the first violation (remaining steps not simulated).
+        fast_forwarded_steps: of ``steps_executed``, those the fast-forward jumped over
+            (`ExecutionOptions.fast_forward`).
     """
 
     violations: tuple[Violation, ...]
@@ -206,6 +235,7 @@ class SimulationReport:
     wall_time: float
     steps_executed: int
     stopped_early: bool
+    fast_forwarded_steps: int = 0
 
     @property
     def status(self) -> SimulationStatus:
@@ -234,6 +264,7 @@ class SimulationReport:
             'wall_time': self.wall_time,
             'steps_executed': self.steps_executed,
             'stopped_early': self.stopped_early,
+            'fast_forwarded_steps': self.fast_forwarded_steps,
         }
 
     def to_json(self) -> str:
@@ -356,12 +387,16 @@ class _Run:
         options: ExecutionOptions,
         *,
         stop_at_first: bool,
+        fast_forward: FastForward | None,
     ) -> None:
         self.world = world
         self.checker = checker
         self.options = options
         self.stop_at_first = stop_at_first
+        self.fast_forward = fast_forward
         self.steps = 0
+        self.skipped = 0
+        """Of `steps`, those jumped over by the fast-forward."""
         self.violations: list[Violation] = []
         self.stopped = False
         self.grasped = False
@@ -378,9 +413,23 @@ class _Run:
         if violations and self.stop_at_first:
             self.stopped = True
 
-    def advance(self, count: int) -> None:
-        step, check = self.world.step, self.checker.check
-        for _ in range(count):
+    def advance(self, count: int, command: Sequence[float] | None = None) -> None:
+        """Simulate ``count`` physics steps, jumping over them once they are quiescent.
+
+        Args:
+            count: physics steps.
+            command: the arm's commanded joint velocities (rad/s), or None while it holds.
+        """
+        step, check, fast = self.world.step, self.checker.check, self.fast_forward
+        held = None if self.attachment is None else self.world.body_of[self.world.scene.ooi_id]
+        next_try = 1
+        for done in range(count):
+            if fast is not None and done >= next_try:
+                if fast.try_skip(count - done, command, held):
+                    self.steps += count - done
+                    self.skipped += count - done
+                    return
+                next_try = done + _RETRY_STEPS
             step()
             self.steps += 1
             found = check(self.steps * TIME_STEP)
@@ -388,6 +437,8 @@ class _Run:
                 self.add(found)
                 if self.stopped:
                     return
+            if fast is not None:
+                fast.observe(held)
 
     def check_start(self, index: int, trajectory: JointTrajectory) -> None:
         found = self.gap_violation(index, trajectory.arm_positions(0), 'first waypoint is')
@@ -443,8 +494,9 @@ class _Run:
         if count == 0:
             return
         gap = _joint_gap(trajectory.arm_positions(k), trajectory.arm_positions(k - 1))
-        self.world.drive_arm((gap / dt).tolist(), max_force=self.options.arm_max_force)
-        self.advance(count)
+        velocities = (gap / dt).tolist()
+        self.world.drive_arm(velocities, max_force=self.options.arm_max_force)
+        self.advance(count, velocities)
 
     def _move_fingers(self, velocity: float) -> None:
         self.world.hold_arm()
@@ -464,6 +516,10 @@ class _Run:
         self.attachment = world.attach(ooi.id)
 
 
+_RETRY_STEPS = 24
+"""Physics steps between two tries of the fast-forward within one stretch of steps (0.1 s)."""
+
+
 DEFAULT_MAX_SNAPSHOTS = 8
 """Snapshots a `Validator` keeps by default. Push validation and the final simulation resume
 from the one after the last committed push; the others are kept after candidates' replays (one
@@ -477,6 +533,7 @@ class _Snapshot:
     Attributes:
         state: every pose and velocity.
         steps: physics steps simulated up to here.
+        skipped: of those, the steps the fast-forward jumped over.
         arm_hold: targets of the arm's position motors (`_Run.arm_hold`), radians.
         poses: every non-shelf object's pose, by object id.
         off_plan: the violation a run ending with this push reports because the settled arm
@@ -485,6 +542,7 @@ class _Snapshot:
 
     state: MotionState
     steps: int
+    skipped: int
     arm_hold: tuple[float, ...]
     poses: Mapping[int, Pose] = field(hash=False)
     off_plan: Violation | None = None
@@ -550,6 +608,18 @@ class Validator:
         self._initial_state = self.world.save_state()
         spawn = {o.id: o.pose.orientation for o in scene.objects if o.kind is not ObjectKind.SHELF}
         self._checker = ConstraintChecker(self.world, self.constraints, spawn)
+        execution = self.execution
+        self._fast_forward = (
+            FastForward(
+                self.world,
+                clearance=execution.fast_forward_clearance,
+                rest_linear_speed=execution.rest_linear_speed,
+                rest_angular_speed=execution.rest_angular_speed,
+                rest_steps=execution.rest_steps,
+            )
+            if execution.fast_forward
+            else None
+        )
         self._max_snapshots = max_snapshots
         self._snapshots: OrderedDict[tuple[bytes, ...], _Snapshot] = OrderedDict()
         self._resumed = 0
@@ -562,7 +632,10 @@ class Validator:
 
     @property
     def physics_steps(self) -> int:
-        """Physics steps simulated so far by this validator (resumed prefixes not counted)."""
+        """Physics steps simulated so far by this validator.
+
+        Resumed prefixes and fast-forwarded steps are not counted.
+        """
         return self._physics_steps
 
     @property
@@ -613,7 +686,13 @@ class Validator:
         self._check_steps(steps)
         started = time.perf_counter()
         world = self.world
-        run = _Run(world, self._checker, self.execution, stop_at_first=stop_at_first)
+        run = _Run(
+            world,
+            self._checker,
+            self.execution,
+            stop_at_first=stop_at_first,
+            fast_forward=self._fast_forward,
+        )
         keys: tuple[bytes, ...] | None = None
         if not poses and self._max_snapshots > 0:
             start = b'-' if arm_start is None else _floats([float(v) for v in arm_start])
@@ -626,8 +705,11 @@ class Validator:
         else:
             self._resumed += 1
             run.steps, run.arm_hold = snapshot.steps, snapshot.arm_hold
-        resumed_steps = run.steps
+            run.skipped = snapshot.skipped
+        resumed_steps, resumed_skips = run.steps, run.skipped
         self._checker.reset()
+        if self._fast_forward is not None:
+            self._fast_forward.reset()
         fingers = self.execution.push_finger_position
         if steps and steps[0].kind is StepKind.RETRIEVE:
             fingers = 0.0
@@ -656,7 +738,7 @@ class Validator:
             else:
                 final = world.object_poses()
         finally:
-            self._physics_steps += run.steps - resumed_steps
+            self._physics_steps += (run.steps - run.skipped) - (resumed_steps - resumed_skips)
             if run.attachment is not None:
                 world.detach(run.attachment)
         attempted = bool(steps) and steps[-1].kind is StepKind.RETRIEVE
@@ -675,6 +757,7 @@ class Validator:
             simulated_time=run.time,
             wall_time=time.perf_counter() - started,
             steps_executed=run.steps,
+            fast_forwarded_steps=run.skipped,
             stopped_early=run.stopped,
         )
 
@@ -731,7 +814,9 @@ class Validator:
         state = self.world.motion_state()
         if key is not None:
             poses = self.world.object_poses()
-            self._snapshots[key] = _Snapshot(state, run.steps, run.arm_hold, poses, off_plan)
+            self._snapshots[key] = _Snapshot(
+                state, run.steps, run.skipped, run.arm_hold, poses, off_plan
+            )
             while len(self._snapshots) > self._max_snapshots:
                 self._snapshots.popitem(last=False)
         if not last:
@@ -748,6 +833,8 @@ class Validator:
         world.set_motion_state(state)
         world.hold_fingers(options.push_finger_position, max_force=options.finger_max_force)
         world.hold_arm(run.arm_hold)
+        if self._fast_forward is not None:
+            self._fast_forward.reset()
 
     def simulate_push(
         self,

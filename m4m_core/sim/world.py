@@ -228,6 +228,9 @@ class SimWorld:
         self.shelf_bodies = frozenset(self.body_of[o.id] for o in scene.shelf_parts)
         self.steps_taken = 0
         """Physics steps taken by `step` since the world was built."""
+        self.finger_target: float | None = None
+        """Target angle of the finger joints' position motors (`hold_fingers`), radians, or None
+        while they are velocity-driven (`drive_fingers`) or were never set."""
         self.teleports = 0
         """How often objects were put somewhere other than where the physics took them
         (`restore_state`, `set_motion_state`, `set_object_poses`)."""
@@ -597,6 +600,7 @@ class SimWorld:
             max_force: largest motor torque per joint, N m.
         """
         robot = self.robot
+        self.finger_target = position
         self.client.setJointMotorControlArray(
             robot.body,
             robot.finger_joints,
@@ -608,6 +612,7 @@ class SimWorld:
     def drive_fingers(self, velocity: float, *, max_force: float) -> None:
         """Velocity motors on every finger joint (rad/s, positive opens), torque in N m."""
         robot = self.robot
+        self.finger_target = None
         self.client.setJointMotorControlArray(
             robot.body,
             robot.finger_joints,

@@ -20,7 +20,6 @@ from m4m_core.baselines.ompl_mamo import (
     SearchCounters,
     grasp_tail_from_retrieval,
     plan_ompl_mamo,
-    whole_steps,
 )
 from m4m_core.deadline import Deadline
 from m4m_core.geometry import Pose
@@ -217,17 +216,6 @@ def test_path_joins_the_edges_from_the_start(level1_scene: Scene) -> None:
     assert path[-1] == pytest.approx(steering.rows[b].q)
     assert len(path) == 1 + len(steering.rows[a].edge) + len(steering.rows[b].edge)
     assert np.max(np.abs(np.diff(path, axis=0))) <= STEP + 1e-12
-
-
-def test_whole_steps_round_up_to_physics_steps() -> None:
-    durations = [0.0, 0.001, 1 / 240, 0.0836, 2.5]
-    rounded = whole_steps(durations)
-    for given, got in zip(durations, rounded, strict=True):
-        steps = got * STEPS_PER_SECOND
-        assert steps == pytest.approx(round(steps))
-        assert got >= given
-        assert got < max(given, 0) + 1 / STEPS_PER_SECOND + 1e-12
-        assert round(steps) >= 1
 
 
 def test_grasp_tail_starts_at_the_pregrasp_state_within_minus_pi_pi() -> None:

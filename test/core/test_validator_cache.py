@@ -107,6 +107,11 @@ def plan() -> Iterator[CommittedPlan]:
     validator.close()
 
 
+def _stepped(report: SimulationReport) -> int:
+    """Physics steps a report's run stepped through (its fast-forwarded steps not counted)."""
+    return report.steps_executed - report.fast_forwarded_steps
+
+
 def _assert_identical(report: SimulationReport, reference: SimulationReport) -> None:
     """Exact equality of everything but the wall time."""
     assert report.final_poses == reference.final_poses
@@ -115,6 +120,7 @@ def _assert_identical(report: SimulationReport, reference: SimulationReport) -> 
     assert report.steps_executed == reference.steps_executed
     assert report.retrieved == reference.retrieved
     assert report.stopped_early == reference.stopped_early
+    assert report.fast_forwarded_steps == reference.fast_forwarded_steps
 
 
 def test_the_references_are_a_plan_of_valid_pushes_then_a_discontinuity(
@@ -140,7 +146,7 @@ def test_the_final_simulation_resumes_after_the_committed_pushes(plan: Committed
     assert validator.resumed_runs == resumed + 1
     # Only the last step was simulated: the last replay had ended with the last push.
     simulated = validator.physics_steps - stepped
-    assert simulated == plan.reference.steps_executed - plan.stopped.steps_executed
+    assert simulated == _stepped(plan.reference) - _stepped(plan.stopped)
     _assert_identical(report, plan.reference)
 
 
@@ -169,7 +175,7 @@ def test_a_run_resumed_after_unrelated_runs_is_bit_identical_to_one_from_scratch
         resumed, stepped = validator.resumed_runs, validator.physics_steps
         report = validator.run(steps)
         assert validator.resumed_runs == resumed + 1
-        assert validator.physics_steps - stepped == report.steps_executed - prefix.steps_executed
+        assert validator.physics_steps - stepped == _stepped(report) - _stepped(prefix)
         _assert_identical(report, plan.reference)
         # Resumes after the last push (kept by the run just before).
         _assert_identical(validator.run(steps, stop_at_first=True), plan.stopped)
@@ -211,11 +217,11 @@ def test_snapshots_are_bounded_and_kept_only_after_violation_free_pushes() -> No
         stepped = validator.physics_steps
         one = validator.run(steps[:1])
         assert validator.resumed_runs == 0  # simulated again
-        assert validator.physics_steps - stepped == one.steps_executed
+        assert validator.physics_steps - stepped == _stepped(one)
         stepped = validator.physics_steps
         two = validator.run(steps[:2])
         assert validator.resumed_runs == 1  # after step 0, kept by the run before
-        assert validator.physics_steps - stepped == two.steps_executed - one.steps_executed
+        assert validator.physics_steps - stepped == _stepped(two) - _stepped(one)
         assert two.steps_executed - one.steps_executed == 0.2 * 240 + 480
         # The same steps again: nothing left to simulate.
         stepped = validator.physics_steps
