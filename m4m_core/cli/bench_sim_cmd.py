@@ -5,10 +5,12 @@ shelf at push height through the clutter, retreats and returns home, then the wo
 (all constraint checks on, nothing stopped at the first violation). The ratio simulated time /
 wall time is reported per run and as the median per solver setting; the target is at least 10x
 real time. The reference physics uses PyBullet's defaults: 50 solver iterations, no sleeping,
-solver residual threshold 1e-7. ``--solver-iterations``, ``--sleeping`` and
-``--residual-thresholds`` time other settings as well (every combination, alternating run by
-run); each run's violations and final poses are compared with the first setting's on the same
-scene and run.
+solver residual threshold 1e-7, every physics step simulated. ``--solver-iterations``,
+``--sleeping``, ``--residual-thresholds`` and ``--fast-forward`` time other settings as well
+(every combination, alternating run by run); each run's violations and final poses are compared
+with the first setting's on the same scene and run. With the fast-forward
+(`ExecutionOptions.fast_forward`) quiescent steps are jumped over, not simulated one by one;
+they count as simulated time, and the report says how many there were.
 """
 
 from __future__ import annotations
@@ -40,6 +42,7 @@ from m4m_core.sim.world import (
     DEFAULT_SOLVER_RESIDUAL_THRESHOLD,
     MAX_SOLVER_ITERATIONS,
     MAX_SOLVER_RESIDUAL_THRESHOLD,
+    TIME_STEP,
 )
 
 PUSH_HEIGHT = 0.85
@@ -167,6 +170,8 @@ class SpeedRun:
         violations: number of constraint violations reported.
         sleeping: whether objects could fall asleep.
         residual_threshold: the solver's residual threshold.
+        fast_forward: whether quiescent stretches were jumped over.
+        jumped_steps: of ``steps``, those jumped over by the fast-forward.
         violation_kinds: the violations as ``KIND:object`` labels, in the order found.
         final_positions: every non-shelf object's final position by object id, metres.
     """
@@ -179,13 +184,15 @@ class SpeedRun:
     violations: int
     sleeping: bool = False
     residual_threshold: float = DEFAULT_SOLVER_RESIDUAL_THRESHOLD
+    fast_forward: bool = False
+    jumped_steps: int = 0
     violation_kinds: tuple[str, ...] = ()
     final_positions: tuple[tuple[int, Vector3], ...] = ()
 
     @property
-    def setting(self) -> tuple[int, bool, float]:
-        """The physics setting: solver iterations, sleeping, residual threshold."""
-        return self.solver_iterations, self.sleeping, self.residual_threshold
+    def setting(self) -> tuple[int, bool, float, bool]:
+        """The physics setting: solver iterations, sleeping, residual threshold, fast-forward."""
+        return self.solver_iterations, self.sleeping, self.residual_threshold, self.fast_forward
 
     def largest_position_gap(self, other: SpeedRun) -> float:
         """Largest distance between an object's final positions in two runs, metres."""
@@ -202,7 +209,7 @@ class SpeedRun:
 
     @property
     def steps_per_second(self) -> float:
-        """Physics steps (with all checks) per wall-clock second."""
+        """Physics steps (with all checks; jumped ones included) per wall-clock second."""
         return self.steps / self.wall_time
 
 
@@ -216,13 +223,16 @@ def run_benchmark(
     solver_iterations: Sequence[int] = (DEFAULT_SOLVER_ITERATIONS,),
     sleeping: Sequence[bool] = (False,),
     residual_thresholds: Sequence[float] = (DEFAULT_SOLVER_RESIDUAL_THRESHOLD,),
+    fast_forward: Sequence[bool] = (False,),
 ) -> list[SpeedRun]:
     """Time the sweep on each scene, ``runs`` times per physics setting.
 
-    The settings (every combination of solver iterations, sleeping and residual threshold)
-    alternate run by run, so that a change of machine load affects them alike.
+    The settings (every combination of solver iterations, sleeping, residual threshold and
+    fast-forward) alternate run by run, so that a change of machine load affects them alike.
     """
-    settings = list(itertools.product(solver_iterations, sleeping, residual_thresholds))
+    settings = list(
+        itertools.product(solver_iterations, sleeping, residual_thresholds, fast_forward)
+    )
     rng = np.random.default_rng(seed)
     trajectory = sweep_push(lane_y, speed=speed, rng=rng)
     results = []
@@ -236,13 +246,14 @@ def run_benchmark(
                     solver_iterations=iterations,
                     sleeping=sleeps,
                     solver_residual_threshold=threshold,
+                    fast_forward=jumps,
                 ),
             )
-            for iterations, sleeps, threshold in settings
+            for iterations, sleeps, threshold, jumps in settings
         ]
         try:
             for _ in range(runs):
-                for (iterations, sleeps, threshold), validator in zip(
+                for (iterations, sleeps, threshold, jumps), validator in zip(
                     settings, validators, strict=True
                 ):
                     report = validator.run([step])
@@ -256,6 +267,8 @@ def run_benchmark(
                             len(report.violations),
                             sleeping=sleeps,
                             residual_threshold=threshold,
+                            fast_forward=jumps,
+                            jumped_steps=report.fast_forwarded_steps,
                             violation_kinds=tuple(
                                 f'{v.kind.name}:{v.object_id}' for v in report.violations
                             ),
@@ -296,20 +309,22 @@ def format_report(
         f'{speed} m/s, and back -> home, then a 2 s settle; all constraint checks on, '
         'no stop at the first violation',
         f'- reference physics (PyBullet defaults): {DEFAULT_SOLVER_ITERATIONS} solver '
-        f'iterations, no sleeping, residual threshold {DEFAULT_SOLVER_RESIDUAL_THRESHOLD:g}; '
-        'other settings change the physics',
+        f'iterations, no sleeping, residual threshold {DEFAULT_SOLVER_RESIDUAL_THRESHOLD:g}, '
+        'no fast-forward; other settings change the physics',
         f'- compared with: {_setting_label(results[0].setting) if results else "-"} '
         '(same scene, same round)',
         '',
-        '| scene | solver iterations | sleeping | residual threshold | simulated s | wall s '
-        '| real-time factor | steps/s | violations | same violations | largest position gap m |',
-        '|---|---|---|---|---|---|---|---|---|---|---|',
+        '| scene | solver iterations | sleeping | residual threshold | fast-forward '
+        '| simulated s | jumped s | wall s | real-time factor | steps/s | violations '
+        '| same violations | largest position gap m |',
+        '|---|---|---|---|---|---|---|---|---|---|---|---|---|',
     ]
     baseline = _baselines(results)
     for run, base in zip(results, baseline, strict=True):
         lines.append(
             f'| {run.scene_id} | {run.solver_iterations} | {"on" if run.sleeping else "off"} '
-            f'| {run.residual_threshold:g} | {run.simulated_time:.2f} '
+            f'| {run.residual_threshold:g} | {"on" if run.fast_forward else "off"} '
+            f'| {run.simulated_time:.2f} | {run.jumped_steps * TIME_STEP:.2f} '
             f'| {run.wall_time:.3f} | {run.real_time_factor:.1f}x '
             f'| {run.steps_per_second:.0f} | {run.violations} '
             f'| {"yes" if run.violation_kinds == base.violation_kinds else "no"} '
@@ -320,11 +335,13 @@ def format_report(
         pairs = [(r, b) for r, b in zip(results, baseline, strict=True) if r.setting == setting]
         factor = statistics.median(r.real_time_factor for r, _ in pairs)
         rate = statistics.median(r.steps_per_second for r, _ in pairs)
+        jumped = statistics.median(r.jumped_steps / r.steps for r, _ in pairs)
         same = sum(r.violation_kinds == b.violation_kinds for r, b in pairs)
         gap = max(r.largest_position_gap(b) for r, b in pairs)
         lines.append(
             f'**Median real-time factor with {_setting_label(setting)}: {factor:.1f}x** '
-            f'over {len(pairs)} runs (median {rate:.0f} physics steps/s; target >= 10x); '
+            f'over {len(pairs)} runs (median {rate:.0f} physics steps/s, {jumped:.0%} of them '
+            'jumped over; target >= 10x); '
             f'same violations as the first setting in {same}/{len(pairs)} runs, largest final '
             f'position gap {gap:.4f} m.'
         )
@@ -332,11 +349,11 @@ def format_report(
     return '\n'.join(lines)
 
 
-def _setting_label(setting: tuple[int, bool, float]) -> str:
-    iterations, sleeping, threshold = setting
+def _setting_label(setting: tuple[int, bool, float, bool]) -> str:
+    iterations, sleeping, threshold, jumps = setting
     return (
         f'{iterations} solver iterations, sleeping {"on" if sleeping else "off"}, '
-        f'residual threshold {threshold:g}'
+        f'residual threshold {threshold:g}, fast-forward {"on" if jumps else "off"}'
     )
 
 
@@ -396,6 +413,14 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         help=f'solver residual thresholds to time, in (0, {MAX_SOLVER_RESIDUAL_THRESHOLD:g}] '
         f'(default {DEFAULT_SOLVER_RESIDUAL_THRESHOLD:g}, the reference physics)',
     )
+    parser.add_argument(
+        '--fast-forward',
+        choices=('off', 'on'),
+        nargs='+',
+        default=['off'],
+        help='fast-forward settings to time (default off: every physics step simulated, as in '
+        "the reference; on: quiescent stretches jumped over, the validator's default)",
+    )
     parser.add_argument('--out', type=Path, default=None, help='write the Markdown here')
     parser.set_defaults(func=_main)
 
@@ -435,6 +460,7 @@ def _main(args: argparse.Namespace) -> int:
         solver_iterations=args.solver_iterations,
         sleeping=[value == 'on' for value in args.sleeping],
         residual_thresholds=args.residual_thresholds,
+        fast_forward=[value == 'on' for value in args.fast_forward],
     )
     command = shlex.join(['m4m', *sys.argv[1:]]) if sys.argv[1:] else 'm4m bench-sim'
     text = format_report(results, command=command, speed=args.speed, load_at_start=load_at_start)

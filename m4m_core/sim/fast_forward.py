@@ -22,7 +22,8 @@ A stretch qualifies (`FastForward.try_skip`) when:
   point of the links it carries, bounded from link frame distances and link bounding boxes,
   which do not depend on the configuration).
 
-When the arm holds still, the check of distances is skipped: a world at rest stays at rest.
+When the arm holds still too, nothing is moved and no distance is checked: a world at rest
+stays as it is.
 
 This is our addition (the reference steps every 1/240 s). It is deterministic, so runs stay
 reproducible. What it leaves out is what a resting world would do in the skipped steps: the
@@ -134,8 +135,9 @@ class FastForward:
         duration = steps * TIME_STEP
         if held is not None and not self._held_rigidly(held):
             return False
-        still = all(abs(r) <= JOINT_SPEED_TOLERANCE for r in rates)
-        if not still and not self._clear(rates, duration, held):
+        if all(abs(r) <= JOINT_SPEED_TOLERANCE for r in rates):
+            return True  # a world at rest stays as it is, contacts and all
+        if not self._clear(rates, duration, held):
             return False
         held_offset = self._held_offset(held) if held is not None else None
         for index, state, rate in zip(robot.arm_joints, states, rates, strict=True):

@@ -675,16 +675,27 @@ class Validator:
                 trajectory must begin there. Default: the first trajectory's first waypoint.
             stop_at_first: stop at the first violation instead of reporting all.
 
-        Without ``poses``, the run resumes from the snapshot of the longest prefix of its steps
-        kept by an earlier run from the same ``arm_start`` (module docstring) and keeps a
-        snapshot after each of its pushes while nothing has been violated; the report is the
-        same as from scratch, `SimulationReport.wall_time` aside.
+        Without ``poses`` (or with the scene's own), the run resumes from the snapshot of the
+        longest prefix of its steps kept by an earlier run from the same ``arm_start`` (module
+        docstring) and keeps a snapshot after each of its pushes while nothing has been
+        violated; the report is the same as from scratch, `SimulationReport.wall_time` aside.
+        An ``arm_start`` equal to the first waypoint is the same start as none, so a candidate
+        first push screened by `simulate_push` leaves the snapshot the final plan resumes from.
 
         Raises:
             PlanError: a push step names an object that is not a movable object of the scene.
         """
         self._check_steps(steps)
         started = time.perf_counter()
+        if poses and all(pose == self.scene[oid].pose for oid, pose in poses.items()):
+            poses = None  # the scene's own poses: a run from the built world, which it keeps
+        if (
+            arm_start is not None
+            and steps
+            and _floats([float(v) for v in arm_start])
+            == _floats(steps[0].trajectory.arm_positions(0))
+        ):
+            arm_start = None  # the first waypoint, where a run without an arm start begins
         world = self.world
         run = _Run(
             world,

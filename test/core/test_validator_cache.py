@@ -137,9 +137,9 @@ def test_the_references_are_a_plan_of_valid_pushes_then_a_discontinuity(
 
 def test_the_final_simulation_resumes_after_the_committed_pushes(plan: CommittedPlan) -> None:
     validator = plan.validator
-    # Every replay after the second push resumed after the pushes before it (the first push
-    # was only simulated from given poses, which keeps no snapshot).
-    assert validator.resumed_runs >= plan.pushes - 2
+    # Every replay after the first push resumed after the pushes before it (the first push,
+    # screened from the scene's own poses, kept a snapshot too).
+    assert validator.resumed_runs >= plan.pushes - 1
     resumed, stepped = validator.resumed_runs, validator.physics_steps
     report = plan.validation.simulate(plan.steps, Deadline(120))
     assert report is not None
@@ -208,6 +208,21 @@ def test_a_run_resumed_after_a_push_from_other_poses_is_bit_identical(kept: int)
         assert validator.resumed_runs == 1
 
 
+def test_a_first_push_screened_from_the_scene_poses_is_resumed_by_the_plan() -> None:
+    scene, steps = _lane()
+    reference = _from_scratch(scene, steps, stop_at_first=False)
+    first = steps[0].trajectory
+    poses = {o.id: o.pose for o in scene.objects if o.kind is not ObjectKind.SHELF}
+    with Validator(scene) as validator:
+        screened = validator.simulate_push(poses, first.arm_positions(0), first, 7)
+        assert screened.valid and validator.snapshot_count == 1
+        _assert_identical(validator.run(steps), reference)
+        assert validator.resumed_runs == 1
+        # The screening and the resumed run together stepped what one run does: the push was
+        # not simulated twice.
+        assert validator.physics_steps == _stepped(reference)
+
+
 def test_snapshots_are_bounded_and_kept_only_after_violation_free_pushes() -> None:
     scene, steps = _lane()
     with Validator(scene, max_snapshots=2) as validator:
@@ -231,7 +246,8 @@ def test_snapshots_are_bounded_and_kept_only_after_violation_free_pushes() -> No
         assert again.steps_executed == two.steps_executed
         # Runs from other poses keep nothing; neither do runs after a violation.
         count = validator.snapshot_count
-        validator.run(steps, poses={8: scene[8].pose})
+        x, y, z = scene[8].pose.position
+        validator.run(steps, poses={8: scene[8].pose.with_position(x + 0.01, y, z)})
         jump = PlanStep(StepKind.PUSH, still(HOME_ARM_POSITIONS, 0.1), object_id=7)
         jumped = validator.run([steps[0], jump, steps[1]])
         assert [v.kind for v in jumped.violations] == [ViolationKind.DISCONTINUOUS_TRAJECTORY]
