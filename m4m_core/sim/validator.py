@@ -8,7 +8,9 @@ fingers at 0.2 rad; the retrieval keeps them closed, opens them (+0.5 rad/s for 
 waypoint ``grasp_index``, closes them (-0.5 rad/s for 1 s) on reaching ``grasp_index + 1`` and,
 if the OoI is at the grasp frame, fixes it to ``r_gripper_finger_dummy_planning_link`` at their
 relative pose. Unlike the reference, the arm is not teleported between the steps of a plan: a
-trajectory that does not start where the arm is counts as a violation.
+trajectory that does not start where the arm is counts as a violation. Quiescent stretches
+(everything at rest, the arm moving through free space or holding) are jumped over rather than
+stepped through (`ExecutionOptions.fast_forward`, `m4m_core.sim.fast_forward`).
 
 Candidate pushes (`Validator.simulate_push`, reference `SimPushesDefault`) restore a state saved
 once after the world was built, so each call is cheap and bit-for-bit reproducible.
