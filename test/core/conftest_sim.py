@@ -87,6 +87,36 @@ def lane_push(end_x: float, *, speed: float, z: float = PUSH_Z) -> JointTrajecto
     return timed_trajectory(line, [segment] * (len(line) - 1))
 
 
+def lane_retrieval(
+    ooi_x: float, *, home_segments: int = 1, home_duration: float = 1.5
+) -> JointTrajectory:
+    """Pre-grasp 13 cm before ``ooi_x``, grasp (waypoint 0), lift 4 cm, back out to x 0.45 m,
+    then home in ``home_segments`` equal straight joint-space segments over ``home_duration`` s.
+    """
+    rng = np.random.default_rng(3)
+
+    def line(
+        a: tuple[float, ...], b: tuple[float, ...], seed: tuple[float, ...]
+    ) -> list[tuple[float, ...]]:
+        return tool_line(a, b, seed_q=seed, rng=rng)  # type: ignore[arg-type]
+
+    tool_x = ooi_x - 0.02  # the grasp frame is 2 cm ahead of the tool frame
+    pre = line((ooi_x - 0.13, LANE_Y, PUSH_Z), (ooi_x - 0.13, LANE_Y, PUSH_Z), HOME_ARM_POSITIONS)
+    grasp = line((tool_x, LANE_Y, PUSH_Z), (tool_x, LANE_Y, PUSH_Z), pre[0])
+    lift = line((tool_x, LANE_Y, PUSH_Z), (tool_x, LANE_Y, PUSH_Z + 0.04), grasp[0])
+    back = line((tool_x, LANE_Y, PUSH_Z + 0.04), (0.45, LANE_Y, PUSH_Z + 0.04), lift[-1])
+    out, home = np.asarray(back[-1]), np.asarray(HOME_ARM_POSITIONS)
+    way_home = [
+        tuple(float(v) for v in out + (home - out) * i / home_segments)
+        for i in range(1, home_segments)
+    ]
+    way_home.append(HOME_ARM_POSITIONS)
+    configurations = [pre[0], grasp[0], *lift[1:], *back[1:], *way_home]
+    carried = len(lift) - 1 + len(back) - 1
+    durations = [1.0] + [0.1] * carried + [home_duration / home_segments] * home_segments
+    return timed_trajectory(configurations, durations)
+
+
 def still(positions: tuple[float, ...], duration: float) -> JointTrajectory:
     """Hold ``positions`` for ``duration`` seconds."""
     return timed_trajectory([positions, positions], [duration])

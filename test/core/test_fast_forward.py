@@ -24,6 +24,7 @@ from conftest_sim import (
     displacement,
     lane_configurations,
     lane_push,
+    lane_retrieval,
     lane_scene,
     shelf_objects,
     still,
@@ -144,23 +145,8 @@ def test_a_carried_object_moves_with_the_gripper_through_a_jump() -> None:
     ooi = cylinder(OOI_ID, ObjectKind.IMMOVABLE, 0.57, LANE_Y, 0.03, 0.15)
     far = box(FAR, ObjectKind.MOVABLE, 0.9, -0.2, (0.03, 0.03, 0.09))
     scene = Scene((*shelf_objects(), ooi, far), ooi_id=OOI_ID)
-    rng = np.random.default_rng(3)
-    tool_x = 0.57 - 0.02
-
-    def line(
-        a: tuple[float, ...], b: tuple[float, ...], seed: Sequence[float]
-    ) -> list[tuple[float, ...]]:
-        return tool_line(a, b, seed_q=tuple(seed), rng=rng)  # type: ignore[arg-type]
-
-    pre = line((0.44, LANE_Y, PUSH_Z), (0.44, LANE_Y, PUSH_Z), HOME_ARM_POSITIONS)
-    grasp = line((tool_x, LANE_Y, PUSH_Z), (tool_x, LANE_Y, PUSH_Z), pre[0])
-    lift = line((tool_x, LANE_Y, PUSH_Z), (tool_x, LANE_Y, PUSH_Z + 0.04), grasp[0])
-    back = line((tool_x, LANE_Y, PUSH_Z + 0.04), (0.45, LANE_Y, PUSH_Z + 0.04), lift[-1])
-    carried = [*lift[1:], *back[1:]]
-    home = _free_motion(back[-1], HOME_ARM_POSITIONS, 3.0)
-    configurations = [pre[0], grasp[0], *carried, *(home.arm_positions(i) for i in range(1, 41))]
-    durations = [1.0] + [0.1] * (len(carried)) + [3.0 / 40] * 40
-    step = PlanStep(StepKind.RETRIEVE, timed_trajectory(configurations, durations), grasp_index=0)
+    trajectory = lane_retrieval(0.57, home_segments=40, home_duration=3.0)
+    step = PlanStep(StepKind.RETRIEVE, trajectory, grasp_index=0)
     reference, report = _both(scene, [step])
     assert reference.retrieved and report.retrieved
     assert report.fast_forwarded_steps > 240  # (most of the settle, the OoI held, at least)

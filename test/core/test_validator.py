@@ -22,6 +22,7 @@ from conftest_sim import (
     displacement,
     lane_configurations,
     lane_push,
+    lane_retrieval,
     lane_scene,
     shelf_objects,
     still,
@@ -302,29 +303,10 @@ def test_a_last_push_that_leaves_the_arm_off_its_end_is_a_discontinuity() -> Non
     assert reports[0].violations == reports[1].violations == reports[2].violations
 
 
-def _retrieval(ooi_x: float) -> JointTrajectory:
-    """Pre-grasp 13 cm before ``ooi_x``, grasp, lift 4 cm, back out to x 0.45 m, then home."""
-    rng = np.random.default_rng(3)
-
-    def line(
-        a: tuple[float, ...], b: tuple[float, ...], seed: tuple[float, ...]
-    ) -> list[tuple[float, ...]]:
-        return tool_line(a, b, seed_q=seed, rng=rng)  # type: ignore[arg-type]
-
-    tool_x = ooi_x - 0.02  # the grasp frame is 2 cm ahead of the tool frame
-    pre = line((ooi_x - 0.13, LANE_Y, PUSH_Z), (ooi_x - 0.13, LANE_Y, PUSH_Z), HOME_ARM_POSITIONS)
-    grasp = line((tool_x, LANE_Y, PUSH_Z), (tool_x, LANE_Y, PUSH_Z), pre[0])
-    lift = line((tool_x, LANE_Y, PUSH_Z), (tool_x, LANE_Y, PUSH_Z + 0.04), grasp[0])
-    back = line((tool_x, LANE_Y, PUSH_Z + 0.04), (0.45, LANE_Y, PUSH_Z + 0.04), lift[-1])
-    configurations = [pre[0], grasp[0], *lift[1:], *back[1:], HOME_ARM_POSITIONS]
-    durations = [1.0] + [0.1] * (len(lift) - 1 + len(back) - 1) + [1.5]
-    return timed_trajectory(configurations, durations)
-
-
 def test_retrieval_grasps_and_carries_the_ooi_out() -> None:
     ooi = cylinder(OOI_ID, ObjectKind.IMMOVABLE, 0.57, LANE_Y, 0.03, 0.15)
     scene = Scene((*shelf_objects(), ooi, _far_box()), ooi_id=OOI_ID)
-    step = PlanStep(StepKind.RETRIEVE, _retrieval(0.57), grasp_index=0)
+    step = PlanStep(StepKind.RETRIEVE, lane_retrieval(0.57), grasp_index=0)
     with Validator(scene) as validator:
         report = validator.run([step])
     assert report.violations == ()
@@ -334,7 +316,7 @@ def test_retrieval_grasps_and_carries_the_ooi_out() -> None:
 
 
 def test_closing_the_gripper_on_nothing_is_a_failed_grasp(free_lane: Validator) -> None:
-    step = PlanStep(StepKind.RETRIEVE, _retrieval(0.57), grasp_index=0)
+    step = PlanStep(StepKind.RETRIEVE, lane_retrieval(0.57), grasp_index=0)
     report = free_lane.run([step])
     assert _kinds(report.violations) == {(ViolationKind.GRASP_FAILED, OOI_ID)}
     assert not report.retrieved and report.status is SimulationStatus.VIOLATION
