@@ -745,14 +745,23 @@ class PlannerNode(Node):
 
     # Validators ---------------------------------------------------------------------------
 
-    def _validators(self, configured: Sequence[str]) -> list[Client]:
+    def _validators(self, configured: Sequence[str], discovery_timeout: float) -> list[Client]:
+        """Clients of the configured validate services, or of every one found.
+
+        With none configured, discovery waits up to ``discovery_timeout`` seconds for one to
+        appear (a sim_validator started with the planner may not be discovered yet).
+        """
         names = [n for n in configured if n]
-        if not names:
+        waited = Deadline(discovery_timeout)
+        while not names:
             names = sorted(
                 name
                 for name, types in self.get_service_names_and_types()
                 if name.endswith('/validate') and 'm4m_msgs/srv/ValidateTrajectories' in types
             )
+            if names or waited.expired:
+                break
+            time.sleep(POLL)
         for name in names:
             if name not in self._validator_clients:
                 self._validator_clients[name] = self.create_client(
@@ -911,7 +920,7 @@ class PlannerNode(Node):
         validation = RemoteValidation(
             remote,
             scene,
-            self._validators(settings.validators),
+            self._validators(settings.validators, settings.discovery_timeout),
             settings.validation_timeout,
             settings.min_push_displacement,
             self._local_validator(scene),

@@ -435,7 +435,11 @@ def test_killed_validators_fail_over_then_node_unavailable_then_picked_up_again(
     assert lost.error_code == Retrieve.Result.NODE_UNAVAILABLE, lost.error_message
     assert 'sim_validator' in lost.error_message or 'SimulatePush' in lost.error_message
     assert time.monotonic() - started < 30.0
+    # Sent as the validator starts: the planner waits for one to appear (discovery_timeout).
+    patient = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=30.0)
+    assert _set_planner_parameter(client, 'discovery_timeout', patient).successful
     suite.start('sim_validator', 'sim_validator_1')
-    time.sleep(3.0)
     again = client.retrieve(ooi, budget=30.0)
     assert again.error_code == Retrieve.Result.SUCCESS, again.error_message
+    usual = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=5.0)
+    assert _set_planner_parameter(client, 'discovery_timeout', usual).successful
