@@ -7,10 +7,13 @@ arm teleported to its start. Here each candidate is simulated *after replaying t
 already committed*, from the scene's initial state, exactly as the finished plan will be
 replayed (`m4m simulate`): in isolation the arm starts at its planned state, while in the replay
 it carries the small tracking error of the previous trajectories, and pushes 3 cm above the floor
-that were valid in isolation were seen to touch the shelf in the replay. To keep the cost down a
-candidate is first simulated in isolation (the reference's check, from the current poses with
-the arm at its planned start); only a candidate valid there is confirmed by the replay, whose
-outcome is the one used. Among the valid candidates one is chosen:
+that were valid in isolation were seen to touch the shelf in the replay. The replay costs about
+what the isolated simulation does: a simulator keeps a snapshot of the world after each
+committed push (`m4m_core.sim.validator`) and resumes from it, so only the candidate is
+stepped. (A pool worker that did not simulate the committed prefix itself replays it from the
+start, with the same result.) The first push, with nothing committed, is the reference's check:
+from the scene's poses with the arm at its planned start. Among the valid candidates one is
+chosen:
 
 - ``'first'``: the first valid candidate in candidate order (the paper: the first valid push is
   committed);
@@ -59,7 +62,15 @@ class PlanSimulator(Protocol):
         ...
 
 
-SimulatorFactory = Callable[[], PlanSimulator]
+class ResumingSimulator(PlanSimulator, Protocol):
+    """A `PlanSimulator` that resumes runs from snapshots and tells how far (`Validator`)."""
+
+    def resumable_steps(self, steps: Sequence[PlanStep]) -> int:
+        """How many leading steps ``run(steps)`` would resume from a snapshot, not simulate."""
+        ...
+
+
+SimulatorFactory = Callable[[], ResumingSimulator]
 """A picklable callable building one simulator (e.g. ``functools.partial(Validator, scene)``)."""
 
 MIN_DISPLACEMENT = 0.01
@@ -175,7 +186,7 @@ class PushValidation:
         self.selection: Selection = selection
         self.min_displacement = min_displacement
         self._factory = factory
-        self._local: PlanSimulator | None = None
+        self._local: ResumingSimulator | None = None
         self._slowness = INITIAL_SLOWNESS
         self._pool: concurrent.futures.ProcessPoolExecutor | None = None
 
@@ -200,10 +211,11 @@ class PushValidation:
         """
         if self._local is None:
             self._local = self._factory()
-        if self.expected_wall_time(steps) * TIME_MARGIN > deadline.remaining:
+        resumed = self._local.resumable_steps(steps)
+        if self.expected_wall_time(steps[resumed:]) * TIME_MARGIN > deadline.remaining:
             return None
         report = self._local.run(steps)
-        self._learn(report.simulated_time, report.wall_time)
+        self._learn(report.simulated_time - report.resumed_time, report.wall_time)
         return report
 
     def expected_wall_time(self, steps: Sequence[PlanStep]) -> float:
@@ -211,19 +223,20 @@ class PushValidation:
 
         Simulated time (trajectory durations plus `SETTLE_ALLOWANCE` per step) times the
         largest wall-time-per-simulated-second seen so far (initially `INITIAL_SLOWNESS`).
+        Steps a simulator resumes from a snapshot cost nothing: leave them out.
         """
         simulated = sum(s.trajectory.duration + SETTLE_ALLOWANCE for s in steps)
         return simulated * self._slowness
 
-    def _expected(self, task: _Task) -> float:
-        """Expected wall time of a task: the isolated push, plus the replay if it has a prefix."""
-        push = PlanStep(StepKind.PUSH, task.trajectory, object_id=task.object_id)
-        replay = [*task.committed, push] if task.committed else []
-        return self.expected_wall_time([push]) + self.expected_wall_time(replay)
+    def _expected(self, simulator: ResumingSimulator, task: _Task) -> float:
+        """Expected wall time of a task on ``simulator``: the steps it cannot resume."""
+        steps = task.steps
+        return self.expected_wall_time(steps[simulator.resumable_steps(steps) :])
 
-    def _learn(self, simulated_time: float, wall_time: float) -> None:
-        if simulated_time > 1.0:
-            self._slowness = max(self._slowness, wall_time / simulated_time)
+    def _learn(self, stepped_time: float, wall_time: float) -> None:
+        """Update the slowness from a simulation that stepped ``stepped_time`` s (not resumed)."""
+        if stepped_time > 1.0:
+            self._slowness = max(self._slowness, wall_time / stepped_time)
 
     def validate(
         self,
@@ -264,10 +277,11 @@ class PushValidation:
             self._local = self._factory()
         outcomes: dict[int, PushOutcome] = {}
         for index, task in enumerate(tasks):
-            if deadline.expired or self._expected(task) * TIME_MARGIN > deadline.remaining:
+            expected = self._expected(self._local, task)
+            if deadline.expired or expected * TIME_MARGIN > deadline.remaining:
                 return outcomes, len(outcomes), True
             outcome = _evaluate(self._local, task)
-            self._learn(outcome.simulated_time, outcome.wall_time)
+            self._learn(outcome.simulated_time - outcome.resumed_time, outcome.wall_time)
             outcomes[index] = outcome
             if outcome.valid and self.selection == 'first':
                 break
@@ -312,21 +326,23 @@ class _Task:
     poses: dict[int, Pose]
     min_displacement: float
 
+    @property
+    def steps(self) -> tuple[PlanStep, ...]:
+        """The committed pushes, then this candidate."""
+        push = PlanStep(StepKind.PUSH, self.trajectory, object_id=self.object_id)
+        return (*self.committed, push)
+
 
 def _evaluate(simulator: PlanSimulator, task: _Task) -> PushOutcome:
-    """Screen the push in isolation, then confirm it by replaying the committed prefix."""
-    arm_start = task.trajectory.arm_positions(0)
-    screened = simulator.simulate_push(task.poses, arm_start, task.trajectory, task.object_id)
-    if not screened.valid:
-        return screened
-    if not task.committed:  # the replay of the push alone is the isolated simulation
-        return screened
-    step = PlanStep(StepKind.PUSH, task.trajectory, object_id=task.object_id)
-    report = simulator.run((*task.committed, step), stop_at_first=True)
+    """The first push in isolation; a later one by replaying the committed prefix before it."""
+    if not task.committed:  # the push alone, from the scene's poses: the plan's own first push
+        arm_start = task.trajectory.arm_positions(0)
+        return simulator.simulate_push(task.poses, arm_start, task.trajectory, task.object_id)
+    report = simulator.run(task.steps, stop_at_first=True)
     return push_outcome(report, task.object_id, task.poses[task.object_id], task.min_displacement)
 
 
-_worker_simulator: PlanSimulator | None = None
+_worker_simulator: ResumingSimulator | None = None
 """The simulator of this pool worker process (built by `_init_worker`)."""
 
 

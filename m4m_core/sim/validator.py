@@ -227,6 +227,8 @@ class SimulationReport:
         stopped_early: the run stopped at the first violation (remaining steps not simulated).
         fast_forwarded_steps: of ``steps_executed``, those the fast-forward jumped over
             (`ExecutionOptions.fast_forward`).
+        resumed_time: of ``simulated_time``, the seconds of the prefix resumed from a snapshot
+            rather than simulated by this run.
     """
 
     violations: tuple[Violation, ...]
@@ -238,6 +240,7 @@ class SimulationReport:
     steps_executed: int
     stopped_early: bool
     fast_forwarded_steps: int = 0
+    resumed_time: float = 0.0
 
     @property
     def status(self) -> SimulationStatus:
@@ -267,6 +270,7 @@ class SimulationReport:
             'steps_executed': self.steps_executed,
             'stopped_early': self.stopped_early,
             'fast_forwarded_steps': self.fast_forwarded_steps,
+            'resumed_time': self.resumed_time,
         }
 
     def to_json(self) -> str:
@@ -296,6 +300,8 @@ class PushOutcome:
         displacement: how far the pushed object's centre moved, metres.
         simulated_time: simulated seconds.
         wall_time: wall-clock seconds.
+        resumed_time: of ``simulated_time``, the seconds resumed from a snapshot
+            (`SimulationReport.resumed_time`).
     """
 
     status: PushStatus
@@ -304,6 +310,7 @@ class PushOutcome:
     displacement: float
     simulated_time: float
     wall_time: float
+    resumed_time: float = 0.0
 
     @property
     def valid(self) -> bool:
@@ -336,6 +343,7 @@ class PushOutcome:
             displacement=displacement,
             simulated_time=report.simulated_time,
             wall_time=report.wall_time,
+            resumed_time=report.resumed_time,
         )
 
 
@@ -706,10 +714,7 @@ class Validator:
             stop_at_first=stop_at_first,
             fast_forward=self._fast_forward,
         )
-        keys: tuple[bytes, ...] | None = None
-        if not poses and self._max_snapshots > 0:
-            start = b'-' if arm_start is None else _floats([float(v) for v in arm_start])
-            keys = (start, *(_step_key(step) for step in steps))
+        keys = self._keys(steps, arm_start) if not poses else None
         first, snapshot = self._longest_prefix(keys)
         if snapshot is None:
             world.restore_state(self._initial_state)
@@ -772,7 +777,26 @@ class Validator:
             steps_executed=run.steps,
             fast_forwarded_steps=run.skipped,
             stopped_early=run.stopped,
+            resumed_time=resumed_steps * TIME_STEP,
         )
+
+    def resumable_steps(self, steps: Sequence[PlanStep]) -> int:
+        """How many leading steps ``run(steps)`` would resume from a snapshot, not simulate.
+
+        For a run from the scene's poses and the first waypoint (no ``poses``, no
+        ``arm_start``); 0 if no snapshot covers its first step. The snapshot found counts as
+        used, as by a run.
+        """
+        return self._longest_prefix(self._keys(steps, None))[0]
+
+    def _keys(
+        self, steps: Sequence[PlanStep], arm_start: Sequence[float] | None
+    ) -> tuple[bytes, ...] | None:
+        """The snapshot keys of a run's start and steps, or None if none are kept."""
+        if self._max_snapshots == 0:
+            return None
+        start = b'-' if arm_start is None else _floats([float(v) for v in arm_start])
+        return (start, *(_step_key(step) for step in steps))
 
     def _longest_prefix(self, keys: tuple[bytes, ...] | None) -> tuple[int, _Snapshot | None]:
         """The longest prefix of steps with a snapshot: (its length, the snapshot) or (0, None).

@@ -1,5 +1,6 @@
-"""Push validation: screening in isolation, confirmation by replay, and a choice among the
-candidates that depends only on their order (the same for one worker or several)."""
+"""Push validation: the first push in isolation, later ones by replaying the committed pushes,
+time estimates that leave out what a simulator resumes, and a choice among the candidates that
+depends only on their order (the same for one worker or several)."""
 
 from __future__ import annotations
 
@@ -24,12 +25,14 @@ START = Pose((0.75, -0.5, 0.85))
 class ScriptedSimulator:
     """Reads the outcome from the trajectory's first point.
 
-    positions[:5] = (valid alone, valid in the replay, delay s, final x, final y).
+    positions[:5] = (valid alone, valid in the replay, delay s, final x, final y). It claims
+    snapshots of the first ``resumable`` steps of any run.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, resumable: int = 0) -> None:
         self.isolated = 0
         self.replays = 0
+        self.resumable = resumable
 
     def _result(self, trajectory: JointTrajectory) -> tuple[bool, bool, Pose]:
         alone, replayed, delay, x, y = trajectory.points[0].positions[:5]
@@ -61,6 +64,9 @@ class ScriptedSimulator:
             violations = (violation,)
         poses = {OBJECT: final}
         return SimulationReport(violations, poses, False, False, 5.0, 0.0, 1200, False)
+
+    def resumable_steps(self, steps: Sequence[PlanStep]) -> int:
+        return min(self.resumable, len(steps))
 
 
 def candidate(
@@ -109,13 +115,13 @@ def test_one_and_two_workers_choose_the_same_candidate(selection: str) -> None:
     assert serial.outcome.poses[OBJECT] == parallel.outcome.poses[OBJECT]
 
 
-def test_only_candidates_valid_in_isolation_are_replayed() -> None:
+def test_after_committed_pushes_every_candidate_is_judged_by_its_replay_alone() -> None:
     sim = ScriptedSimulator()
     with PushValidation(lambda: sim, workers=1, selection='closest') as pv:
         result = pv.validate(batch(), COMMITTED, POSES, Deadline(30))
-    assert sim.isolated == 5 and sim.replays == 3  # candidates 1, 3 and 4
-    assert result.outcomes[4].status is PushStatus.VIOLATION  # rejected by its replay
-    assert result.outcomes[2].status is PushStatus.NOT_MOVED  # never replayed
+    assert sim.isolated == 0 and sim.replays == 5
+    assert result.outcomes[4].status is PushStatus.VIOLATION  # valid alone, not in the replay
+    assert result.outcomes[2].valid  # invalid alone, valid in the replay
     assert result.chosen == 3
 
 
@@ -123,7 +129,7 @@ def test_without_committed_pushes_the_isolated_simulation_is_the_replay() -> Non
     sim = ScriptedSimulator()
     with PushValidation(lambda: sim, workers=1) as pv:
         result = pv.validate(batch()[4:], (), POSES, Deadline(30))
-    assert sim.replays == 0 and result.chosen == 0
+    assert sim.replays == 0 and sim.isolated == 1 and result.chosen == 0
 
 
 def test_serial_first_valid_stops_simulating_after_the_choice() -> None:
@@ -131,7 +137,7 @@ def test_serial_first_valid_stops_simulating_after_the_choice() -> None:
     with PushValidation(lambda: sim, workers=1) as pv:
         result = pv.validate(batch(), COMMITTED, POSES, Deadline(30))
     assert result.chosen == 1
-    assert sim.isolated == 2 and result.simulated == 2
+    assert sim.replays == 2 and result.simulated == 2
     assert sorted(result.outcomes) == [0, 1]
 
 
@@ -140,6 +146,9 @@ def test_no_valid_candidate_is_reported_with_reasons() -> None:
     with PushValidation(ScriptedSimulator, workers=1) as pv:
         result = pv.validate(invalid, COMMITTED, POSES, Deadline(30))
     assert result.chosen is None and result.outcome is None
+    assert result.describe().count('violation (shelf_contact)') == 3
+    with PushValidation(ScriptedSimulator, workers=1) as pv:
+        result = pv.validate(invalid, (), POSES, Deadline(30))
     assert result.describe().count('not_moved') == 3
 
 
@@ -194,3 +203,19 @@ def test_nothing_is_simulated_that_would_end_after_the_deadline() -> None:
         step = PlanStep(StepKind.PUSH, ten_seconds, OBJECT)
         assert pv.simulate([step], Deadline(1.0)) is None and sim.replays == 0
         assert pv.simulate([step], Deadline(30.0)) is not None and sim.replays == 1
+
+
+def test_steps_a_simulator_resumes_are_not_counted_against_the_deadline() -> None:
+    ten_seconds = JointTrajectory.from_arrays([0.0, 10.0], [[1.0, 1.0, 0.0, 0.7, -0.3, 0, 0]] * 2)
+    committed = tuple(PlanStep(StepKind.PUSH, ten_seconds, 11) for _ in range(3))
+    push = candidate(True, True, 0.0, (0.7, -0.3))  # 0 s + 4 s allowance: 1 s expected
+    retrieval = PlanStep(StepKind.PUSH, push.trajectory, OBJECT)
+    for resumable, simulated in ((0, False), (3, True)):
+        # The whole replay: 3 x 3.5 s + 1 s expected; without the 3 resumed pushes 1 s.
+        sim = ScriptedSimulator(resumable)
+        with PushValidation(lambda: sim, workers=1) as pv:  # noqa: B023 (used in the loop)
+            result = pv.validate([push], committed, POSES, Deadline(5.0))
+            assert (result.chosen == 0) is simulated and result.timed_out is not simulated
+            final = pv.simulate([*committed, retrieval], Deadline(5.0))
+            assert (final is not None) is simulated
+            assert sim.replays == 2 * simulated

@@ -262,3 +262,22 @@ def test_a_negative_snapshot_count_is_rejected() -> None:
     scene, _ = _lane()
     with pytest.raises(ValueError, match='max_snapshots must be >= 0, got -1'):
         Validator(scene, max_snapshots=-1)
+
+
+def test_resumable_steps_tell_what_a_run_resumes_and_its_report_says_how_long() -> None:
+    scene, steps = _lane()
+    with Validator(scene) as validator:
+        assert validator.resumable_steps(steps) == 0
+        fresh = validator.run(steps[:1])
+        assert fresh.resumed_time == 0.0
+        two = validator.run(steps[:2])
+        assert two.resumed_time == fresh.simulated_time
+        # After steps 0 and 1; a run whose first step differs resumes nothing.
+        assert validator.resumable_steps(steps) == 2
+        assert validator.resumable_steps(steps[1:]) == 0
+        resumed = validator.run(steps)
+        assert validator.resumed_runs == 2
+        assert resumed.resumed_time == two.simulated_time
+    with Validator(scene, max_snapshots=0) as validator:
+        validator.run(steps)
+        assert validator.resumable_steps(steps) == 0
