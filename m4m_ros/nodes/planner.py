@@ -430,7 +430,12 @@ class RemotePushPlanner:
 
 
 class RemoteValidation:
-    """`PushValidationPort`: isolated simulations spread over the sim_validator instances.
+    """`PushValidationPort`: first pushes spread over the sim_validator instances.
+
+    As in-process (`m4m_core.planning.push_validation`), a push with nothing committed before
+    it is simulated from the scene's poses, here by the sim_validator instances; a later push
+    by replaying the committed pushes before it, here in the planner's own validator, which
+    resumes from its snapshot after them.
 
     Args:
         remote: the call helper.
@@ -557,24 +562,11 @@ class RemoteValidation:
         """See `PushValidationPort`."""
         self.remote.progress.enter(Retrieve.Feedback.PHASE_SIMULATION)
         started = time.perf_counter()
-        current = self.scene.with_poses(dict(poses))
         steps = [PlanStep(StepKind.PUSH, c.trajectory, object_id=c.object_id) for c in candidates]
-        requests = [self._request(current, s, deadline) for s in steps]
-        screened = self._simulate_remote(requests, deadline)
-        outcomes: dict[int, PushOutcome] = {}
-        for index, (candidate, msg) in enumerate(zip(candidates, screened, strict=True)):
-            if msg is None or not msg.simulated:
-                continue
-            self.simulated += 1
-            outcome = self._outcome(msg, candidate.object_id, poses[candidate.object_id])
-            if outcome.valid and committed:
-                report = self._run_local([*committed, steps[index]], stop_at_first=True)
-                outcome = push_outcome(
-                    report, candidate.object_id, poses[candidate.object_id], self.min_displacement
-                )
-            outcomes[index] = outcome
-            if outcome.valid:
-                break
+        if committed:
+            outcomes = self._replay(steps, committed, poses, deadline)
+        else:
+            outcomes = self._first_push(steps, poses, deadline)
         chosen = choose(candidates, outcomes, 'first')
         if chosen is not None:
             self.remote.progress.pushes += 1
@@ -583,13 +575,60 @@ class RemoteValidation:
             chosen, outcomes, len(outcomes), time.perf_counter() - started, timed_out
         )
 
+    def _first_push(
+        self, steps: Sequence[PlanStep], poses: Mapping[int, Pose], deadline: Deadline
+    ) -> dict[int, PushOutcome]:
+        """Outcomes of candidate first pushes, by the sim_validators, up to the first valid."""
+        current = self.scene.with_poses(dict(poses))
+        requests = [self._request(current, s, deadline) for s in steps]
+        outcomes: dict[int, PushOutcome] = {}
+        for index, msg in enumerate(self._simulate_remote(requests, deadline)):
+            if msg is None or not msg.simulated:
+                continue
+            self.simulated += 1
+            object_id = steps[index].object_id
+            assert object_id is not None
+            outcomes[index] = self._outcome(msg, object_id, poses[object_id])
+            if outcomes[index].valid:
+                break
+        return outcomes
+
+    def _replay(
+        self,
+        steps: Sequence[PlanStep],
+        committed: Sequence[PlanStep],
+        poses: Mapping[int, Pose],
+        deadline: Deadline,
+    ) -> dict[int, PushOutcome]:
+        """Outcomes of candidates replayed after the committed pushes, up to the first valid."""
+        outcomes: dict[int, PushOutcome] = {}
+        for index, step in enumerate(steps):
+            if deadline.expired:
+                break
+            object_id = step.object_id
+            assert object_id is not None
+            report = self._run_local([*committed, step], stop_at_first=True)
+            self.simulated += 1
+            outcomes[index] = push_outcome(
+                report, object_id, poses[object_id], self.min_displacement
+            )
+            if outcomes[index].valid:
+                break
+        return outcomes
+
     def simulate(self, steps: Sequence[PlanStep], deadline: Deadline) -> SimulationReport | None:
         """See `PushValidationPort`; a lone retrieval is simulated by a sim_validator."""
         self.remote.progress.enter(Retrieve.Feedback.PHASE_SIMULATION)
-        expected = sum(s.trajectory.duration + SETTLE_ALLOWANCE for s in steps) * INITIAL_SLOWNESS
+        lone_retrieval = len(steps) == 1 and steps[0].kind is StepKind.RETRIEVE
+        # The planner's validator resumes the committed pushes: only the rest takes time.
+        resumed = 0 if lone_retrieval else self._local().resumable_steps(steps)
+        stepped = steps[resumed:]
+        expected = (
+            sum(s.trajectory.duration + SETTLE_ALLOWANCE for s in stepped) * INITIAL_SLOWNESS
+        )
         if expected > deadline.remaining:
             return None
-        if len(steps) == 1 and steps[0].kind is StepKind.RETRIEVE:
+        if lone_retrieval:
             (msg,) = self._simulate_remote(
                 [self._request(self.scene, steps[0], deadline)], deadline
             )
