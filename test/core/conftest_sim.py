@@ -87,17 +87,20 @@ def lane_push(end_x: float, *, speed: float, z: float = PUSH_Z) -> JointTrajecto
     return timed_trajectory(line, [segment] * (len(line) - 1))
 
 
-def lane_retrieval(
-    ooi_x: float, *, home_segments: int = 1, home_duration: float = 1.5
-) -> JointTrajectory:
-    """Pre-grasp 13 cm before ``ooi_x``, grasp (waypoint 0), lift 4 cm, back out to x 0.45 m,
-    then home in ``home_segments`` equal straight joint-space segments over ``home_duration`` s.
-    """
+Configurations = list[tuple[float, ...]]
+
+
+def lane_grasp_lines(
+    ooi_x: float,
+) -> tuple[Configurations, Configurations, Configurations, Configurations]:
+    """The tool lines of a lane grasp of an OoI at ``ooi_x``, as joint configurations (each line
+    solved from the one before): the pre-grasp 13 cm before it, the grasp pose, the 4 cm lift,
+    and the way back out to x 0.45 m."""
     rng = np.random.default_rng(3)
 
     def line(
         a: tuple[float, ...], b: tuple[float, ...], seed: tuple[float, ...]
-    ) -> list[tuple[float, ...]]:
+    ) -> Configurations:
         return tool_line(a, b, seed_q=seed, rng=rng)  # type: ignore[arg-type]
 
     tool_x = ooi_x - 0.02  # the grasp frame is 2 cm ahead of the tool frame
@@ -105,6 +108,16 @@ def lane_retrieval(
     grasp = line((tool_x, LANE_Y, PUSH_Z), (tool_x, LANE_Y, PUSH_Z), pre[0])
     lift = line((tool_x, LANE_Y, PUSH_Z), (tool_x, LANE_Y, PUSH_Z + 0.04), grasp[0])
     back = line((tool_x, LANE_Y, PUSH_Z + 0.04), (0.45, LANE_Y, PUSH_Z + 0.04), lift[-1])
+    return pre, grasp, lift, back
+
+
+def lane_retrieval(
+    ooi_x: float, *, home_segments: int = 1, home_duration: float = 1.5
+) -> JointTrajectory:
+    """Pre-grasp 13 cm before ``ooi_x``, grasp (waypoint 0), lift 4 cm, back out to x 0.45 m,
+    then home in ``home_segments`` equal straight joint-space segments over ``home_duration`` s.
+    """
+    pre, grasp, lift, back = lane_grasp_lines(ooi_x)
     out, home = np.asarray(back[-1]), np.asarray(HOME_ARM_POSITIONS)
     way_home = [
         tuple(float(v) for v in out + (home - out) * i / home_segments)

@@ -15,15 +15,15 @@ import pytest
 from conftest_sim import (
     LANE_Y,
     OOI_ID,
-    PUSH_Z,
     cylinder,
     displacement,
+    lane_grasp_lines,
     lane_push,
     lane_scene,
     shelf_objects,
 )
 
-from m4m_core.cli.bench_sim_cmd import timed_trajectory, tool_line
+from m4m_core.cli.bench_sim_cmd import timed_trajectory
 from m4m_core.plan.model import JointTrajectory, PlanStep, StepKind
 from m4m_core.robot.pr2 import ARM_JOINTS, HOME_ARM_POSITIONS, TORSO_JOINT, TORSO_POSITION
 from m4m_core.scene.model import ObjectKind, Scene
@@ -144,18 +144,7 @@ def _approach_and_extraction(
     ooi_x: float,
 ) -> tuple[JointTrajectory, JointTrajectory, JointTrajectory]:
     """Home to pre-grasp 13 cm before the OoI; on to the grasp pose; lift 4 cm, back out, home."""
-    rng = np.random.default_rng(3)
-
-    def line(
-        a: tuple[float, ...], b: tuple[float, ...], seed: tuple[float, ...]
-    ) -> list[tuple[float, ...]]:
-        return tool_line(a, b, seed_q=seed, rng=rng)  # type: ignore[arg-type]
-
-    tool_x = ooi_x - 0.02  # the grasp frame is 2 cm ahead of the tool frame
-    pre = line((ooi_x - 0.13, LANE_Y, PUSH_Z), (ooi_x - 0.13, LANE_Y, PUSH_Z), HOME_ARM_POSITIONS)
-    grasp = line((tool_x, LANE_Y, PUSH_Z), (tool_x, LANE_Y, PUSH_Z), pre[0])
-    lift = line((tool_x, LANE_Y, PUSH_Z), (tool_x, LANE_Y, PUSH_Z + 0.04), grasp[0])
-    back = line((tool_x, LANE_Y, PUSH_Z + 0.04), (0.45, LANE_Y, PUSH_Z + 0.04), lift[-1])
+    pre, grasp, lift, back = lane_grasp_lines(ooi_x)
     approach = timed_trajectory([HOME_ARM_POSITIONS, pre[0]], [1.5])
     enter = timed_trajectory([pre[0], grasp[0]], [1.0])
     out = [grasp[0], *lift[1:], *back[1:], HOME_ARM_POSITIONS]
