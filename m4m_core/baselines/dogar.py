@@ -59,8 +59,8 @@ from m4m_core.planning.ports import ArmKinematics
 from m4m_core.planning.push import ObjectCollision, PushCandidate, PushOptions
 from m4m_core.planning.push_validation import (
     INITIAL_SLOWNESS,
-    SETTLE_ALLOWANCE,
     PlanSimulator,
+    allowed_simulated_time,
 )
 from m4m_core.planning.status import PlanningStatus
 from m4m_core.planning.trajectory import TimingOptions, profile
@@ -203,7 +203,7 @@ class SimulationBudget:
 
     def fits(self, steps: Sequence[PlanStep], deadline: Deadline) -> bool:
         """True if simulating ``steps`` is expected to finish before ``deadline``."""
-        simulated = sum(s.trajectory.duration + SETTLE_ALLOWANCE for s in steps)
+        simulated = allowed_simulated_time(steps)
         return simulated * self.slowness <= deadline.remaining
 
     @contextmanager

@@ -90,6 +90,11 @@ TIME_MARGIN = 1.3
 the load of a shared machine changes, and a started simulation cannot be cut short."""
 
 
+def allowed_simulated_time(steps: Sequence[PlanStep]) -> float:
+    """Simulated seconds allowed for ``steps``: durations plus `SETTLE_ALLOWANCE` each."""
+    return sum(s.trajectory.duration + SETTLE_ALLOWANCE for s in steps)
+
+
 def push_outcome(
     report: SimulationReport, object_id: int, before: Pose, min_displacement: float
 ) -> PushOutcome:
@@ -225,8 +230,7 @@ class PushValidation:
         largest wall-time-per-simulated-second seen so far (initially `INITIAL_SLOWNESS`).
         Steps a simulator resumes from a snapshot cost nothing: leave them out.
         """
-        simulated = sum(s.trajectory.duration + SETTLE_ALLOWANCE for s in steps)
-        return simulated * self._slowness
+        return allowed_simulated_time(steps) * self._slowness
 
     def _expected(self, simulator: ResumingSimulator, task: _Task) -> float:
         """Expected wall time of a task on ``simulator``: the steps it cannot resume."""

@@ -82,8 +82,8 @@ from m4m_core.planning.push import PushCandidate, PushFailure, PushPlanResult
 from m4m_core.planning.push_room import ForbiddenDirections
 from m4m_core.planning.push_validation import (
     INITIAL_SLOWNESS,
-    SETTLE_ALLOWANCE,
     ValidationResult,
+    allowed_simulated_time,
     choose,
     push_outcome,
 )
@@ -623,9 +623,7 @@ class RemoteValidation:
         # The planner's validator resumes the committed pushes: only the rest takes time.
         resumed = 0 if lone_retrieval else self._local().resumable_steps(steps)
         stepped = steps[resumed:]
-        expected = (
-            sum(s.trajectory.duration + SETTLE_ALLOWANCE for s in stepped) * INITIAL_SLOWNESS
-        )
+        expected = allowed_simulated_time(stepped) * INITIAL_SLOWNESS
         if expected > deadline.remaining:
             return None
         if lone_retrieval:
