@@ -10,7 +10,8 @@ arm_planner:
     push.samples: 1
     push.start_clearance: 0.01      # m: push starts nearer an object are redrawn (reference 1 cm)
     push.start_draws: 20            # draws per sample until a push start is clear
-    push.approach_speed_fraction: 0.3  # of the velocity limits; push and retreat use 0.1
+    push.approach_speed_fraction: 0.3  # of the velocity limits; the push itself uses 0.1
+    push.retreat_speed_fraction: 0.3   # of the velocity limits, backing out along the push
     push.partial_pushes: true       # keep the part of a push the arm can follow (not in the paper)
     push.min_partial_advance: 0.03  # m a partial push's tool must go past the stand-off
     ngr.resolution: 0.01            # m (reference: 1 cm voxels)

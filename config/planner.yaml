@@ -13,7 +13,7 @@ planner:
     forbidden_half_angle: 0.7853981633974483  # rad, cone of a failed direction (probes off)
     probe_directions: 8             # directions probed per failed object (0: off)
     probe_distance: 0.05            # m
-    max_undone_pushes: 8            # pushes undone when CBS has no solution after them (0: never)
+    max_undone_pushes: 8            # pushes undone when CBS has no (untried) solution after them (0: never)
     # rad, the arm's start configuration (the home configuration, m4m_core.robot.pr2)
     start_q: [-1.68651, -0.184315, -1.67611, -1.66215, 0.285096, -0.658798, 1.41563]
     # PlannerNodeOptions (m4m_ros/nodes/planner.py): names are read at start (read-only).

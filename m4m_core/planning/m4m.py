@@ -242,11 +242,16 @@ class M4MOptions:
             learns which moves the arm can make (`_blocked_headings`). Our addition.
         probe_distance: length of each probe's straight move, metres (> 0).
         max_undone_pushes: when CBS finds no solution after a committed push (the push left
-            the objects where CBS cannot clear the NGR), the last push is undone: the scene,
-            the arm and the plan return to before it, and CBS replans with that push's
-            direction of motion forbidden for the pushed object. At most this many pushes are
-            undone per run (>= 0; 0: the paper, whose loop has no undo, ends with the MAPF
-            failure). Our addition.
+            the objects where CBS cannot clear the NGR), or its replanning around failed
+            pushes (``replan_after``) comes back to a restriction it already answered in this
+            scene (every answer CBS can give here has failed: the push left the objects where
+            the arm cannot push them), the last push is undone: the scene, the arm and the
+            plan return to before it, and CBS replans with that push's direction of motion
+            forbidden for the pushed object. At most this many pushes are undone per run
+            (>= 0; 0: the paper, whose loop has no undo, ends with the MAPF failure, or keeps
+            retrying the failed answer). Our addition. (Measured on level-3 problem 300013:
+            without the second case the loop spent 102 of its 120 s planning pushes (1,795
+            rounds, 4 pushes committed); with it the problem was solved in 89-92 s.)
         push: PlanPush parameters.
         start_q: the arm's start configuration, radians (default the home configuration).
     """
@@ -700,6 +705,7 @@ def _m4m_loop(run: _Run, goal_region: GoalRegion, every_id: frozenset[int]) -> M
     mapf: MapfResult | None = None
     forbidden: dict[int, list[float]] = {}
     answers: dict[_Restriction, MapfResult] = {}
+    restrictions: set[_Restriction] = set()
     probes: dict[int, tuple[float, ...]] = {}
     failed_rounds = 0
     while not run.deadline.expired:
@@ -712,11 +718,15 @@ def _m4m_loop(run: _Run, goal_region: GoalRegion, every_id: frozenset[int]) -> M
                 break
         if replan or mapf is None:
             mapf = _cbs_without(run, goal_region, forbidden, answers, probes)
-            if not mapf and _can_undo(run, mapf):
+            asked = _restriction(forbidden)
+            revisited = bool(mapf) and asked in restrictions
+            restrictions.add(asked)
+            if (not mapf or revisited) and _can_undo(run, mapf):
                 run.undo_push()
                 forbidden = {agent: list(h) for agent, h in run.undone.items()}
                 answers.clear()
                 probes.clear()
+                restrictions.clear()
                 failed_rounds = 0
                 replan, mapf = False, None
                 continue
@@ -746,6 +756,7 @@ def _m4m_loop(run: _Run, goal_region: GoalRegion, every_id: frozenset[int]) -> M
             forbidden.clear()
             answers.clear()
             probes.clear()
+            restrictions.clear()
             failed_rounds = 0
             continue
         failed_rounds += 1
@@ -833,6 +844,11 @@ _Restriction = tuple[tuple[int, tuple[float, ...]], ...]
 """Forbidden push directions in a canonical form: (agent id, headings), by agent id."""
 
 
+def _restriction(forbidden: Mapping[int, Sequence[float]]) -> _Restriction:
+    """``forbidden`` in its canonical form."""
+    return tuple(sorted((agent, tuple(h)) for agent, h in forbidden.items()))
+
+
 def _cbs_without(
     run: _Run,
     goal_region: GoalRegion,
@@ -864,7 +880,7 @@ def _cbs_without(
     mapf: MapfResult | None = None
     tried: set[_Restriction] = set()
     for tier in tiers:
-        restriction = tuple(sorted((agent, tuple(h)) for agent, h in tier.items()))
+        restriction = _restriction(tier)
         if restriction in tried:
             continue
         tried.add(restriction)

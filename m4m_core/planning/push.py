@@ -168,9 +168,16 @@ class PushOptions:
             orientation first (>= 1).
         approach_speed_fraction: fraction of the joint velocity limits the approach is timed
             at, in (0, 1]. The approach touches nothing (planned with every object as an
-            obstacle), so it runs faster than the push and the retreat, which are timed by
-            `PushPorts.timing` (10 %, the reference's single speed): 0.3 cuts the simulated
-            time, and so the validation time, of a typical push by about a third.
+            obstacle), so it runs faster than the push, which is timed by `PushPorts.timing`
+            (10 %, the reference's single speed): 0.3 cuts the simulated time, and so the
+            validation time, of a typical push by about a third.
+        retreat_speed_fraction: fraction of the joint velocity limits the retreat is timed at,
+            in (0, 1]. The retreat backs the tool out along the push line, away from the pushed
+            object, through configurations the push itself went through, so it need not be as
+            slow as the push (`PushPorts.timing`, 10 %). The simulation checks it like every
+            other motion. (Measured on the 13 level-3 problems of the first 20 solved either
+            way: 0.3 instead of 0.1 cut their median simulation time from 4.7 to 3.5 s and
+            their median planning time from 7.9 to 6.8 s.)
         approach_iterations: RRT-Connect iterations of the approach planner per attempt (>= 1;
             the reference limited the approach search's time, an iteration limit keeps the
             result a function of the inputs and the generator state).
@@ -210,6 +217,7 @@ class PushOptions:
     start_iterations: int = 50
     start_candidates: int = 3
     approach_speed_fraction: float = field(default=0.3, metadata={'min': 0.01, 'max': 1.0})
+    retreat_speed_fraction: float = field(default=0.3, metadata={'min': 0.01, 'max': 1.0})
     approach_iterations: int = 300
     samples: int = 1
     start_clearance: float = 0.01
@@ -275,12 +283,11 @@ class PushOptions:
             clearance = self.start_clearance
             msg = f'PushOptions.start_clearance must be a finite number >= 0 m, got {clearance}'
             raise ValueError(msg)
-        if not 0 < self.approach_speed_fraction <= 1:
-            msg = (
-                'PushOptions.approach_speed_fraction must be in (0, 1], got '
-                f'{self.approach_speed_fraction}'
-            )
-            raise ValueError(msg)
+        for name in ('approach_speed_fraction', 'retreat_speed_fraction'):
+            fraction = getattr(self, name)
+            if not 0 < fraction <= 1:
+                msg = f'PushOptions.{name} must be in (0, 1], got {fraction}'
+                raise ValueError(msg)
 
 
 class PushFailure(enum.Enum):
@@ -665,7 +672,8 @@ def _sample_push(
     waypoints = np.vstack([approach_states, push[1:], push[-2::-1]])
     approach_end = len(approach_states) - 1
     fractions = [options.approach_speed_fraction] * approach_end
-    fractions += [ports.timing.speed_fraction] * (len(waypoints) - 1 - approach_end)
+    fractions += [ports.timing.speed_fraction] * (len(push) - 1)
+    fractions += [options.retreat_speed_fraction] * (len(push) - 1)
     trajectory, _ = profile(waypoints, ports.timing, fractions)
     return PushCandidate(
         object_id=object_id,

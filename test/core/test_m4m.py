@@ -567,6 +567,50 @@ def test_pushes_are_undone_at_most_max_undone_pushes_times() -> None:
     assert [s.object_id for s in result.plan.steps] == [11]
 
 
+class BlockedWhileAbove(ToyPushPlanner):
+    """Pushes of 12 fail while 11 is above the NGR: 11 pushed +y is where 12's push starts are."""
+
+    def plan_push(
+        self,
+        scene: Scene,
+        object_id: int,
+        path: Sequence[tuple[float, float]],
+        q_start: np.ndarray,
+        rng: np.random.Generator,
+        deadline: Deadline,
+    ) -> PushPlanResult:
+        if object_id == 12 and scene[11].pose.position[1] > NGR_Y[1]:
+            self.calls.append(object_id)
+            return PushPlanResult(object_id, None, (PushFailure.START_IK,))
+        return super().plan_push(scene, object_id, path, q_start, rng, deadline)
+
+
+def test_a_push_after_which_replanning_only_returns_to_failed_answers_is_undone() -> None:
+    # After 11 is pushed +y, 12 cannot be pushed at all: the replanning around its failed
+    # pushes has no solution with 12 restricted and falls back to the answer that already
+    # failed. That push is undone, and CBS sends 11 the other way.
+    mapf = CompassMapf(('+y', '-y'))
+    ports, _ = toy_ports(mapf=mapf, push_planner=BlockedWhileAbove())
+    options = M4MOptions(budget=10, seed=0, replan_after=2)
+    result = plan_m4m(toy_scene(*DEAD_END_SCENE), ports, options)
+    assert result.status is PlanningStatus.SUCCESS, result.message
+    assert mapf.goals == [{11: '+y', 12: '+y'}, {12: '+y'}, {11: '-y', 12: '+y'}, {12: '+y'}]
+    assert [s.object_id for s in result.plan.steps] == [11, 12, None]
+    assert result.stats.pushes_undone == 1 and result.stats.pushes_committed == 2
+    assert result.poses[11].position[1] < NGR_Y[0]
+
+
+def test_without_undo_the_loop_keeps_retrying_the_answer_that_failed() -> None:
+    mapf = CompassMapf(('+y', '-y'))
+    ports, _ = toy_ports(mapf=mapf, push_planner=BlockedWhileAbove())
+    options = M4MOptions(budget=0.5, seed=0, replan_after=2, max_undone_pushes=0)
+    result = plan_m4m(toy_scene(*DEAD_END_SCENE), ports, options)
+    assert result.status is PlanningStatus.TIMEOUT
+    assert mapf.goals == [{11: '+y', 12: '+y'}, {12: '+y'}]
+    assert [s.object_id for s in result.plan.steps] == [11]
+    assert 'PlanPush, object 12' in result.message
+
+
 @pytest.mark.parametrize(
     'status',
     [PlanningStatus.NO_GRASP, PlanningStatus.NO_RETRIEVAL_PATH, PlanningStatus.INVALID_INPUT],

@@ -327,12 +327,17 @@ def test_the_push_start_must_be_clear_with_the_fingers_closed_too() -> None:
     ).found
 
 
-def test_the_approach_is_timed_faster_than_the_push_and_the_retreat() -> None:
+@pytest.mark.parametrize('part', ['approach', 'retreat'])
+def test_the_approach_and_the_retreat_are_timed_by_their_own_speed(part: str) -> None:
     scene = toy_scene()
     path = straight_path((0.75, -0.5), (0.75, -0.3))
     found = {}
     for fraction in (0.1, 0.3):
-        options = replace(TOY_OPTIONS, approach_speed_fraction=fraction)
+        options = (
+            replace(TOY_OPTIONS, approach_speed_fraction=fraction)
+            if part == 'approach'
+            else replace(TOY_OPTIONS, retreat_speed_fraction=fraction)
+        )
         result = plan_push(
             scene, 10, path, HOME, ports(), options, np.random.default_rng(0), Deadline(10)
         )
@@ -340,11 +345,15 @@ def test_the_approach_is_timed_faster_than_the_push_and_the_retreat() -> None:
         found[fraction] = result.candidate
     slow, fast = found[0.1], found[0.3]
     assert np.array_equal(slow.waypoints, fast.waypoints)
-    approach = slow.waypoints[: slow.approach_end + 1]
-    at_push_speed = profile(approach, TimingOptions(speed_fraction=0.1))[0].duration
-    at_approach_speed = profile(approach, TimingOptions(speed_fraction=0.3))[0].duration
-    assert at_approach_speed < at_push_speed
-    expected = slow.trajectory.duration - at_push_speed + at_approach_speed
+    # The retreat is the push backwards: the same configurations, in reverse.
+    retreat = slow.waypoints[slow.push_end :]
+    push = slow.waypoints[slow.approach_end : slow.push_end + 1]
+    assert np.array_equal(retreat, push[::-1])
+    moved = slow.waypoints[: slow.approach_end + 1] if part == 'approach' else retreat
+    at_push_speed = profile(moved, TimingOptions(speed_fraction=0.1))[0].duration
+    at_own_speed = profile(moved, TimingOptions(speed_fraction=0.3))[0].duration
+    assert at_own_speed < at_push_speed
+    expected = slow.trajectory.duration - at_push_speed + at_own_speed
     assert fast.trajectory.duration == pytest.approx(expected, rel=1e-9)
 
 
@@ -512,6 +521,7 @@ def test_an_expired_deadline_stops_sampling() -> None:
         ('tool_pitches', ()),
         ('standoff', math.nan),
         ('approach_speed_fraction', 0.0),
+        ('retreat_speed_fraction', 1.5),
         ('min_partial_advance', 0.0),
     ],
 )
