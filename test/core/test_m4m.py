@@ -156,6 +156,10 @@ class ToyPushPlanner:
         self.fail_for = fail_for
         self.calls: list[int] = []
 
+    def refuses(self, scene: Scene, object_id: int, path: Sequence[tuple[float, float]]) -> bool:
+        """Does this push fail at its start (as if no push start were collision-free)?"""
+        return False
+
     def plan_push(
         self,
         scene: Scene,
@@ -168,6 +172,8 @@ class ToyPushPlanner:
         self.calls.append(object_id)
         if object_id in self.fail_for:
             return PushPlanResult(object_id, None, (PushFailure.PUSH_IK,))
+        if self.refuses(scene, object_id, path):
+            return PushPlanResult(object_id, None, (PushFailure.START_IK,))
         end = np.array(path[-1]) + rng.normal(0.0, 0.001, 2)
         q_end = [float(end[0]), float(end[1]), 0.0, 0.0, 0.0, 0.0, 0.0]
         waypoints = np.array([q_start, q_end])
@@ -344,19 +350,8 @@ class PushesOnlyTowardMinusY(ToyPushPlanner):
         super().__init__()
         self.object_id = object_id
 
-    def plan_push(
-        self,
-        scene: Scene,
-        object_id: int,
-        path: Sequence[tuple[float, float]],
-        q_start: np.ndarray,
-        rng: np.random.Generator,
-        deadline: Deadline,
-    ) -> PushPlanResult:
-        if object_id == self.object_id and path[-1][1] > path[0][1]:
-            self.calls.append(object_id)
-            return PushPlanResult(object_id, None, (PushFailure.START_IK,))
-        return super().plan_push(scene, object_id, path, q_start, rng, deadline)
+    def refuses(self, scene: Scene, object_id: int, path: Sequence[tuple[float, float]]) -> bool:
+        return object_id == self.object_id and path[-1][1] > path[0][1]
 
 
 def test_cbs_replans_without_the_direction_every_push_failed_in() -> None:
@@ -417,25 +412,14 @@ class DirectionalPushPlanner(ToyPushPlanner):
         self.allowed = allowed
         self.headings: list[tuple[int, float]] = []
 
-    def plan_push(
-        self,
-        scene: Scene,
-        object_id: int,
-        path: Sequence[tuple[float, float]],
-        q_start: np.ndarray,
-        rng: np.random.Generator,
-        deadline: Deadline,
-    ) -> PushPlanResult:
+    def refuses(self, scene: Scene, object_id: int, path: Sequence[tuple[float, float]]) -> bool:
         dx, dy = path[-1][0] - path[0][0], path[-1][1] - path[0][1]
         self.headings.append((object_id, math.atan2(dy, dx)))
         unit = (dx / math.hypot(dx, dy), dy / math.hypot(dx, dy))
-        if not any(
+        return not any(
             unit[0] * a + unit[1] * b > math.cos(math.radians(30))
             for a, b in self.allowed.get(object_id, ())
-        ):
-            self.calls.append(object_id)
-            return PushPlanResult(object_id, None, (PushFailure.START_IK,))
-        return super().plan_push(scene, object_id, path, q_start, rng, deadline)
+        )
 
 
 def test_probes_tell_cbs_every_direction_no_push_reaches() -> None:
@@ -570,19 +554,8 @@ def test_pushes_are_undone_at_most_max_undone_pushes_times() -> None:
 class BlockedWhileAbove(ToyPushPlanner):
     """Pushes of 12 fail while 11 is above the NGR: 11 pushed +y is where 12's push starts are."""
 
-    def plan_push(
-        self,
-        scene: Scene,
-        object_id: int,
-        path: Sequence[tuple[float, float]],
-        q_start: np.ndarray,
-        rng: np.random.Generator,
-        deadline: Deadline,
-    ) -> PushPlanResult:
-        if object_id == 12 and scene[11].pose.position[1] > NGR_Y[1]:
-            self.calls.append(object_id)
-            return PushPlanResult(object_id, None, (PushFailure.START_IK,))
-        return super().plan_push(scene, object_id, path, q_start, rng, deadline)
+    def refuses(self, scene: Scene, object_id: int, path: Sequence[tuple[float, float]]) -> bool:
+        return object_id == 12 and scene[11].pose.position[1] > NGR_Y[1]
 
 
 def test_a_push_after_which_replanning_only_returns_to_failed_answers_is_undone() -> None:
