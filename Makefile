@@ -7,7 +7,7 @@ PIP_VERSION := 26.3
 
 ROS_STAMP := $(VENV)/.m4m-ros-installed
 
-.PHONY: setup ros msgs demo test lint typecheck unit bench-ik bench-sim clean
+.PHONY: setup ros msgs demo test lint typecheck unit bench-ik bench-sim bench-cbs clean
 
 $(STAMP): pyproject.toml
 	@test -x $(PY) || python3 -m venv $(VENV)
@@ -49,6 +49,9 @@ bench-ik: setup
 
 bench-sim: setup
 	$(PY) -m m4m_core.cli.main bench-sim --solver-iterations 50 20 --sleeping off on --fast-forward off on --out bench/results/sim_speed.md
+
+bench-cbs: setup
+	$(PY) -m m4m_core.cli.main bench-cbs --level 15 --output bench/results/cbs_level3.md
 
 clean:
 	rm -rf build out .pytest_cache .mypy_cache .ruff_cache

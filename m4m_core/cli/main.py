@@ -17,6 +17,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     'm4m_core.cli.bench_ik_cmd',
     'm4m_core.cli.bench_sim_cmd',
     'm4m_core.cli.bench_retrieval_cmd',
+    'm4m_core.cli.bench_cbs_cmd',
     'm4m_core.cli.plan_cmd',
     'm4m_core.cli.bench_cmd',
     'm4m_core.cli.demo_cmd',
