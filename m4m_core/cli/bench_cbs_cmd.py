@@ -1,12 +1,13 @@
 """``m4m bench-cbs``: M4M's first MAPF call (CBS over the movables) on the reference problems.
 
-For every problem of a level: π̂ = PlanRetrieval(O_I) from the home state (the planner M4M uses),
-its NGR, then the rearrangement port of the M4M loop (`CbsRearrangement`: CBS, then the
-prioritised fallback when CBS ends at its limits) on the initial scene, timed. Every solution
-is checked independently by `m4m_core.mapf.validator.validate_solution` against the same goal
-test. The report gives the success rate, the median and maximum time of the call, and the
-machine, date and exact command (the issue's target: a median CBS time on level-3 problems of at
-most 1 s).
+For every problem of a level: π̂ = PlanRetrieval(O_I) from the home state (the planner M4M uses,
+seeded with the base seed plus the problem id, so its grasp, and so the NGR, can differ from a
+`m4m plan` run's), its NGR, then the rearrangement port of the M4M loop (`CbsRearrangement`:
+CBS, then the prioritised fallback when CBS ends at its limits) on the initial scene, timed.
+Every solution is checked independently by `m4m_core.mapf.validator.validate_solution` against
+the same goal test. The report gives the success rate, the median and maximum time of the call,
+and the machine, date and exact command (the issue's target: a median CBS time on level-3
+problems of at most 1 s).
 """
 
 from __future__ import annotations
