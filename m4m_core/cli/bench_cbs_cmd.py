@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import datetime
-import platform
 import statistics
 import sys
 import time
@@ -23,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from m4m_core.bench.runner import machine_description
 from m4m_core.deadline import Deadline
 from m4m_core.mapf.errors import InvalidSolutionError
 from m4m_core.mapf.problem import MapfProblem
@@ -127,8 +127,7 @@ def report(runs: list[CbsRun], command: str) -> str:
         '',
         f'- command: `{command}`',
         f'- date: {datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")}',
-        f'- machine: {platform.node()} {platform.machine()}, {platform.processor() or "cpu"}, '
-        f'Python {platform.python_version()}',
+        f'- machine: {machine_description()}',
         f'- problems: {len(runs)}; π̂ found (so CBS called): {len(called)}',
     ]
     if called:

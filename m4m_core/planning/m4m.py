@@ -768,8 +768,9 @@ def _m4m_loop(run: _Run, goal_region: GoalRegion, every_id: frozenset[int]) -> M
 
 
 def _can_undo(run: _Run, mapf: MapfResult) -> bool:
-    """Undo the last push after this CBS failure (`M4MOptions.max_undone_pushes`)?
+    """Undo the last push after this CBS answer (`M4MOptions.max_undone_pushes`)?
 
+    Asked when CBS failed, or answered a restriction it had already answered in this scene.
     Not when the deadline ended CBS, nor for invalid input, which no push causes.
     """
     return (
