@@ -161,13 +161,17 @@ def test_the_same_input_gives_the_same_result() -> None:
 @pytest.mark.parametrize('budget', [0.05, 0.3])
 def test_the_deadline_is_honoured(budget: float) -> None:
     # Optimal CBS needs far longer than this on a 15-object shelf (seed 0: > 30 s).
+    # Alone, the search checks its deadline at least every 16 ms here and overruns by < 2 ms;
+    # the slack covers a 2-core CI machine that also runs another test worker and its
+    # simulation pools, where the process can wait for a core (an overrun of 0.11 s was seen).
+    slack = 0.5
     problem, world = toy_shelf(0)
     result = solve(problem, world, world, CbsOptions.optimal(), Deadline(budget))
     assert result.status is MapfStatus.TIMEOUT
-    assert result.elapsed <= budget + 0.1
+    assert result.elapsed <= budget + slack
     limited = solve(problem, world, world, CbsOptions.optimal(time_limit=budget))
     assert limited.status is MapfStatus.TIMEOUT
-    assert limited.elapsed <= budget + 0.1
+    assert limited.elapsed <= budget + slack
 
 
 def test_the_expansion_limit_ends_the_search_the_same_way_every_time() -> None:
