@@ -2,12 +2,15 @@
 
 Per algorithm and level: success rate over all runs; min / median / max of the total planning
 time and of the simulation time over the SUCCESSFUL runs only (as the paper, §V "Results");
-mean pushes per solution. The paper's numbers are in `PAPER_TABLE`. Output: Markdown
-(`render_markdown`) and PNG plots (`write_plots`, matplotlib's Agg backend).
+mean pushes per solution. The paper's numbers are in `PAPER_TABLE`. Per level, the paper's
+claim is checked too (`ClaimCheck`): M4M solves at least twice as many problems as the best
+baseline. Output: Markdown (`render_markdown`) and PNG plots (`write_plots`, matplotlib's Agg
+backend).
 """
 
 from __future__ import annotations
 
+import math
 import statistics
 from collections import Counter
 from collections.abc import Callable, Mapping, Sequence
@@ -123,6 +126,12 @@ PAPER_LEVEL_NUMBERS: dict[int, int] = {5: 1, 10: 2, 15: 3}
 REPLAY_FAILURE = 'REPLAY_FAILED'
 """Failure kind of a reported success whose plan did not replay."""
 
+BASELINES: tuple[str, ...] = ('dogar', 'selsim', 'kpiece', 'rrt')
+"""The paper's baselines (§V "Baselines"), in its column order; M4M-hat is an ablation."""
+CLAIM_FACTOR = 2
+"""The paper's claim (abstract, §V): M4M solves at least this many times as many problems as
+the baselines."""
+
 
 @dataclass(frozen=True, slots=True)
 class CellStats:
@@ -163,6 +172,61 @@ class CellStats:
         return statistics.fmean(self.pushes) if self.pushes else None
 
 
+@dataclass(frozen=True, slots=True)
+class ClaimCheck:
+    """M4M against the best baseline at one level, on the runs that all of them made.
+
+    Attributes:
+        level: number of movables.
+        runs: (problem, seed, budget) runs that M4M and every baseline present made.
+        m4m_successes: M4M's successes among them.
+        baseline: the baseline with the most successes among them (the first in `BASELINES`
+            order on a tie).
+        baseline_successes: its successes.
+    """
+
+    level: int
+    runs: int
+    m4m_successes: int
+    baseline: str
+    baseline_successes: int
+
+    @property
+    def ratio(self) -> float:
+        """M4M's successes over the baseline's (``inf`` when the baseline solves none)."""
+        if self.baseline_successes == 0:
+            return math.inf if self.m4m_successes else math.nan
+        return self.m4m_successes / self.baseline_successes
+
+    @property
+    def holds(self) -> bool:
+        """M4M solves something and at least `CLAIM_FACTOR` times the baseline's count."""
+        enough = self.m4m_successes >= CLAIM_FACTOR * self.baseline_successes
+        return self.m4m_successes > 0 and enough
+
+
+def _claim_checks(records: Sequence[RunRecord]) -> tuple[ClaimCheck, ...]:
+    outcomes: dict[tuple[str, int], dict[tuple[str, int, float], bool]] = {}
+    for record in records:
+        runs = outcomes.setdefault((record.algorithm, record.level), {})
+        runs[(record.problem, record.seed, record.budget)] = record.success
+    checks = []
+    for level in sorted({level for _, level in outcomes}):
+        m4m = outcomes.get(('m4m', level))
+        baselines = [a for a in BASELINES if (a, level) in outcomes]
+        if m4m is None or not baselines:
+            continue
+        common = set(m4m).intersection(*(outcomes[(a, level)] for a in baselines))
+        if not common:
+            continue
+        solved = {a: sum(outcomes[(a, level)][run] for run in common) for a in baselines}
+        best = max(baselines, key=lambda a: (solved[a], -baselines.index(a)))
+        checks.append(
+            ClaimCheck(level, len(common), sum(m4m[run] for run in common), best, solved[best])
+        )
+    return tuple(checks)
+
+
 def _spread(values: Sequence[float]) -> Spread | None:
     if not values:
         return None
@@ -192,6 +256,7 @@ class Summary:
         last_started: latest start time.
         problems: unusable results lines (each counted, none dropped silently).
         sources: the results files read.
+        claims: the paper's claim checked per level where M4M and a baseline ran.
     """
 
     cells: Mapping[tuple[str, int], CellStats] = field(hash=False)
@@ -207,6 +272,7 @@ class Summary:
     last_started: str
     problems: tuple[ResultsProblem, ...]
     sources: tuple[str, ...]
+    claims: tuple[ClaimCheck, ...] = ()
 
     @property
     def successes(self) -> int:
@@ -251,6 +317,7 @@ def summarize(data: ResultsData) -> Summary:
         last_started=starts[-1] if starts else '',
         problems=data.problems,
         sources=data.sources,
+        claims=_claim_checks(records),
     )
 
 
@@ -333,8 +400,43 @@ def render_markdown(summary: Summary) -> str:
         lambda c: f'{c.mean_pushes:.2f}' if c.mean_pushes is not None else '-',
         lambda p: f'{p.pushes_per_solution}' if p.pushes_per_solution is not None else None,
     )
+    lines += _claim_lines(summary)
     lines += _failure_lines(summary)
     return '\n'.join(lines) + '\n'
+
+
+def _paper_claim(level: int) -> str:
+    m4m = PAPER_TABLE.get(('m4m', level))
+    baselines = [(a, PAPER_TABLE[(a, level)]) for a in BASELINES if (a, level) in PAPER_TABLE]
+    if m4m is None or not baselines:
+        return '-'
+    name, best = max(baselines, key=lambda item: item[1].success_percent)
+    ratio = m4m.success_percent / best.success_percent
+    return (
+        f'{m4m.success_percent} % against {DISPLAY_NAMES[name]} {best.success_percent} % '
+        f'({ratio:.1f}x)'
+    )
+
+
+def _claim_lines(summary: Summary) -> list[str]:
+    if not summary.claims:
+        return []
+    lines = [
+        f"### The paper's claim: M4M solves at least {CLAIM_FACTOR}x the best baseline's count",
+        '',
+        'Counted on the runs (problem, seed, budget) that M4M and every baseline present made.',
+        '',
+        '| Level | runs | M4M | best baseline | ratio | holds | paper |',
+        '|---|---|---|---|---|---|---|',
+    ]
+    for check in summary.claims:
+        lines.append(
+            f'| {_level_title(check.level)} | {check.runs} | {check.m4m_successes} | '
+            f'{DISPLAY_NAMES.get(check.baseline, check.baseline)} {check.baseline_successes} | '
+            f'{"-" if math.isnan(check.ratio) else f"{check.ratio:.2f}"} | '
+            f'{"yes" if check.holds else "no"} | {_paper_claim(check.level)} |'
+        )
+    return [*lines, '']
 
 
 def _failure_lines(summary: Summary) -> list[str]:

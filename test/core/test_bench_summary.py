@@ -13,6 +13,7 @@ from m4m_core.bench.records import ResultsData, ResultsProblem, RunRecord, read_
 from m4m_core.bench.summary import (
     PAPER_TABLE,
     REPLAY_FAILURE,
+    ClaimCheck,
     render_markdown,
     summarize,
     write_plots,
@@ -150,6 +151,71 @@ def test_a_level_without_paper_numbers_and_an_unknown_algorithm_are_shown() -> N
     success = _cells(markdown, 'Success rate (%)')
     assert success['- (0 movable)'][0] == 'not run'
     assert 'paper' not in success['- (0 movable)'][3]
+
+
+def _outcomes(algorithm: str, level: int, solved: str, seed: int = 0) -> list[RunRecord]:
+    """One run per character of ``solved`` (problem index = position; '1' solved, '0' not,
+    '-' not run)."""
+    template = _records(np.random.default_rng(0), count=1)[0]
+    return [
+        dataclasses.replace(
+            template,
+            problem=f'{LEVEL_PREFIX[level]}{index:05d}',
+            level=level,
+            algorithm=algorithm,
+            seed=seed,
+            status='SUCCESS' if flag == '1' else 'TIMEOUT',
+            success=flag == '1',
+            failure_reason='' if flag == '1' else 'ran out',
+            replay_ok=True if flag == '1' else None,
+        )
+        for index, flag in enumerate(solved)
+        if flag != '-'
+    ]
+
+
+def test_the_claim_is_counted_on_the_runs_every_algorithm_made() -> None:
+    records = [
+        *_outcomes('m4m', 15, '1101101'),
+        *_outcomes('m4m_hat', 15, '1111111'),  # an ablation, not a baseline
+        *_outcomes('selsim', 15, '1100000'),
+        *_outcomes('rrt', 15, '0110000-'),  # problem 7 not run: M4M's 8th run is not counted
+        *_outcomes('m4m', 15, '0000001-', seed=1),  # seed 1: M4M alone, not counted
+        *_outcomes('m4m', 10, '1110'),
+        *_outcomes('kpiece', 10, '0110'),
+        *_outcomes('selsim', 5, '11'),  # no M4M at level 1: no check
+    ]
+    records += _outcomes('m4m', 15, '-------1')
+    summary = summarize(_data(records))
+    # level 3: 7 common runs; M4M 5, SelSim 2 (first on the tie with RRT's 2)
+    # level 2: 4 common runs; M4M 3, KPIECE 2
+    assert summary.claims == (
+        ClaimCheck(level=10, runs=4, m4m_successes=3, baseline='kpiece', baseline_successes=2),
+        ClaimCheck(level=15, runs=7, m4m_successes=5, baseline='selsim', baseline_successes=2),
+    )
+    assert [c.holds for c in summary.claims] == [False, True]
+    assert summary.claims[1].ratio == 2.5
+    rows = _cells(render_markdown(summary), "The paper's claim")
+    assert rows['3 (15 movable)'] == [
+        '7',
+        '5',
+        'SelSim 2',
+        '2.50',
+        'yes',
+        '62 % against RRT 26 % (2.4x)',
+    ]
+    assert rows['2 (10 movable)'][3:5] == ['1.50', 'no']
+
+
+def test_a_baseline_that_solves_nothing_leaves_the_claim_to_m4m() -> None:
+    nothing = summarize(_data([*_outcomes('m4m', 5, '00'), *_outcomes('dogar', 5, '00')]))
+    something = summarize(_data([*_outcomes('m4m', 5, '01'), *_outcomes('dogar', 5, '00')]))
+    assert not nothing.claims[0].holds
+    assert something.claims[0].holds and something.claims[0].ratio == float('inf')
+    assert _cells(render_markdown(nothing), "The paper's claim")['1 (5 movable)'][3] == '-'
+    alone = summarize(_data(_outcomes('m4m', 5, '01')))
+    assert alone.claims == ()
+    assert "The paper's claim" not in render_markdown(alone)
 
 
 def test_plots_are_written_as_png_images(tmp_path: Path) -> None:
