@@ -7,7 +7,7 @@ PIP_VERSION := 26.3
 
 ROS_STAMP := $(VENV)/.m4m-ros-installed
 
-.PHONY: setup ros msgs demo test lint typecheck unit bench-ik bench-sim bench-cbs clean
+.PHONY: setup ros msgs demo test lint typecheck unit bench-ik bench-sim bench-cbs bench-paper clean
 
 $(STAMP): pyproject.toml
 	@test -x $(PY) || python3 -m venv $(VENV)
@@ -52,6 +52,11 @@ bench-sim: setup
 
 bench-cbs: setup
 	$(PY) -m m4m_core.cli.main bench-cbs --level 15 --output bench/results/cbs_level3.md
+
+# Table I at the paper's scale (about 10 h on 2 cores); resumes where the results file ends.
+bench-paper: setup
+	$(PY) -m m4m_core.cli.main bench run --preset paper --workers 2 --results bench/results/paper/results.jsonl
+	$(PY) -m m4m_core.cli.main bench summary bench/results/paper/results.jsonl --out bench/results/paper
 
 clean:
 	rm -rf build out .pytest_cache .mypy_cache .ruff_cache
