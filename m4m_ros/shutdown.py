@@ -21,6 +21,8 @@ import rclpy
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import ok
 
+from m4m_ros.dds_profiles import use_shipped_profiles
+
 STOP_POLL = 0.1
 """Longest time between two checks of the stop flag in a spin loop, seconds."""
 
@@ -36,10 +38,12 @@ def _on_signal(signum: int, _frame: FrameType | None) -> None:
 def init_ros(args: Sequence[str]) -> None:
     """``rclpy.init`` without rclpy's signal handlers; SIGINT and SIGTERM set the stop flag.
 
-    Also enables `faulthandler`, so a native crash prints the Python stack of every thread.
+    Also enables `faulthandler`, so a native crash prints the Python stack of every thread, and
+    gives Fast DDS the shipped profiles (`m4m_ros.dds_profiles`) unless the user chose a file.
     Call from the main thread.
     """
     faulthandler.enable()
+    use_shipped_profiles()
     _stop.clear()
     signal.signal(signal.SIGINT, _on_signal)
     signal.signal(signal.SIGTERM, _on_signal)

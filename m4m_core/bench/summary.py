@@ -4,8 +4,8 @@ Per algorithm and level: success rate over all runs; min / median / max of the t
 time and of the simulation time over the SUCCESSFUL runs only (as the paper, §V "Results");
 mean pushes per solution. The paper's numbers are in `PAPER_TABLE`. Per level, the paper's
 claim is checked too (`ClaimCheck`): M4M solves at least twice as many problems as the best
-baseline. Output: Markdown (`render_markdown`) and PNG plots (`write_plots`, matplotlib's Agg
-backend).
+baseline; and so is its ordering (`OrderCheck`): M4M above M4M-hat above every baseline.
+Output: Markdown (`render_markdown`) and PNG plots (`write_plots`, matplotlib's Agg backend).
 """
 
 from __future__ import annotations
@@ -205,24 +205,88 @@ class ClaimCheck:
         return self.m4m_successes > 0 and enough
 
 
-def _claim_checks(records: Sequence[RunRecord]) -> tuple[ClaimCheck, ...]:
-    outcomes: dict[tuple[str, int], dict[tuple[str, int, float], bool]] = {}
-    for record in records:
-        runs = outcomes.setdefault((record.algorithm, record.level), {})
-        runs[(record.problem, record.seed, record.budget)] = record.success
+@dataclass(frozen=True, slots=True)
+class OrderCheck:
+    """The paper's ordering at one level, on the runs that all of its algorithms made.
+
+    Attributes:
+        level: number of movables.
+        runs: (problem, seed, budget) runs that M4M, M4M-hat and every baseline present made.
+        m4m_successes: M4M's successes among them.
+        hat_successes: M4M-hat's successes among them.
+        baseline: the baseline with the most successes among them (the first in `BASELINES`
+            order on a tie).
+        baseline_successes: its successes.
+    """
+
+    level: int
+    runs: int
+    m4m_successes: int
+    hat_successes: int
+    baseline: str
+    baseline_successes: int
+
+    @property
+    def holds(self) -> bool:
+        """M4M solves more than M4M-hat, and M4M-hat more than every baseline (ties fail)."""
+        return self.m4m_successes > self.hat_successes > self.baseline_successes
+
+
+_RunKey = tuple[str, int, float]
+_Outcomes = dict[tuple[str, int], dict[_RunKey, bool]]
+
+
+def _outcomes(groups: Mapping[tuple[str, int], Sequence[RunRecord]]) -> _Outcomes:
+    """Success by (problem, seed, budget), for each (algorithm, movables)."""
+    return {
+        key: {(r.problem, r.seed, r.budget): r.success for r in group}
+        for key, group in groups.items()
+    }
+
+
+def _solved_on_common_runs(
+    outcomes: _Outcomes, level: int, algorithms: Sequence[str]
+) -> tuple[int, dict[str, int]] | None:
+    """How many runs all `algorithms` made at `level`, and each one's successes on them.
+
+    None when one of them did not run at that level or they share no run.
+    """
+    if any((a, level) not in outcomes for a in algorithms):
+        return None
+    common = set.intersection(*(set(outcomes[(a, level)]) for a in algorithms))
+    if not common:
+        return None
+    return len(common), {a: sum(outcomes[(a, level)][run] for run in common) for a in algorithms}
+
+
+def _best(solved: Mapping[str, int], baselines: Sequence[str]) -> str:
+    return max(baselines, key=lambda a: (solved[a], -baselines.index(a)))
+
+
+def _claim_checks(outcomes: _Outcomes) -> tuple[ClaimCheck, ...]:
     checks = []
     for level in sorted({level for _, level in outcomes}):
-        m4m = outcomes.get(('m4m', level))
         baselines = [a for a in BASELINES if (a, level) in outcomes]
-        if m4m is None or not baselines:
+        counted = _solved_on_common_runs(outcomes, level, ['m4m', *baselines])
+        if not baselines or counted is None:
             continue
-        common = set(m4m).intersection(*(outcomes[(a, level)] for a in baselines))
-        if not common:
+        runs, solved = counted
+        best = _best(solved, baselines)
+        checks.append(ClaimCheck(level, runs, solved['m4m'], best, solved[best]))
+    return tuple(checks)
+
+
+def _order_checks(outcomes: _Outcomes) -> tuple[OrderCheck, ...]:
+    checks = []
+    for level in sorted({level for _, level in outcomes}):
+        baselines = [a for a in BASELINES if (a, level) in outcomes]
+        counted = _solved_on_common_runs(outcomes, level, ['m4m', 'm4m_hat', *baselines])
+        if not baselines or counted is None:
             continue
-        solved = {a: sum(outcomes[(a, level)][run] for run in common) for a in baselines}
-        best = max(baselines, key=lambda a: (solved[a], -baselines.index(a)))
+        runs, solved = counted
+        best = _best(solved, baselines)
         checks.append(
-            ClaimCheck(level, len(common), sum(m4m[run] for run in common), best, solved[best])
+            OrderCheck(level, runs, solved['m4m'], solved['m4m_hat'], best, solved[best])
         )
     return tuple(checks)
 
@@ -257,6 +321,8 @@ class Summary:
         problems: unusable results lines (each counted, none dropped silently).
         sources: the results files read.
         claims: the paper's claim checked per level where M4M and a baseline ran.
+        orderings: the paper's ordering checked per level where M4M, M4M-hat and a baseline
+            ran.
     """
 
     cells: Mapping[tuple[str, int], CellStats] = field(hash=False)
@@ -273,6 +339,7 @@ class Summary:
     problems: tuple[ResultsProblem, ...]
     sources: tuple[str, ...]
     claims: tuple[ClaimCheck, ...] = ()
+    orderings: tuple[OrderCheck, ...] = ()
 
     @property
     def successes(self) -> int:
@@ -303,6 +370,7 @@ def summarize(data: ResultsData) -> Summary:
         if not record.success:
             failures[record.algorithm][failure_kind(record)] += 1
     starts = sorted(r.started_at for r in records)
+    outcomes = _outcomes(groups)
     return Summary(
         cells=cells,
         algorithms=tuple(order),
@@ -317,7 +385,8 @@ def summarize(data: ResultsData) -> Summary:
         last_started=starts[-1] if starts else '',
         problems=data.problems,
         sources=data.sources,
-        claims=_claim_checks(records),
+        claims=_claim_checks(outcomes),
+        orderings=_order_checks(outcomes),
     )
 
 
@@ -401,6 +470,7 @@ def render_markdown(summary: Summary) -> str:
         lambda p: f'{p.pushes_per_solution}' if p.pushes_per_solution is not None else None,
     )
     lines += _claim_lines(summary)
+    lines += _order_lines(summary)
     lines += _failure_lines(summary)
     return '\n'.join(lines) + '\n'
 
@@ -435,6 +505,40 @@ def _claim_lines(summary: Summary) -> list[str]:
             f'{DISPLAY_NAMES.get(check.baseline, check.baseline)} {check.baseline_successes} | '
             f'{"-" if math.isnan(check.ratio) else f"{check.ratio:.2f}"} | '
             f'{"yes" if check.holds else "no"} | {_paper_claim(check.level)} |'
+        )
+    return [*lines, '']
+
+
+def _paper_order(level: int) -> str:
+    cells = {a: PAPER_TABLE[(a, level)] for a in PAPER_ALGORITHMS if (a, level) in PAPER_TABLE}
+    baselines = [a for a in BASELINES if a in cells]
+    if 'm4m' not in cells or 'm4m_hat' not in cells or not baselines:
+        return '-'
+    best = max(baselines, key=lambda a: cells[a].success_percent)
+    return (
+        f'{cells["m4m"].success_percent} > {cells["m4m_hat"].success_percent} > '
+        f'{DISPLAY_NAMES[best]} {cells[best].success_percent} (%)'
+    )
+
+
+def _order_lines(summary: Summary) -> list[str]:
+    if not summary.orderings:
+        return []
+    lines = [
+        "### The paper's ordering: M4M above M4M-hat above every baseline",
+        '',
+        'Counted on the runs (problem, seed, budget) that M4M, M4M-hat and every baseline '
+        'present made; a tie does not hold.',
+        '',
+        '| Level | runs | M4M | M4M-hat | best baseline | holds | paper |',
+        '|---|---|---|---|---|---|---|',
+    ]
+    for check in summary.orderings:
+        lines.append(
+            f'| {_level_title(check.level)} | {check.runs} | {check.m4m_successes} | '
+            f'{check.hat_successes} | '
+            f'{DISPLAY_NAMES.get(check.baseline, check.baseline)} {check.baseline_successes} | '
+            f'{"yes" if check.holds else "no"} | {_paper_order(check.level)} |'
         )
     return [*lines, '']
 

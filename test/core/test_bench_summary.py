@@ -14,6 +14,7 @@ from m4m_core.bench.summary import (
     PAPER_TABLE,
     REPLAY_FAILURE,
     ClaimCheck,
+    OrderCheck,
     render_markdown,
     summarize,
     write_plots,
@@ -216,6 +217,38 @@ def test_a_baseline_that_solves_nothing_leaves_the_claim_to_m4m() -> None:
     alone = summarize(_data(_outcomes('m4m', 5, '01')))
     assert alone.claims == ()
     assert "The paper's claim" not in render_markdown(alone)
+
+
+def test_the_ordering_is_counted_on_the_runs_all_made_and_a_tie_does_not_hold() -> None:
+    records = [
+        *_outcomes('m4m', 15, '11110'),
+        *_outcomes('m4m_hat', 15, '1110-'),  # problem 4 not run by M4M-hat: not counted
+        *_outcomes('dogar', 15, '10000'),
+        *_outcomes('rrt', 15, '01000'),
+        *_outcomes('m4m', 5, '111'),
+        *_outcomes('m4m_hat', 5, '110'),
+        *_outcomes('selsim', 5, '011'),  # as many as M4M-hat
+        *_outcomes('m4m', 10, '11'),
+        *_outcomes('kpiece', 10, '00'),  # no M4M-hat at level 2: no ordering
+    ]
+    summary = summarize(_data(records))
+    assert summary.orderings == (
+        OrderCheck(
+            5, runs=3, m4m_successes=3, hat_successes=2, baseline='selsim', baseline_successes=2
+        ),
+        OrderCheck(
+            15, runs=4, m4m_successes=4, hat_successes=3, baseline='dogar', baseline_successes=1
+        ),
+    )
+    assert [c.holds for c in summary.orderings] == [False, True]
+    assert not dataclasses.replace(summary.orderings[1], hat_successes=4).holds
+    rows = _cells(render_markdown(summary), "The paper's ordering")
+    assert rows['3 (15 movable)'] == ['4', '4', '3', 'Dogar 1', 'yes', '62 > 36 > RRT 26 (%)']
+    assert rows['1 (5 movable)'][4:6] == ['no', '92 > 79 > RRT 55 (%)']
+    assert '2 (10 movable)' not in rows
+    without_hat = summarize(_data([r for r in records if r.algorithm != 'm4m_hat']))
+    assert without_hat.orderings == ()
+    assert "The paper's ordering" not in render_markdown(without_hat)
 
 
 def test_plots_are_written_as_png_images(tmp_path: Path) -> None:

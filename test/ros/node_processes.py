@@ -44,45 +44,6 @@ def wait_for(condition: Callable[[], bool], timeout: float = WAIT_TIMEOUT) -> bo
     return False
 
 
-RESEND_AFTER = 2.0
-"""Seconds `call_idempotent` waits for an answer before it sends the request again."""
-
-
-def call_idempotent(
-    client: Any,
-    request: Any,
-    wait: Callable[[Callable[[], bool], float], bool],
-    timeout: float = WAIT_TIMEOUT,
-) -> Any:
-    """Call a read-only service (one that changes nothing when asked twice); its response.
-
-    Right after discovery, a Fast DDS service drops its response when the client's response
-    reader has not been matched within 100 ms (the server logs "failed to send response
-    (timeout): client will not receive response"); on a loaded 2-core CI machine that
-    happened to a test's first call. So the request is sent again every `RESEND_AFTER`
-    seconds until an answer comes.
-
-    Args:
-        client: an rclpy client whose server was discovered.
-        request: the request message.
-        wait: ``wait(condition, seconds)`` spins or polls until the condition holds or the
-            seconds pass, and says whether it holds.
-        timeout: seconds before giving up.
-
-    Raises:
-        AssertionError: no answer within ``timeout``.
-    """
-    end = time.monotonic() + timeout
-    while True:
-        future = client.call_async(request)
-        if wait(future.done, max(0.0, min(RESEND_AFTER, end - time.monotonic()))):
-            return future.result()
-        client.remove_pending_request(future)
-        if time.monotonic() >= end:
-            msg = f'{client.srv_name} did not answer within {timeout:.1f} s'
-            raise AssertionError(msg)
-
-
 class SpinningNode:
     """A test-side node in a context of its own, spun by an executor in a background thread.
 

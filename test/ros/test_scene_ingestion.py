@@ -21,7 +21,7 @@ rclpy = pytest.importorskip('rclpy')
 from m4m_msgs.msg import ObjectDetectionArray  # noqa: E402
 from m4m_msgs.msg import Scene as SceneMsg  # noqa: E402
 from m4m_msgs.srv import GetScene  # noqa: E402
-from node_processes import call_idempotent, stop_node  # noqa: E402
+from node_processes import stop_node  # noqa: E402
 from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter as _RclpyParameter  # noqa: E402
@@ -122,7 +122,10 @@ class _Probe:
 
     def get_scene(self) -> Any:
         assert self.client.wait_for_service(timeout_sec=TIMEOUT)
-        return call_idempotent(self.client, GetScene.Request(), self.spin_until, TIMEOUT)
+        future = self.client.call_async(GetScene.Request())
+        self.executor.spin_until_future_complete(future, timeout_sec=TIMEOUT)
+        assert future.done()
+        return future.result()
 
     def close(self) -> None:
         self.executor.shutdown()
