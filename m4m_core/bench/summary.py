@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 import statistics
 from collections import Counter
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import NamedTuple
@@ -244,51 +244,26 @@ def _outcomes(groups: Mapping[tuple[str, int], Sequence[RunRecord]]) -> _Outcome
     }
 
 
-def _solved_on_common_runs(
-    outcomes: _Outcomes, level: int, algorithms: Sequence[str]
-) -> tuple[int, dict[str, int]] | None:
-    """How many runs all `algorithms` made at `level`, and each one's successes on them.
+def _per_level(
+    outcomes: _Outcomes, leaders: Sequence[str]
+) -> Iterator[tuple[int, int, dict[str, int], str]]:
+    """Per level where `leaders` and a baseline ran: (movables, runs, successes, best baseline).
 
-    None when one of them did not run at that level or they share no run.
+    Only the (problem, seed, budget) runs that the leaders and every baseline present at that
+    level made are counted; a level where they share none is left out. The best baseline is
+    the one with the most successes, the first in `BASELINES` order on a tie.
     """
-    if any((a, level) not in outcomes for a in algorithms):
-        return None
-    common = set.intersection(*(set(outcomes[(a, level)]) for a in algorithms))
-    if not common:
-        return None
-    return len(common), {a: sum(outcomes[(a, level)][run] for run in common) for a in algorithms}
-
-
-def _best(solved: Mapping[str, int], baselines: Sequence[str]) -> str:
-    return max(baselines, key=lambda a: (solved[a], -baselines.index(a)))
-
-
-def _claim_checks(outcomes: _Outcomes) -> tuple[ClaimCheck, ...]:
-    checks = []
     for level in sorted({level for _, level in outcomes}):
         baselines = [a for a in BASELINES if (a, level) in outcomes]
-        counted = _solved_on_common_runs(outcomes, level, ['m4m', *baselines])
-        if not baselines or counted is None:
+        algorithms = [*leaders, *baselines]
+        if not baselines or any((a, level) not in outcomes for a in leaders):
             continue
-        runs, solved = counted
-        best = _best(solved, baselines)
-        checks.append(ClaimCheck(level, runs, solved['m4m'], best, solved[best]))
-    return tuple(checks)
-
-
-def _order_checks(outcomes: _Outcomes) -> tuple[OrderCheck, ...]:
-    checks = []
-    for level in sorted({level for _, level in outcomes}):
-        baselines = [a for a in BASELINES if (a, level) in outcomes]
-        counted = _solved_on_common_runs(outcomes, level, ['m4m', 'm4m_hat', *baselines])
-        if not baselines or counted is None:
+        common = set.intersection(*(set(outcomes[(a, level)]) for a in algorithms))
+        if not common:
             continue
-        runs, solved = counted
-        best = _best(solved, baselines)
-        checks.append(
-            OrderCheck(level, runs, solved['m4m'], solved['m4m_hat'], best, solved[best])
-        )
-    return tuple(checks)
+        solved = {a: sum(outcomes[(a, level)][run] for run in common) for a in algorithms}
+        best = max(baselines, key=lambda a: (solved[a], -baselines.index(a)))
+        yield level, len(common), solved, best
 
 
 def _spread(values: Sequence[float]) -> Spread | None:
@@ -385,8 +360,14 @@ def summarize(data: ResultsData) -> Summary:
         last_started=starts[-1] if starts else '',
         problems=data.problems,
         sources=data.sources,
-        claims=_claim_checks(outcomes),
-        orderings=_order_checks(outcomes),
+        claims=tuple(
+            ClaimCheck(level, runs, solved['m4m'], best, solved[best])
+            for level, runs, solved, best in _per_level(outcomes, ['m4m'])
+        ),
+        orderings=tuple(
+            OrderCheck(level, runs, solved['m4m'], solved['m4m_hat'], best, solved[best])
+            for level, runs, solved, best in _per_level(outcomes, ['m4m', 'm4m_hat'])
+        ),
     )
 
 
