@@ -8,8 +8,8 @@
   for the client's response reader to be matched; Fast DDS's default is 100 ms, after which
   the response is dropped ("failed to send response (timeout): client will not receive
   response"). Right after a client appears on a loaded machine, matching can take longer, so
-  the wait here is 5 s. Only the rest of the reliability policy's defaults are kept; rmw
-  applies the ROS QoS (kind, history, depth, durability) on top.
+  the wait here is 5 s. The writer's other QoS stay Fast DDS's defaults, and rmw applies the
+  ROS QoS (reliability kind, history, depth, durability) on top.
 -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <profiles>
