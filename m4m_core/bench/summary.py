@@ -469,25 +469,42 @@ def _paper_claim(level: int) -> str:
     )
 
 
-def _claim_lines(summary: Summary) -> list[str]:
-    if not summary.claims:
+def _check_section(
+    title: str, counted_on: str, columns: Sequence[str], rows: Sequence[Sequence[object]]
+) -> list[str]:
+    """A Markdown section with one table row per level (nothing without rows)."""
+    if not rows:
         return []
-    lines = [
-        f"### The paper's claim: M4M solves at least {CLAIM_FACTOR}x the best baseline's count",
+    return [
+        f'### {title}',
         '',
-        'Counted on the runs (problem, seed, budget) that M4M and every baseline present made.',
+        f'Counted on the runs (problem, seed, budget) that {counted_on}.',
         '',
-        '| Level | runs | M4M | best baseline | ratio | holds | paper |',
-        '|---|---|---|---|---|---|---|',
+        f'| {" | ".join(columns)} |',
+        '|' + '---|' * len(columns),
+        *(f'| {" | ".join(map(str, row))} |' for row in rows),
+        '',
     ]
-    for check in summary.claims:
-        lines.append(
-            f'| {_level_title(check.level)} | {check.runs} | {check.m4m_successes} | '
-            f'{DISPLAY_NAMES.get(check.baseline, check.baseline)} {check.baseline_successes} | '
-            f'{"-" if math.isnan(check.ratio) else f"{check.ratio:.2f}"} | '
-            f'{"yes" if check.holds else "no"} | {_paper_claim(check.level)} |'
-        )
-    return [*lines, '']
+
+
+def _claim_lines(summary: Summary) -> list[str]:
+    return _check_section(
+        f"The paper's claim: M4M solves at least {CLAIM_FACTOR}x the best baseline's count",
+        'M4M and every baseline present made',
+        ('Level', 'runs', 'M4M', 'best baseline', 'ratio', 'holds', 'paper'),
+        [
+            (
+                _level_title(check.level),
+                check.runs,
+                check.m4m_successes,
+                f'{DISPLAY_NAMES.get(check.baseline, check.baseline)} {check.baseline_successes}',
+                '-' if math.isnan(check.ratio) else f'{check.ratio:.2f}',
+                'yes' if check.holds else 'no',
+                _paper_claim(check.level),
+            )
+            for check in summary.claims
+        ],
+    )
 
 
 def _paper_order(level: int) -> str:
@@ -503,25 +520,23 @@ def _paper_order(level: int) -> str:
 
 
 def _order_lines(summary: Summary) -> list[str]:
-    if not summary.orderings:
-        return []
-    lines = [
-        "### The paper's ordering: M4M above M4M-hat above every baseline",
-        '',
-        'Counted on the runs (problem, seed, budget) that M4M, M4M-hat and every baseline '
-        'present made; a tie does not hold.',
-        '',
-        '| Level | runs | M4M | M4M-hat | best baseline | holds | paper |',
-        '|---|---|---|---|---|---|---|',
-    ]
-    for check in summary.orderings:
-        lines.append(
-            f'| {_level_title(check.level)} | {check.runs} | {check.m4m_successes} | '
-            f'{check.hat_successes} | '
-            f'{DISPLAY_NAMES.get(check.baseline, check.baseline)} {check.baseline_successes} | '
-            f'{"yes" if check.holds else "no"} | {_paper_order(check.level)} |'
-        )
-    return [*lines, '']
+    return _check_section(
+        "The paper's ordering: M4M above M4M-hat above every baseline",
+        'M4M, M4M-hat and every baseline present made; a tie does not hold',
+        ('Level', 'runs', 'M4M', 'M4M-hat', 'best baseline', 'holds', 'paper'),
+        [
+            (
+                _level_title(check.level),
+                check.runs,
+                check.m4m_successes,
+                check.hat_successes,
+                f'{DISPLAY_NAMES.get(check.baseline, check.baseline)} {check.baseline_successes}',
+                'yes' if check.holds else 'no',
+                _paper_order(check.level),
+            )
+            for check in summary.orderings
+        ],
+    )
 
 
 def _failure_lines(summary: Summary) -> list[str]:
