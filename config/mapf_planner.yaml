@@ -12,6 +12,8 @@ mapf_planner:
     cbs.focal_weight: 1.0           # 1: optimal CBS
     cbs.max_time_steps: 300
     cbs.constraint_kind: geometric
+    cbs.goal_heuristic: false       # true: A* low level once an agent's searches grow (ours)
+    cbs.goal_heuristic_after: 10000 # low-level states of one agent before its searches are A*
     push_room.enabled: true
     push_room.standoff: 0.05        # m, = arm_planner push.standoff
     push_room.height: 0.03          # m above the shelf floor, = arm_planner push.push_height

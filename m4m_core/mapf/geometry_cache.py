@@ -2,7 +2,8 @@
 
 Static validity, step cost and the NGR test are cached per (agent, cell); agent-agent collisions
 per pair of agents and relative grid offset (the port promises that a collision depends only on
-the relative pose), after a bounding-sphere broad phase.
+the relative pose), after a bounding-sphere broad phase. The costs to go of the low-level
+search's heuristic are built once per agent, on demand (`GeometryCache.goal_cost`).
 
 Internally a pose is named by a key ``(kind, i, j)``: kind 0 is the point (i, j) of the
 half-cell lattice (a cell centre, or the midpoint of two neighbouring cells), kind 1 is the
@@ -11,12 +12,15 @@ midpoint of the exact start pose and cell (i, j), kind 2 is the exact start pose
 
 from __future__ import annotations
 
+import heapq
+import math
+from collections import deque
 from typing import Final
 
 from m4m_core.geometry import Pose
 from m4m_core.mapf.options import CbsOptions
 from m4m_core.mapf.ports import CollisionModel, GoalRegion
-from m4m_core.mapf.problem import GRID_RESOLUTION, Cell, Location, MapfProblem
+from m4m_core.mapf.problem import GRID_RESOLUTION, MOVES, Cell, Location, MapfProblem
 
 PoseKey = tuple[int, int, int]
 
@@ -69,6 +73,9 @@ class GeometryCache:
         self._cost: dict[int, dict[Cell, float]] = {a.id: {} for a in problem.agents}
         self._outside: dict[int, dict[Location, bool]] = {a.id: {} for a in problem.agents}
         self._pairs: dict[object, bool] = {}
+        self._goal_cost: dict[int, dict[Cell, float]] = {}
+        self.expansions: dict[int, int] = {a.id: 0 for a in problem.agents}
+        """Low-level states expanded per agent so far (`CbsOptions.goal_heuristic_after`)."""
         self.narrow_phase_queries = 0
         """Number of calls to `CollisionModel.agents_collide` so far."""
 
@@ -169,3 +176,58 @@ class GeometryCache:
             hit = bool(self._collision.agents_collide(a, self.pose(a, key_a), b, pose_b))
             self._pairs[cache_key] = hit
         return hit
+
+    def goal_cost(self, agent: int, location: Location) -> float:
+        """A lower bound on the cost of reaching a valid cell outside the NGR from `location`.
+
+        The cheapest sequence of 1-cell moves (each costing `step_cost` of the cell it ends
+        at) over the region the agent can reach from its start without leaving the NGR,
+        ignoring time and the other agents; ``inf`` where no valid outside cell can be reached;
+        0 everywhere else (the exact start pose included). Every path of the low-level search
+        makes such moves, and waits cost more, so this is an admissible, consistent A*
+        heuristic. Built on the first call for the agent: a flood fill from the start cell
+        through the NGR (one NGR test per cell reached), then Dijkstra back from the outside
+        cells it met.
+        """
+        table = self._goal_cost.get(agent)
+        if table is None:
+            table = self._goal_costs(agent)
+            self._goal_cost[agent] = table
+        if location is None:
+            return 0.0
+        return table.get(location, 0.0)
+
+    def _goal_costs(self, agent: int) -> dict[Cell, float]:
+        start = self.start_cell[agent]
+        first = [(start[0] + dx, start[1] + dy) for dx, dy in MOVES]
+        queue = deque(cell for cell in first if self.cell_valid(agent, cell))
+        seen = set(queue)
+        inside: set[Cell] = set()
+        exits: list[Cell] = []
+        while queue:
+            cell = queue.popleft()
+            if self.outside(agent, cell):
+                exits.append(cell)
+                continue
+            inside.add(cell)
+            for dx, dy in MOVES[1:]:
+                near = (cell[0] + dx, cell[1] + dy)
+                if near not in seen and self.cell_valid(agent, near):
+                    seen.add(near)
+                    queue.append(near)
+        cost: dict[Cell, float] = dict.fromkeys(exits, 0.0)
+        heap = [(0.0, cell) for cell in exits]
+        done: set[Cell] = set()
+        while heap:
+            to_go, cell = heapq.heappop(heap)
+            if cell in done:
+                continue
+            done.add(cell)
+            step = to_go + self.step_cost(agent, cell)
+            for dx, dy in MOVES[1:]:
+                near = (cell[0] + dx, cell[1] + dy)
+                if near in inside and step < cost.get(near, math.inf):
+                    cost[near] = step
+                    heapq.heappush(heap, (step, near))
+        cost.update((cell, math.inf) for cell in inside if cell not in cost)
+        return cost

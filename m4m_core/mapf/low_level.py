@@ -5,6 +5,15 @@ h = 0 and no conflict heuristic, i.e. uniform-cost search). The start state is t
 pose at t = 0; each action (wait or 1-cell move) ends on a cell at t + 1 and costs
 `CbsOptions.step_cost` of that cell's static clearance.
 
+With `CbsOptions.goal_heuristic`, once an agent has expanded `CbsOptions.goal_heuristic_after`
+states in one solve, its searches are A* with h = the cheapest static cost of moves to a cell
+outside the NGR (`GeometryCache.goal_cost`; our addition). The heuristic is consistent, so the
+path found is still a cheapest one, and states from which no outside cell is reachable are
+never queued.
+(Measured on the second CBS call of level-1 problem 100017, after one push, where object 15
+must travel 49 cells: uniform-cost search expanded 904,000 states over the call's 53
+constraint-tree expansions, A* after 10,000 states 409,000, for the same solution cost.)
+
 Goal test, on popping a state (loc, t):
   * the agent at loc is outside the NGR;
   * no constraint restricts loc (as a place to stay) at any time >= t;
@@ -209,6 +218,23 @@ def plan_path(
     Raises:
         DeadlineExpired: the deadline passed during the search.
     """
+    informed = options.goal_heuristic and cache.expansions[agent] >= options.goal_heuristic_after
+    result = _search(agent, cache, constraints, options, deadline, other_paths, reserved, informed)
+    cache.expansions[agent] += result.expansions
+    return result
+
+
+def _search(
+    agent: int,
+    cache: GeometryCache,
+    constraints: Sequence[Constraint],
+    options: CbsOptions,
+    deadline: Deadline,
+    other_paths: Sequence[tuple[int, tuple[Cell, ...]]],
+    reserved: Sequence[tuple[int, tuple[Cell, ...]]],
+    informed: bool,
+) -> LowLevelResult:
+    """`plan_path`'s search: A* with the goal-distance heuristic if `informed`, else UCS."""
     index = ConstraintIndex.build(agent, constraints)
     others = other_paths if options.goal_avoids_other_paths else ()
     t_cap = max(
@@ -222,13 +248,14 @@ def plan_path(
     locations: list[Location] = [None]
     times: list[int] = [0]
     parents: list[int] = [-1]
+    costs: list[float] = [0.0]
     heap: list[tuple[float, int]] = [(0.0, 0)]
     best: dict[tuple[Location, int], float] = {(None, 0): 0.0}
     closed: set[tuple[Location, int]] = set()
     expansions = 0
     while heap:
-        g, node = heapq.heappop(heap)
-        location, t = locations[node], times[node]
+        _, node = heapq.heappop(heap)
+        g, location, t = costs[node], locations[node], times[node]
         state = (location, t if t < t_cap else t_cap)
         if state in closed:
             continue
@@ -284,11 +311,18 @@ def plan_path(
             next_g = g + cache.step_cost(agent, cell)
             if next_g >= best.get(next_state, math.inf):
                 continue
+            priority = next_g
+            if informed:
+                remaining = cache.goal_cost(agent, cell)
+                if remaining == math.inf:
+                    continue
+                priority += remaining
             best[next_state] = next_g
             locations.append(cell)
             times.append(next_t)
             parents.append(node)
-            heapq.heappush(heap, (next_g, len(locations) - 1))
+            costs.append(next_g)
+            heapq.heappush(heap, (priority, len(locations) - 1))
     return LowLevelResult(None, math.inf, expansions)
 
 

@@ -33,7 +33,9 @@ class CbsOptions:
     """Options of Conflict-Based Search and its low-level search.
 
     The defaults are the reference's CBS (notes §5): geometric constraints and the goal test
-    that avoids the other agents' paths, with an optimal (w = 1) high level. That combination
+    that avoids the other agents' paths, with an optimal (w = 1) high level and a
+    uniform-cost low level (`goal_heuristic` turns it to A*, which finds paths of the same
+    cost). That combination
     is fast on shelf problems (tens of ms for 15 objects) but not guaranteed optimal or
     complete. `CbsOptions.optimal()` gives CBS that is optimal on the sum of costs (as the
     paper states), at a much higher run time on cluttered shelves.
@@ -72,6 +74,25 @@ class CbsOptions:
             on. Far fewer conflicts, but CBS is then no longer optimal.
         check_swept: also detect conflicts during a step (agents' midpoint poses between t
             and t + 1 colliding), not only at integer time steps.
+        goal_heuristic: let the low level turn to A* with the cost-to-go heuristic
+            (`GeometryCache.goal_cost`; our addition). False (the default): the reference's
+            uniform-cost search throughout. The heuristic is admissible and consistent, so
+            every low-level path stays a cheapest one, and cells from which no cell outside the
+            NGR can be reached are pruned. Off by default because its table is not yet cheap
+            enough: on the first CBS calls of level-3 problems 300005, 300014, 300015 and
+            300018 (7-8 of 15 objects in the NGR, CBS ending at its limits before the
+            fallback) it adds 6-8 s, the tables of up to 15 agents, while M4M with it on
+            solved the same problems of the paper preset (`bench/results/cbs_astar/`).
+        goal_heuristic_after: low-level states one agent may expand, over the searches of one
+            solve, before its searches become A* (>= 0; 0: from the first search). Building
+            the heuristic tests the NGR at every cell the agent reaches from its start without
+            leaving the NGR: 0.2-1.0 s for the 600-3,000 cells of level-1 and level-3 objects
+            on the 2-core dev VM, where the low level expands about 60,000 states a second, so
+            an agent pays for it only once its searches have taken a comparable time.
+            (Measured on the 19 CBS calls of an M4M run on level-3 problem 300002: 76 s of CBS
+            with uniform-cost search, 50 s with A* after 10,000 states, 49 s with A*
+            throughout; the first call of level-1 problem 100017 took 0.15 s after 10,000 and
+            0.94 s throughout.)
     """
 
     time_limit: float = 30.0
@@ -86,6 +107,8 @@ class CbsOptions:
     constraint_kind: ConstraintKind = ConstraintKind.GEOMETRIC
     goal_avoids_other_paths: bool = True
     check_swept: bool = True
+    goal_heuristic: bool = False
+    goal_heuristic_after: int = 10_000
 
     def __post_init__(self) -> None:
         def require(ok: bool, name: str, bound: str) -> None:
@@ -101,6 +124,7 @@ class CbsOptions:
             math.isfinite(self.focal_weight) and self.focal_weight >= 1, 'focal_weight', '>= 1'
         )
         require(self.max_time_steps >= 1, 'max_time_steps', '>= 1')
+        require(self.goal_heuristic_after >= 0, 'goal_heuristic_after', '>= 0')
         require(
             math.isfinite(self.cost_scale) and self.cost_scale > 0, 'cost_scale', 'finite, > 0'
         )

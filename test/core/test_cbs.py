@@ -19,6 +19,7 @@ from m4m_core.mapf import (
     solve,
     validate_solution,
 )
+from m4m_core.mapf.geometry_cache import GeometryCache
 from m4m_core.mapf.scene_adapter import SceneCollisionModel
 from m4m_core.scene.library import load_reference_scene, reference_scene_ids
 
@@ -26,6 +27,14 @@ STRIP = Rect(0.4, 1.2, -0.52, -0.48)
 """A horizontal NGR strip 4 cm wide around y = -0.50."""
 
 NO_PROXIMITY = CbsOptions(proximity_cost=False)
+
+TRAP = [
+    Rect(0.4, 0.685, -0.9, -0.1),
+    Rect(0.715, 1.2, -0.9, -0.1),
+    Rect(0.4, 1.2, -1.0, -0.535),
+    Rect(0.4, 1.2, -0.465, 0.0),
+]
+"""Walls boxing in a disc at (0.70, -0.50) on the STRIP: it cannot leave the NGR."""
 
 
 def test_single_agent_leaves_the_strip_in_four_steps() -> None:
@@ -97,13 +106,7 @@ def test_contact_present_at_the_start_is_ignored() -> None:
 
 
 def test_a_trapped_agent_is_named_in_no_solution() -> None:
-    box = [
-        Rect(0.4, 0.685, -0.9, -0.1),
-        Rect(0.715, 1.2, -0.9, -0.1),
-        Rect(0.4, 1.2, -1.0, -0.535),
-        Rect(0.4, 1.2, -0.465, 0.0),
-    ]
-    world = DiscWorld({1: 0.012, 4: 0.012}, box, [STRIP])
+    world = DiscWorld({1: 0.012, 4: 0.012}, TRAP, [STRIP])
     problem = problem_of({1: (0.90, -0.70), 4: (0.70, -0.50)})
     result = solve(problem, world, world)
     assert result.status is MapfStatus.NO_SOLUTION
@@ -111,6 +114,58 @@ def test_a_trapped_agent_is_named_in_no_solution() -> None:
     assert 'agent 4' in result.message
     assert not result
     assert result.paths == ()
+
+
+def test_the_goal_cost_is_the_cheapest_way_out_of_the_ngr() -> None:
+    world = column_world()
+    problem = problem_of({1: (0.70, -0.52), 2: (0.70, -0.49)})
+    cache = GeometryCache(problem, world, world, NO_PROXIMITY)
+    # Agent 1 (r 1.2 cm) is clear of the NGR y in [-0.53, -0.51] from y = -0.49 up; the column
+    # is closed below y = -0.53 and one disc wide, so its only way out is up, 1000 a cell.
+    assert [cache.goal_cost(1, (70, j)) for j in (-53, -52, -51, -50, -49, -40)] == [
+        4000.0,
+        3000.0,
+        2000.0,
+        1000.0,
+        0.0,
+        0.0,
+    ]
+    assert cache.goal_cost(1, None) == 0.0
+    assert cache.goal_cost(2, (70, -49)) == 0.0  # agent 2 starts outside the NGR
+
+
+def test_no_way_out_of_the_ngr_costs_infinity() -> None:
+    world = DiscWorld({4: 0.012}, TRAP, [STRIP])
+    cache = GeometryCache(problem_of({4: (0.70, -0.50)}), world, world, NO_PROXIMITY)
+    assert cache.goal_cost(4, (70, -50)) == math.inf
+    assert cache.goal_cost(4, (70, -51)) == math.inf
+
+
+@pytest.mark.parametrize('seed', [1, 2, 3])
+def test_the_goal_heuristic_keeps_the_optimum_and_expands_fewer_states(seed: int) -> None:
+    problem, world = toy_shelf(seed, n_agents=6)
+    plain = solve(problem, world, world, CbsOptions.optimal())
+    informed = solve(
+        problem, world, world, CbsOptions.optimal(goal_heuristic=True, goal_heuristic_after=0)
+    )
+    assert plain.status is informed.status is MapfStatus.SUCCESS
+    validate_solution(problem, informed.paths, world, world)
+    assert informed.sum_of_costs == pytest.approx(plain.sum_of_costs, rel=1e-12)
+    assert informed.low_level_expansions < plain.low_level_expansions / 2
+
+
+@pytest.mark.parametrize('after', [0, 3])
+def test_the_goal_heuristic_keeps_the_optimum_through_conflicts(after: int) -> None:
+    world = column_world()
+    problem = problem_of({1: (0.70, -0.52), 2: (0.70, -0.49)})
+    options = CbsOptions.optimal(goal_heuristic=True, goal_heuristic_after=after)
+    result = solve(problem, world, world, options)
+    assert result.status is MapfStatus.SUCCESS
+    assert result.high_level_expansions > 0
+    validate_solution(problem, result.paths, world, world)
+    assert result.sum_of_costs == pytest.approx(
+        solve(problem, world, world, CbsOptions.optimal()).sum_of_costs, rel=1e-12
+    )
 
 
 def test_a_start_off_the_floor_is_invalid_input() -> None:
@@ -130,6 +185,8 @@ def test_options_are_validated() -> None:
         CbsOptions(max_expansions=0)
     with pytest.raises(InvalidProblemError, match='max_low_level_expansions'):
         CbsOptions(max_low_level_expansions=0)
+    with pytest.raises(InvalidProblemError, match='goal_heuristic_after'):
+        CbsOptions(goal_heuristic_after=-1)
     with pytest.raises(InvalidProblemError, match='duplicate agent id 2'):
         MapfProblem.of([(2, Pose()), (2, Pose())])
 

@@ -14,6 +14,7 @@ import heapq
 import itertools
 import math
 from dataclasses import dataclass
+from typing import Any
 
 from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
@@ -198,20 +199,45 @@ def optimum_or_discard(instance: Instance) -> float | None:
     return optimum
 
 
+HEURISTIC = st.sampled_from(
+    [
+        {'goal_heuristic': False},
+        {'goal_heuristic': True, 'goal_heuristic_after': 0},
+        {'goal_heuristic': True, 'goal_heuristic_after': 5},
+    ]
+)
+"""`CbsOptions` low levels: uniform-cost search, A* throughout, A* after 5 states."""
+
+
 @settings(SETTINGS, max_examples=70)
-@given(instances(), st.sampled_from([ConstraintKind.DISJUNCTIVE, ConstraintKind.VERTEX]))
+@given(
+    instances(),
+    st.sampled_from([ConstraintKind.DISJUNCTIVE, ConstraintKind.VERTEX]),
+    HEURISTIC,
+)
 def test_optimal_cbs_matches_the_exhaustive_optimum(
-    instance: Instance, kind: ConstraintKind
+    instance: Instance, kind: ConstraintKind, low_level: dict[str, Any]
 ) -> None:
     problem, world = instance.problem, instance.world
     optimum = optimum_or_discard(instance)
+    event(f'low level {low_level}')
     if optimum is None:
-        options = CbsOptions.optimal(constraint_kind=kind, time_limit=NO_CLOCK, max_expansions=200)
+        options = CbsOptions.optimal(
+            constraint_kind=kind,
+            time_limit=NO_CLOCK,
+            max_expansions=200,
+            **low_level,
+        )
         result = solve(problem, world, world, options)
         assert result.status in (MapfStatus.NO_SOLUTION, MapfStatus.TIMEOUT)
         assert not result.paths
         return
-    options = CbsOptions.optimal(constraint_kind=kind, time_limit=NO_CLOCK, max_expansions=20000)
+    options = CbsOptions.optimal(
+        constraint_kind=kind,
+        time_limit=NO_CLOCK,
+        max_expansions=20000,
+        **low_level,
+    )
     result = solve(problem, world, world, options)
     if result.status is MapfStatus.TIMEOUT:
         assume(False)  # too hard to check here, as instances too big for the oracle
@@ -224,11 +250,14 @@ def test_optimal_cbs_matches_the_exhaustive_optimum(
 
 
 @settings(SETTINGS, max_examples=30)
-@given(instances())
-def test_reference_cbs_is_valid_and_never_beats_the_optimum(instance: Instance) -> None:
+@given(instances(), HEURISTIC)
+def test_reference_cbs_is_valid_and_never_beats_the_optimum(
+    instance: Instance, low_level: dict[str, Any]
+) -> None:
     problem, world = instance.problem, instance.world
     optimum = optimum_or_discard(instance)
-    result = solve(problem, world, world, CbsOptions(time_limit=NO_CLOCK, max_expansions=200))
+    options = CbsOptions(time_limit=NO_CLOCK, max_expansions=200, **low_level)
+    result = solve(problem, world, world, options)
     if optimum is None:
         assert result.status in (MapfStatus.NO_SOLUTION, MapfStatus.TIMEOUT)
         return
