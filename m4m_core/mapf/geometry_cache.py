@@ -217,12 +217,10 @@ class GeometryCache:
                     queue.append(near)
         cost: dict[Cell, float] = dict.fromkeys(exits, 0.0)
         heap = [(0.0, cell) for cell in exits]
-        done: set[Cell] = set()
         while heap:
             to_go, cell = heapq.heappop(heap)
-            if cell in done:
-                continue
-            done.add(cell)
+            if to_go > cost[cell]:
+                continue  # a stale entry: the cell was reached more cheaply since
             step = to_go + self.step_cost(agent, cell)
             for dx, dy in MOVES[1:]:
                 near = (cell[0] + dx, cell[1] + dy)

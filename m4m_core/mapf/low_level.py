@@ -234,7 +234,7 @@ def _search(
     reserved: Sequence[tuple[int, tuple[Cell, ...]]],
     informed: bool,
 ) -> LowLevelResult:
-    """`plan_path`'s search: A* with the goal-distance heuristic if `informed`, else UCS."""
+    """`plan_path`'s search: A* with the cost-to-go heuristic if `informed`, else UCS."""
     index = ConstraintIndex.build(agent, constraints)
     others = other_paths if options.goal_avoids_other_paths else ()
     t_cap = max(

@@ -33,12 +33,11 @@ class CbsOptions:
     """Options of Conflict-Based Search and its low-level search.
 
     The defaults are the reference's CBS (notes §5): geometric constraints and the goal test
-    that avoids the other agents' paths, with an optimal (w = 1) high level and a
-    uniform-cost low level (`goal_heuristic` turns it to A*, which finds paths of the same
-    cost). That combination
-    is fast on shelf problems (tens of ms for 15 objects) but not guaranteed optimal or
-    complete. `CbsOptions.optimal()` gives CBS that is optimal on the sum of costs (as the
-    paper states), at a much higher run time on cluttered shelves.
+    that avoids the other agents' paths, with an optimal (w = 1) high level and a uniform-cost
+    low level (`goal_heuristic` turns it to A*, which finds paths of the same cost). That
+    combination is fast on shelf problems (tens of ms for 15 objects) but not guaranteed
+    optimal or complete. `CbsOptions.optimal()` gives CBS that is optimal on the sum of costs
+    (as the paper states), at a much higher run time on cluttered shelves.
 
     Attributes:
         time_limit: CBS wall-time limit in seconds (> 0; reference 30 s), on top of the
