@@ -53,7 +53,7 @@ bench-sim: setup
 bench-cbs: setup
 	$(PY) -m m4m_core.cli.main bench-cbs --level 15 --output bench/results/cbs_level3.md
 
-# Table I at the paper's scale (about 10 h on 2 cores); resumes where the results file ends.
+# Table I at the paper's scale (about 13 h on 2 cores); resumes where the results file ends.
 bench-paper: setup
 	$(PY) -m m4m_core.cli.main bench run --preset paper --workers 2 --results bench/results/paper/results.jsonl
 	$(PY) -m m4m_core.cli.main bench summary bench/results/paper/results.jsonl --out bench/results/paper
