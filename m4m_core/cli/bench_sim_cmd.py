@@ -5,8 +5,9 @@ shelf at push height through the clutter, retreats and returns home, then the wo
 (all constraint checks on, nothing stopped at the first violation). The ratio simulated time /
 wall time is reported per run and as the median per solver setting; the target is at least 10x
 real time. The reference physics uses PyBullet's defaults: 50 solver iterations, no sleeping,
-solver residual threshold 1e-7, every physics step simulated. ``--solver-iterations``,
-``--sleeping``, ``--residual-thresholds`` and ``--fast-forward`` time other settings as well
+solver residual threshold 1e-7, objects as one-body multibodies (reduced coordinates), every
+physics step simulated. ``--solver-iterations``, ``--sleeping``, ``--residual-thresholds``,
+``--coordinates`` and ``--fast-forward`` time other settings as well
 (every combination, alternating run by run); each run's violations and final poses are compared
 with the first setting's on the same scene and run. With the fast-forward
 (`ExecutionOptions.fast_forward`) quiescent steps are jumped over, not simulated one by one;
@@ -157,6 +158,10 @@ def _machine() -> tuple[str, str]:
     return ' '.join(platform.uname()), cpu
 
 
+Setting = tuple[int, bool, float, bool, bool]
+"""Solver iterations, sleeping, residual threshold, maximal coordinates, fast-forward."""
+
+
 @dataclass(frozen=True, slots=True)
 class SpeedRun:
     """One timed simulation of the benchmark workload.
@@ -171,6 +176,8 @@ class SpeedRun:
         sleeping: whether objects could fall asleep.
         residual_threshold: the solver's residual threshold.
         fast_forward: whether quiescent stretches were jumped over.
+        maximal_coordinates: whether the ground and objects were rigid bodies (maximal
+            coordinates) rather than multibodies.
         jumped_steps: of ``steps``, those jumped over by the fast-forward.
         violation_kinds: the violations as ``KIND:object`` labels, in the order found.
         final_positions: every non-shelf object's final position by object id, metres.
@@ -185,14 +192,21 @@ class SpeedRun:
     sleeping: bool = False
     residual_threshold: float = DEFAULT_SOLVER_RESIDUAL_THRESHOLD
     fast_forward: bool = False
+    maximal_coordinates: bool = False
     jumped_steps: int = 0
     violation_kinds: tuple[str, ...] = ()
     final_positions: tuple[tuple[int, Vector3], ...] = ()
 
     @property
-    def setting(self) -> tuple[int, bool, float, bool]:
-        """The physics setting: solver iterations, sleeping, residual threshold, fast-forward."""
-        return self.solver_iterations, self.sleeping, self.residual_threshold, self.fast_forward
+    def setting(self) -> Setting:
+        """The physics setting of the run."""
+        return (
+            self.solver_iterations,
+            self.sleeping,
+            self.residual_threshold,
+            self.maximal_coordinates,
+            self.fast_forward,
+        )
 
     def largest_position_gap(self, other: SpeedRun) -> float:
         """Largest distance between an object's final positions in two runs, metres."""
@@ -223,15 +237,19 @@ def run_benchmark(
     solver_iterations: Sequence[int] = (DEFAULT_SOLVER_ITERATIONS,),
     sleeping: Sequence[bool] = (False,),
     residual_thresholds: Sequence[float] = (DEFAULT_SOLVER_RESIDUAL_THRESHOLD,),
+    maximal_coordinates: Sequence[bool] = (False,),
     fast_forward: Sequence[bool] = (False,),
 ) -> list[SpeedRun]:
     """Time the sweep on each scene, ``runs`` times per physics setting.
 
-    The settings (every combination of solver iterations, sleeping, residual threshold and
-    fast-forward) alternate run by run, so that a change of machine load affects them alike.
+    The settings (every combination of solver iterations, sleeping, residual threshold,
+    coordinates and fast-forward) alternate run by run, so that a change of machine load
+    affects them alike.
     """
-    settings = list(
-        itertools.product(solver_iterations, sleeping, residual_thresholds, fast_forward)
+    settings: list[Setting] = list(
+        itertools.product(
+            solver_iterations, sleeping, residual_thresholds, maximal_coordinates, fast_forward
+        )
     )
     rng = np.random.default_rng(seed)
     trajectory = sweep_push(lane_y, speed=speed, rng=rng)
@@ -246,14 +264,15 @@ def run_benchmark(
                     solver_iterations=iterations,
                     sleeping=sleeps,
                     solver_residual_threshold=threshold,
+                    maximal_coordinates=maximal,
                     fast_forward=jumps,
                 ),
             )
-            for iterations, sleeps, threshold, jumps in settings
+            for iterations, sleeps, threshold, maximal, jumps in settings
         ]
         try:
             for _ in range(runs):
-                for (iterations, sleeps, threshold, jumps), validator in zip(
+                for (iterations, sleeps, threshold, maximal, jumps), validator in zip(
                     settings, validators, strict=True
                 ):
                     report = validator.run([step])
@@ -267,6 +286,7 @@ def run_benchmark(
                             len(report.violations),
                             sleeping=sleeps,
                             residual_threshold=threshold,
+                            maximal_coordinates=maximal,
                             fast_forward=jumps,
                             jumped_steps=report.fast_forwarded_steps,
                             violation_kinds=tuple(
@@ -310,20 +330,22 @@ def format_report(
         'no stop at the first violation',
         f'- reference physics (PyBullet defaults): {DEFAULT_SOLVER_ITERATIONS} solver '
         f'iterations, no sleeping, residual threshold {DEFAULT_SOLVER_RESIDUAL_THRESHOLD:g}, '
-        'no fast-forward; other settings change the physics',
+        'objects as multibodies (reduced coordinates), no fast-forward; other settings change '
+        'the physics',
         f'- compared with: {_setting_label(results[0].setting) if results else "-"} '
         '(same scene, same round)',
         '',
-        '| scene | solver iterations | sleeping | residual threshold | fast-forward '
-        '| simulated s | jumped s | wall s | real-time factor | steps/s | violations '
-        '| same violations | largest position gap m |',
-        '|---|---|---|---|---|---|---|---|---|---|---|---|---|',
+        '| scene | solver iterations | sleeping | residual threshold | coordinates '
+        '| fast-forward | simulated s | jumped s | wall s | real-time factor | steps/s '
+        '| violations | same violations | largest position gap m |',
+        '|---|---|---|---|---|---|---|---|---|---|---|---|---|---|',
     ]
     baseline = _baselines(results)
     for run, base in zip(results, baseline, strict=True):
         lines.append(
             f'| {run.scene_id} | {run.solver_iterations} | {"on" if run.sleeping else "off"} '
-            f'| {run.residual_threshold:g} | {"on" if run.fast_forward else "off"} '
+            f'| {run.residual_threshold:g} | {_coordinates(run.maximal_coordinates)} '
+            f'| {"on" if run.fast_forward else "off"} '
             f'| {run.simulated_time:.2f} | {run.jumped_steps * TIME_STEP:.2f} '
             f'| {run.wall_time:.3f} | {run.real_time_factor:.1f}x '
             f'| {run.steps_per_second:.0f} | {run.violations} '
@@ -349,11 +371,16 @@ def format_report(
     return '\n'.join(lines)
 
 
-def _setting_label(setting: tuple[int, bool, float, bool]) -> str:
-    iterations, sleeping, threshold, jumps = setting
+def _coordinates(maximal: bool) -> str:
+    return 'maximal' if maximal else 'reduced'
+
+
+def _setting_label(setting: Setting) -> str:
+    iterations, sleeping, threshold, maximal, jumps = setting
     return (
         f'{iterations} solver iterations, sleeping {"on" if sleeping else "off"}, '
-        f'residual threshold {threshold:g}, fast-forward {"on" if jumps else "off"}'
+        f'residual threshold {threshold:g}, {_coordinates(maximal)} coordinates, '
+        f'fast-forward {"on" if jumps else "off"}'
     )
 
 
@@ -414,6 +441,15 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         f'(default {DEFAULT_SOLVER_RESIDUAL_THRESHOLD:g}, the reference physics)',
     )
     parser.add_argument(
+        '--coordinates',
+        choices=('reduced', 'maximal'),
+        nargs='+',
+        default=['reduced'],
+        help='how the ground and objects are simulated: reduced (one-body multibodies, the '
+        'reference physics and the default) or maximal (rigid bodies; faster, changes the '
+        'physics)',
+    )
+    parser.add_argument(
         '--fast-forward',
         choices=('off', 'on'),
         nargs='+',
@@ -460,6 +496,7 @@ def _main(args: argparse.Namespace) -> int:
         solver_iterations=args.solver_iterations,
         sleeping=[value == 'on' for value in args.sleeping],
         residual_thresholds=args.residual_thresholds,
+        maximal_coordinates=[value == 'maximal' for value in args.coordinates],
         fast_forward=[value == 'on' for value in args.fast_forward],
     )
     command = shlex.join(['m4m', *sys.argv[1:]]) if sys.argv[1:] else 'm4m bench-sim'

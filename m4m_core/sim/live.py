@@ -45,8 +45,8 @@ from m4m_core.sim.constraints import (
     Violation,
     ViolationKind,
 )
-from m4m_core.sim.validator import ExecutionOptions, distance_to_object
-from m4m_core.sim.world import RIGID_JOINTS, STEPS_PER_SECOND, TIME_STEP, SimWorld
+from m4m_core.sim.validator import ExecutionOptions, create_world, distance_to_object
+from m4m_core.sim.world import RIGID_JOINTS, STEPS_PER_SECOND, TIME_STEP
 
 MAX_FINGER_POSITION = 0.548
 """Largest finger joint angle of the PR2 gripper (fully open), radians."""
@@ -162,8 +162,9 @@ class LiveSim:
     Args:
         scene: the scene; its object poses are the spawn poses tilt is measured from.
         constraints: the interaction-constraint thresholds.
-        execution: arm and finger motors, grasp tolerance, continuity tolerance, retrieval
-            clearance (the validator's options; settle and push displacement are unused).
+        execution: the physics settings, arm and finger motors, grasp tolerance, continuity
+            tolerance, retrieval clearance (the validator's options; settle, push displacement
+            and the fast-forward are unused).
         options: grasp detection.
         robot_urdf: the PR2 description (default: the project's ``urdf/pr2.urdf``).
     """
@@ -181,7 +182,7 @@ class LiveSim:
         self.constraints = constraints or ConstraintOptions()
         self.execution = execution or ExecutionOptions()
         self.options = options or LiveSimOptions()
-        self.world = SimWorld(scene, robot_urdf=robot_urdf)
+        self.world = create_world(scene, self.execution, robot_urdf=robot_urdf)
         self.world.reset_arm(HOME_ARM_POSITIONS, fingers=self.execution.push_finger_position)
         self._initial_state = self.world.save_state()
         client, body = self.world.client, self.world.robot.body

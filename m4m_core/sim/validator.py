@@ -104,6 +104,10 @@ class ExecutionOptions:
         solver_residual_threshold: the solver stops iterating once its residual is below
             this, in (0, 1]; default 1e-7 (PyBullet's default, the reference's physics).
             Larger values are faster but change the physics (`SimWorld`).
+        maximal_coordinates: simulate the ground and the scene's objects as rigid bodies
+            (PyBullet's maximal coordinates) rather than one-body multibodies; default False
+            (PyBullet's default, the reference's physics). Faster (a level-3 step at rest:
+            about 1.7x) but changes the physics (`m4m_core.sim.world`).
         fast_forward: jump over quiescent stretches instead of simulating them step by step
             (`m4m_core.sim.fast_forward`, our addition; the reference steps through them);
             default True.
@@ -131,6 +135,7 @@ class ExecutionOptions:
     solver_iterations: int = DEFAULT_SOLVER_ITERATIONS
     sleeping: bool = False
     solver_residual_threshold: float = DEFAULT_SOLVER_RESIDUAL_THRESHOLD
+    maximal_coordinates: bool = False
     fast_forward: bool = True
     fast_forward_clearance: float = 0.02
     rest_linear_speed: float = 1e-3
@@ -193,6 +198,26 @@ class ExecutionOptions:
     def finger_steps(self) -> int:
         """Number of physics steps of the gripper opening (and of the closing)."""
         return max(1, round(self.finger_motion_duration * STEPS_PER_SECOND))
+
+
+def create_world(
+    scene: Scene, execution: ExecutionOptions, *, robot_urdf: str | Path | None = None
+) -> SimWorld:
+    """A `SimWorld` of ``scene`` with the physics settings of ``execution``.
+
+    Args:
+        scene: the scene whose objects to create.
+        execution: its solver iterations, sleeping, residual threshold and coordinates are used.
+        robot_urdf: the PR2 description (default: the project's ``urdf/pr2.urdf``).
+    """
+    return SimWorld(
+        scene,
+        robot_urdf=robot_urdf,
+        solver_iterations=execution.solver_iterations,
+        sleeping=execution.sleeping,
+        solver_residual_threshold=execution.solver_residual_threshold,
+        maximal_coordinates=execution.maximal_coordinates,
+    )
 
 
 class SimulationStatus(enum.Enum):
@@ -607,13 +632,7 @@ class Validator:
         self.scene = scene
         self.constraints = constraints or ConstraintOptions()
         self.execution = execution or ExecutionOptions()
-        self.world = SimWorld(
-            scene,
-            robot_urdf=robot_urdf,
-            solver_iterations=self.execution.solver_iterations,
-            sleeping=self.execution.sleeping,
-            solver_residual_threshold=self.execution.solver_residual_threshold,
-        )
+        self.world = create_world(scene, self.execution, robot_urdf=robot_urdf)
         self.world.reset_arm(HOME_ARM_POSITIONS, fingers=self.execution.push_finger_position)
         self._initial_state = self.world.save_state()
         spawn = {o.id: o.pose.orientation for o in scene.objects if o.kind is not ObjectKind.SHELF}

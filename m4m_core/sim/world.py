@@ -24,6 +24,16 @@ defaults): *sleeping* lets objects that have rested for 2 s be deactivated, so t
 are no longer solved until something touches them; a larger *solver residual threshold* ends
 the solver's iterations early once the residual is below it.
 
+*Maximal coordinates* create the ground and the scene's objects as Bullet rigid bodies instead
+of one-body Featherstone multibodies (PyBullet's ``useMaximalCoordinates``; the robot stays a
+multibody). A free box or cylinder has no joints to reduce, so the model is the same rigid body,
+but its contacts go through Bullet's rigid-body solver instead of the multibody one: a step of
+level-3 scene 300000 at rest took 0.19 ms instead of 0.31 ms. The numbers differ: a rigid body
+has no velocity damping (PyBullet gives a multibody 0.04) and the two solvers scale and order
+their impulses differently. PyBullet's ``restoreState`` refuses to restore rigid bodies once a
+collision filter has been set, which every reset of the arm does; such a world therefore
+restores its saved states itself (`restore_state`).
+
 Bodies are created once; rollouts restore a saved state and reset poses (removing bodies leaks
 collision shapes in PyBullet). `SimWorld.restore_state` also drops cached contacts, without which
 restored rollouts still depend on the previous rollout.
@@ -175,6 +185,10 @@ class SimWorld:
         solver_residual_threshold: the solver stops iterating once its residual is below
             this, in (0, 1]; default `DEFAULT_SOLVER_RESIDUAL_THRESHOLD` (PyBullet's). Larger
             values save iterations and change the physics.
+        maximal_coordinates: create the ground and the objects as rigid bodies (maximal
+            coordinates) instead of one-body multibodies; default False (PyBullet's default
+            for created bodies, the reference's physics). Faster, and changes the physics
+            (module docstring).
 
     Raises:
         ValueError: ``solver_iterations`` or ``solver_residual_threshold`` is out of range.
@@ -189,6 +203,7 @@ class SimWorld:
         solver_iterations: int = DEFAULT_SOLVER_ITERATIONS,
         sleeping: bool = False,
         solver_residual_threshold: float = DEFAULT_SOLVER_RESIDUAL_THRESHOLD,
+        maximal_coordinates: bool = False,
     ) -> None:
         if not 1 <= solver_iterations <= MAX_SOLVER_ITERATIONS:
             msg = (
@@ -206,6 +221,9 @@ class SimWorld:
         self.solver_iterations = solver_iterations
         self.sleeping = sleeping
         self.solver_residual_threshold = solver_residual_threshold
+        self.maximal_coordinates = maximal_coordinates
+        self._saved_motion: list[MotionState] = []
+        """With maximal coordinates: the motion states `save_state` saved, by state id."""
         with quiet_stdout():
             self.client = BulletClient(connection_mode=pybullet.DIRECT)
         client = self.client
@@ -277,7 +295,12 @@ class SimWorld:
         client = self.client
         shape = client.createCollisionShape(pybullet.GEOM_BOX, halfExtents=GROUND_HALF_EXTENTS)
         body = int(
-            client.createMultiBody(0.0, shape, basePosition=(0.0, 0.0, -GROUND_HALF_EXTENTS[2]))
+            client.createMultiBody(
+                0.0,
+                shape,
+                basePosition=(0.0, 0.0, -GROUND_HALF_EXTENTS[2]),
+                useMaximalCoordinates=self.maximal_coordinates,
+            )
         )
         client.changeDynamics(body, -1, lateralFriction=GROUND_FRICTION)
         return body
@@ -308,6 +331,7 @@ class SimWorld:
                 baseVisualShapeIndex=visual,
                 basePosition=list(obj.pose.position),
                 baseOrientation=list(obj.pose.orientation),
+                useMaximalCoordinates=self.maximal_coordinates,
             )
         )
         client.changeDynamics(body, -1, lateralFriction=obj.friction)
@@ -375,7 +399,13 @@ class SimWorld:
         ``restoreState`` writes the saved contact points into the contact manifolds that exist
         when it is called, and which exist depends on the rollouts before. To come back to a
         later moment, use `motion_state` and `set_motion_state` after restoring such a state.
+
+        With maximal coordinates the saved state is the world's `motion_state` (every pose and
+        velocity), which `restore_state` puts back.
         """
+        if self.maximal_coordinates:
+            self._saved_motion.append(self.motion_state())
+            return len(self._saved_motion) - 1
         return int(self.client.saveState())
 
     def restore_state(self, state_id: int) -> None:
@@ -390,6 +420,13 @@ class SimWorld:
         they have rested. That collision pass is then a physics step taken with sleeping
         disabled, which wakes every object and zeroes its rest timer (the step's motion is
         undone by ``restoreState``).
+
+        With maximal coordinates, ``restoreState`` is replaced by `set_motion_state` with the
+        saved motion state: the robot's joints and the objects' poses and velocities are all
+        the state a freshly built world has (motors are left as they are either way). The
+        scattered world then takes a physics step instead of the collision pass: with the pass
+        alone, replays of one plan of scene 100000 in one world drifted apart by micrometres
+        from the third replay on; with the step they are bit-identical.
 
         Finally the collision bookkeeping of every collider is rebuilt, in one fixed order
         (`_renew_colliders`): which objects earlier rollouts teleported the arm next to would
@@ -410,10 +447,15 @@ class SimWorld:
             )
             pybullet.stepSimulation(physicsClientId=cid)
             self._set_sleeping(pybullet.ACTIVATION_STATE_ENABLE_SLEEPING)
+        elif self.maximal_coordinates:
+            pybullet.stepSimulation(physicsClientId=cid)
         else:
             pybullet.performCollisionDetection(physicsClientId=cid)
-        self.client.restoreState(stateId=state_id)
-        self.teleports += 1
+        if self.maximal_coordinates:
+            self.set_motion_state(self._saved_motion[state_id])
+        else:
+            self.client.restoreState(stateId=state_id)
+            self.teleports += 1
         self._renew_colliders()
 
     def _renew_colliders(self) -> None:

@@ -108,6 +108,22 @@ def test_final_poses_match_the_offline_validator(push_scene: Scene, push_sim: Li
     assert push_sim.time == pytest.approx(report.simulated_time, abs=2 / 240)
 
 
+def test_the_physics_settings_are_the_validators(push_scene: Scene) -> None:
+    execution = ExecutionOptions(maximal_coordinates=True, solver_iterations=30)
+    trajectory = lane_push(LANE_END, speed=0.1)
+    with Validator(push_scene, execution=execution) as validator:
+        report = validator.run([PlanStep(StepKind.PUSH, trajectory, object_id=PUSHED)])
+    with LiveSim(push_scene, execution=execution) as sim:
+        assert sim.world.maximal_coordinates and sim.world.solver_iterations == 30
+        sim.reset(trajectory.arm_positions(0))
+        sim.follow(trajectory)
+        assert sim.advance(trajectory.duration + execution.settle_duration) == []
+        live = sim.object_poses()
+    assert displacement(push_scene[PUSHED].pose, report.final_poses[PUSHED]) > 0.02
+    for oid, pose in report.final_poses.items():
+        assert displacement(live[oid], pose) < 1e-3, oid
+
+
 def test_a_new_trajectory_replaces_the_current_one_and_none_stops(push_sim: LiveSim) -> None:
     trajectory = lane_push(LANE_END, speed=0.1)
     push_sim.reset(trajectory.arm_positions(0))

@@ -100,6 +100,58 @@ def _steps_with_a_new_pose(world: SimWorld, object_id: int, steps: int) -> list[
     return changed
 
 
+BODY_TYPE = 10
+"""Index of the body type in ``getDynamicsInfo``: 1 a rigid body, 2 a multibody."""
+
+
+def test_maximal_coordinates_make_the_ground_and_objects_rigid_bodies(world: SimWorld) -> None:
+    rigid = SimWorld(world.scene, maximal_coordinates=True)
+    try:
+        for sim, expected in ((world, 2), (rigid, 1)):
+            for body in (sim.ground, *sim.body_of.values()):
+                assert sim.client.getDynamicsInfo(body, -1)[BODY_TYPE] == expected
+            assert sim.client.getDynamicsInfo(sim.robot.body, -1)[BODY_TYPE] == 2
+        for obj in world.scene.objects:  # the same mass, friction and extents
+            ours, theirs = world.body_of[obj.id], rigid.body_of[obj.id]
+            assert rigid.client.getDynamicsInfo(theirs, -1)[:2] == pytest.approx(
+                world.client.getDynamicsInfo(ours, -1)[:2]
+            )
+            assert np.asarray(rigid.client.getAABB(theirs)) == pytest.approx(
+                np.asarray(world.client.getAABB(ours)), abs=1e-9
+            )
+        rigid.reset_arm(HOME_ARM_POSITIONS, fingers=0.2)
+        start = rigid.object_pose(7)
+        for _ in range(240):
+            rigid.step()
+        assert math.dist(rigid.object_pose(7).position, start.position) < 1e-4  # it rests
+    finally:
+        rigid.close()
+
+
+def test_a_world_in_maximal_coordinates_restores_its_state_whatever_ran_before() -> None:
+    scene = lane_scene(box(7, ObjectKind.MOVABLE, 0.6, LANE_Y, (0.03, 0.05, 0.09)))
+    worlds = [SimWorld(scene, maximal_coordinates=True) for _ in range(2)]
+    try:
+        rollouts = []
+        for sim in worlds:
+            sim.reset_arm(HOME_ARM_POSITIONS, fingers=0.2)
+            state, saved = sim.save_state(), sim.motion_state()
+            if sim is worlds[1]:  # a history: the box knocked about, then a restore
+                sim.set_object_poses({7: scene[7].pose.with_position(0.62, LANE_Y, 0.9)})
+                for _ in range(120):
+                    sim.step()
+                sim.restore_state(state)
+                assert sim.motion_state() == saved
+            sim.restore_state(state)
+            for _ in range(240):
+                sim.step()
+            rollouts.append(sim.motion_state())
+    finally:
+        for sim in worlds:
+            sim.close()
+    assert rollouts[0] == rollouts[1]  # bit for bit
+
+
 def test_only_a_sleeping_world_freezes_objects_after_2_s_of_rest(world: SimWorld) -> None:
     state = world.save_state()
     world.reset_arm(HOME_ARM_POSITIONS, fingers=0.2)

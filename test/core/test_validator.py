@@ -217,10 +217,12 @@ def test_pressing_into_the_shelf_floor_reports_shelf_contact(free_lane: Validato
     assert all(v.kind is ViolationKind.SHELF_CONTACT for v in report.violations)
 
 
-def test_holding_still_in_a_level_3_scene_moves_nothing() -> None:
+@pytest.mark.parametrize('maximal', [False, True], ids=['reduced', 'maximal'])
+def test_holding_still_in_a_level_3_scene_moves_nothing(maximal: bool) -> None:
     scene = load_reference_scene('300000')
     assert scene.level == 15
-    with Validator(scene) as validator:
+    execution = ExecutionOptions(maximal_coordinates=maximal)
+    with Validator(scene, execution=execution) as validator:
         report = validator.run([_push(still(HOME_ARM_POSITIONS, 0.5), scene.movables[0].id)])
     assert report.violations == ()
     assert set(report.final_poses) == {
@@ -303,11 +305,13 @@ def test_a_last_push_that_leaves_the_arm_off_its_end_is_a_discontinuity() -> Non
     assert reports[0].violations == reports[1].violations == reports[2].violations
 
 
-def test_retrieval_grasps_and_carries_the_ooi_out() -> None:
+@pytest.mark.parametrize('maximal', [False, True], ids=['reduced', 'maximal'])
+def test_retrieval_grasps_and_carries_the_ooi_out(maximal: bool) -> None:
     ooi = cylinder(OOI_ID, ObjectKind.IMMOVABLE, 0.57, LANE_Y, 0.03, 0.15)
     scene = Scene((*shelf_objects(), ooi, _far_box()), ooi_id=OOI_ID)
     step = PlanStep(StepKind.RETRIEVE, lane_retrieval(0.57), grasp_index=0)
-    with Validator(scene) as validator:
+    execution = ExecutionOptions(maximal_coordinates=maximal)
+    with Validator(scene, execution=execution) as validator:
         report = validator.run([step])
     assert report.violations == ()
     assert report.retrieval_attempted and report.retrieved and report.ok
@@ -452,8 +456,12 @@ def test_sleeping_objects_wake_when_the_arm_reaches_them(push_lane: Validator) -
 
 @pytest.mark.parametrize(
     'execution',
-    [ExecutionOptions(sleeping=True), ExecutionOptions(solver_residual_threshold=1e-3)],
-    ids=['sleeping', 'residual-threshold'],
+    [
+        ExecutionOptions(sleeping=True),
+        ExecutionOptions(solver_residual_threshold=1e-3),
+        ExecutionOptions(maximal_coordinates=True),
+    ],
+    ids=['sleeping', 'residual-threshold', 'maximal-coordinates'],
 )
 def test_speed_settings_change_the_physics_but_stay_deterministic(
     push_lane: Validator, execution: ExecutionOptions
@@ -477,6 +485,7 @@ def test_speed_settings_change_the_physics_but_stay_deterministic(
 def test_speed_settings_default_to_the_reference_and_are_validated() -> None:
     options = ExecutionOptions()
     assert options.sleeping is False
+    assert options.maximal_coordinates is False  # one-body multibodies, as PyBullet creates
     assert options.solver_residual_threshold == 1e-7  # PyBullet's default
     for bad in (0.0, -1e-7, 2.0, math.nan):
         with pytest.raises(ValueError, match='solver_residual_threshold must be in'):

@@ -24,7 +24,7 @@ from m4m_core.robot.pr2 import HOME_ARM_POSITIONS
 from m4m_core.scene.library import load_reference_scene
 from m4m_core.scene.model import ObjectKind, Scene
 from m4m_core.sim.constraints import ViolationKind
-from m4m_core.sim.validator import SimulationReport, Validator
+from m4m_core.sim.validator import ExecutionOptions, SimulationReport, Validator
 
 PUSHES = 3
 """Pushes committed on scene 100000 (at least 2 must be), each of the next movable (round robin
@@ -148,6 +148,24 @@ def test_the_final_simulation_resumes_after_the_committed_pushes(plan: Committed
     simulated = validator.physics_steps - stepped
     assert simulated == _stepped(plan.reference) - _stepped(plan.stopped)
     _assert_identical(report, plan.reference)
+
+
+def test_replays_in_maximal_coordinates_are_bit_identical(plan: CommittedPlan) -> None:
+    # The world restores its own saved state (`SimWorld.restore_state`); an unrelated run
+    # (the pushes from other poses) in between must not matter either.
+    execution = ExecutionOptions(maximal_coordinates=True)
+    with Validator(plan.scene, max_snapshots=0, execution=execution) as fresh:
+        reference = fresh.run(plan.steps)
+    assert reference.final_poses != plan.reference.final_poses  # other physics
+    pushed = plan.steps[0].object_id
+    assert pushed is not None
+    x, y, z = plan.scene[pushed].pose.position
+    other = {pushed: plan.scene[pushed].pose.with_position(x + 0.02, y, z)}
+    first = plan.steps[0].trajectory
+    with Validator(plan.scene, execution=execution) as validator:
+        for _ in range(3):
+            _assert_identical(validator.run(plan.steps), reference)
+            validator.simulate_push(other, first.arm_positions(0), first, pushed)
 
 
 def test_replays_of_one_plan_in_one_world_are_bit_identical(plan: CommittedPlan) -> None:
