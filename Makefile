@@ -48,7 +48,7 @@ bench-ik: setup
 	$(PY) -m m4m_core.cli.main bench-ik --out bench/results/ik.md
 
 bench-sim: setup
-	$(PY) -m m4m_core.cli.main bench-sim --solver-iterations 50 20 --sleeping off on --fast-forward off on --out bench/results/sim_speed.md
+	$(PY) -m m4m_core.cli.main bench-sim --coordinates reduced maximal --fast-forward off on --out bench/results/sim_speed.md
 
 bench-cbs: setup
 	$(PY) -m m4m_core.cli.main bench-cbs --level 15 --output bench/results/cbs_level3.md

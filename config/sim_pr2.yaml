@@ -21,6 +21,7 @@ sim_pr2:
       max_angular_speed: 2.0             # rad/s
     execution:
       grasp_tolerance: 0.03              # m
+      maximal_coordinates: true          # objects as rigid bodies; false: the reference's multibodies
     live:
       grasp_min_opening: 0.3             # rad
       hold_final_point: true

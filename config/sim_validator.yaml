@@ -5,3 +5,4 @@ sim_validator:
   ros__parameters:
     execution.settle_duration: 2.0          # s after each trajectory
     execution.min_push_displacement: 0.01   # m, a valid push moves its object more
+    execution.maximal_coordinates: true     # objects as rigid bodies; false: the reference's multibodies

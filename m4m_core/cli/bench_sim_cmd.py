@@ -446,8 +446,8 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         nargs='+',
         default=['reduced'],
         help='how the ground and objects are simulated: reduced (one-body multibodies, the '
-        'reference physics and the default) or maximal (rigid bodies; faster, changes the '
-        'physics)',
+        "reference physics; this command's default) or maximal (rigid bodies, the validator's "
+        'default; faster, other rollouts)',
     )
     parser.add_argument(
         '--fast-forward',

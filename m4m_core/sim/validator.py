@@ -105,9 +105,10 @@ class ExecutionOptions:
             this, in (0, 1]; default 1e-7 (PyBullet's default, the reference's physics).
             Larger values are faster but change the physics (`SimWorld`).
         maximal_coordinates: simulate the ground and the scene's objects as rigid bodies
-            (PyBullet's maximal coordinates) rather than one-body multibodies; default False
-            (PyBullet's default, the reference's physics). Faster (a level-3 step at rest:
-            about 1.7x) but changes the physics (`m4m_core.sim.world`).
+            (PyBullet's maximal coordinates) rather than one-body multibodies; default True
+            (ours: a level-3 step at rest is about 1.7x faster). False gives the reference's
+            physics (PyBullet's default for created bodies), with other rollouts
+            (`m4m_core.sim.world`).
         fast_forward: jump over quiescent stretches instead of simulating them step by step
             (`m4m_core.sim.fast_forward`, our addition; the reference steps through them);
             default True.
@@ -135,7 +136,7 @@ class ExecutionOptions:
     solver_iterations: int = DEFAULT_SOLVER_ITERATIONS
     sleeping: bool = False
     solver_residual_threshold: float = DEFAULT_SOLVER_RESIDUAL_THRESHOLD
-    maximal_coordinates: bool = False
+    maximal_coordinates: bool = True
     fast_forward: bool = True
     fast_forward_clearance: float = 0.02
     rest_linear_speed: float = 1e-3

@@ -1,9 +1,10 @@
-"""A PyBullet world of one scene and the PR2, as the reference simulator builds it.
+"""A PyBullet world of one scene and the PR2, as the reference simulator builds it but faster.
 
 Reference notes §2.1-2.3 and §12.4: one ``BulletClient`` in DIRECT mode per world, gravity
 -9.81 m/s², time step 1/240 s, default solver (50 iterations; fewer on request, which changes
 the physics); the shelf parts static, every other object a dynamic box or cylinder with the
-scene's mass and lateral friction (spinning and rolling friction 0); the PR2
+scene's mass and lateral friction (spinning and rolling friction 0), all of them rigid bodies
+in maximal coordinates by default (below; the reference's were multibodies); the PR2
 (``urdf/pr2.urdf``, primitive collision shapes) with a fixed base at the origin, torso at 0.1 m
 and the left arm tucked. The torso and the left arm (with its gripper) are loaded as fixed joints
 at those positions (`RIGID_JOINTS`), where the reference held them with joint motors: they never
@@ -24,13 +25,16 @@ defaults): *sleeping* lets objects that have rested for 2 s be deactivated, so t
 are no longer solved until something touches them; a larger *solver residual threshold* ends
 the solver's iterations early once the residual is below it.
 
-*Maximal coordinates* create the ground and the scene's objects as Bullet rigid bodies instead
-of one-body Featherstone multibodies (PyBullet's ``useMaximalCoordinates``; the robot stays a
-multibody). A free box or cylinder has no joints to reduce, so the model is the same rigid body,
-but its contacts go through Bullet's rigid-body solver instead of the multibody one: a step of
-level-3 scene 300000 at rest took 0.19 ms instead of 0.31 ms. The numbers differ: a rigid body
-has no velocity damping (PyBullet gives a multibody 0.04) and the two solvers scale and order
-their impulses differently. PyBullet's ``restoreState`` refuses to restore rigid bodies once a
+*Maximal coordinates* (on by default, our choice) create the ground and the scene's objects as
+Bullet rigid bodies instead of the one-body Featherstone multibodies PyBullet's
+``createMultiBody`` makes by default, which the reference used (``useMaximalCoordinates``; the
+robot stays a multibody). A free box or cylinder has no joints to reduce, so the model is the
+same rigid body, but its contacts go through Bullet's rigid-body solver instead of the
+multibody one: a step of level-3 scene 300000 at rest took 0.19 ms instead of 0.31 ms. The
+numbers differ: a rigid body has no velocity damping (PyBullet gives a multibody 0.04) and the
+two solvers scale and order their impulses differently, so pushes end elsewhere, by as much as
+the chaos of pushing already moves them (a 1e-6 change of the arm's speed moves final poses by
+centimetres). PyBullet's ``restoreState`` refuses to restore rigid bodies once a
 collision filter has been set, which every reset of the arm does; such a world therefore
 restores its saved states itself (`restore_state`).
 
@@ -186,9 +190,9 @@ class SimWorld:
             this, in (0, 1]; default `DEFAULT_SOLVER_RESIDUAL_THRESHOLD` (PyBullet's). Larger
             values save iterations and change the physics.
         maximal_coordinates: create the ground and the objects as rigid bodies (maximal
-            coordinates) instead of one-body multibodies; default False (PyBullet's default
-            for created bodies, the reference's physics). Faster, and changes the physics
-            (module docstring).
+            coordinates) instead of one-body multibodies; default True (ours, faster; False is
+            PyBullet's default for created bodies and the reference's physics; module
+            docstring).
 
     Raises:
         ValueError: ``solver_iterations`` or ``solver_residual_threshold`` is out of range.
@@ -203,7 +207,7 @@ class SimWorld:
         solver_iterations: int = DEFAULT_SOLVER_ITERATIONS,
         sleeping: bool = False,
         solver_residual_threshold: float = DEFAULT_SOLVER_RESIDUAL_THRESHOLD,
-        maximal_coordinates: bool = False,
+        maximal_coordinates: bool = True,
     ) -> None:
         if not 1 <= solver_iterations <= MAX_SOLVER_ITERATIONS:
             msg = (

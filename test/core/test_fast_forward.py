@@ -130,7 +130,9 @@ def test_a_push_is_stepped_through_and_moves_its_object_alike() -> None:
 
 
 def test_contact_with_an_immovable_is_found_with_the_fast_forward() -> None:
-    obstacle = box(7, ObjectKind.IMMOVABLE, 0.58, LANE_Y, (0.03, 0.03, 0.09))
+    # 8 cm wide: a 6 cm box is knocked over right at the tilt and speed thresholds (25.1-25.2°,
+    # 1.008 m/s), where the smallest difference decides which of them a run reports.
+    obstacle = box(7, ObjectKind.IMMOVABLE, 0.58, LANE_Y, (0.04, 0.04, 0.09))
     scene = _scene(obstacle)
     trajectory = lane_push(0.60, speed=0.1)
     wait = still(trajectory.arm_positions(0), 1.0)

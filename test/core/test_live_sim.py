@@ -109,12 +109,12 @@ def test_final_poses_match_the_offline_validator(push_scene: Scene, push_sim: Li
 
 
 def test_the_physics_settings_are_the_validators(push_scene: Scene) -> None:
-    execution = ExecutionOptions(maximal_coordinates=True, solver_iterations=30)
+    execution = ExecutionOptions(maximal_coordinates=False, solver_iterations=30)
     trajectory = lane_push(LANE_END, speed=0.1)
     with Validator(push_scene, execution=execution) as validator:
         report = validator.run([PlanStep(StepKind.PUSH, trajectory, object_id=PUSHED)])
     with LiveSim(push_scene, execution=execution) as sim:
-        assert sim.world.maximal_coordinates and sim.world.solver_iterations == 30
+        assert not sim.world.maximal_coordinates and sim.world.solver_iterations == 30
         sim.reset(trajectory.arm_positions(0))
         sim.follow(trajectory)
         assert sim.advance(trajectory.duration + execution.settle_duration) == []

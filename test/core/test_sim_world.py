@@ -43,12 +43,26 @@ def world() -> Iterator[SimWorld]:
     sim.close()
 
 
-def test_every_object_becomes_a_body_with_its_shape_mass_and_friction(world: SimWorld) -> None:
+@pytest.fixture(scope='module')
+def multibody_world(world: SimWorld) -> Iterator[SimWorld]:
+    """The same scene with the objects as one-body multibodies (the reference's physics)."""
+    sim = SimWorld(world.scene, maximal_coordinates=False)
+    yield sim
+    sim.close()
+
+
+def test_every_object_becomes_a_body_with_its_shape_mass_and_friction(
+    world: SimWorld, multibody_world: SimWorld
+) -> None:
     client = world.client
     assert set(world.body_of) == {o.id for o in world.scene.objects}
     for obj in world.scene.objects:
         body = world.body_of[obj.id]
-        (shape,) = client.getCollisionShapeData(body, -1)
+        # PyBullet reports the collision shapes of multibodies only; the rigid bodies' are
+        # the same (`test_maximal_coordinates_make_the_ground_and_objects_rigid_bodies`).
+        (shape,) = multibody_world.client.getCollisionShapeData(
+            multibody_world.body_of[obj.id], -1
+        )
         mass, friction = client.getDynamicsInfo(body, -1)[:2]
         assert mass == pytest.approx(0.0 if obj.kind is ObjectKind.SHELF else obj.mass)
         assert friction == pytest.approx(obj.friction)
@@ -104,28 +118,30 @@ BODY_TYPE = 10
 """Index of the body type in ``getDynamicsInfo``: 1 a rigid body, 2 a multibody."""
 
 
-def test_maximal_coordinates_make_the_ground_and_objects_rigid_bodies(world: SimWorld) -> None:
-    rigid = SimWorld(world.scene, maximal_coordinates=True)
-    try:
-        for sim, expected in ((world, 2), (rigid, 1)):
-            for body in (sim.ground, *sim.body_of.values()):
-                assert sim.client.getDynamicsInfo(body, -1)[BODY_TYPE] == expected
-            assert sim.client.getDynamicsInfo(sim.robot.body, -1)[BODY_TYPE] == 2
-        for obj in world.scene.objects:  # the same mass, friction and extents
-            ours, theirs = world.body_of[obj.id], rigid.body_of[obj.id]
-            assert rigid.client.getDynamicsInfo(theirs, -1)[:2] == pytest.approx(
-                world.client.getDynamicsInfo(ours, -1)[:2]
-            )
-            assert np.asarray(rigid.client.getAABB(theirs)) == pytest.approx(
-                np.asarray(world.client.getAABB(ours)), abs=1e-9
-            )
-        rigid.reset_arm(HOME_ARM_POSITIONS, fingers=0.2)
-        start = rigid.object_pose(7)
-        for _ in range(240):
-            rigid.step()
-        assert math.dist(rigid.object_pose(7).position, start.position) < 1e-4  # it rests
-    finally:
-        rigid.close()
+def test_maximal_coordinates_make_the_ground_and_objects_rigid_bodies(
+    world: SimWorld, multibody_world: SimWorld
+) -> None:
+    assert world.maximal_coordinates and not multibody_world.maximal_coordinates
+    for sim, expected in ((world, 1), (multibody_world, 2)):
+        for body in (sim.ground, *sim.body_of.values()):
+            assert sim.client.getDynamicsInfo(body, -1)[BODY_TYPE] == expected
+        assert sim.client.getDynamicsInfo(sim.robot.body, -1)[BODY_TYPE] == 2
+    for obj in world.scene.objects:  # the same mass, friction and extents
+        rigid, reference = world.body_of[obj.id], multibody_world.body_of[obj.id]
+        assert world.client.getDynamicsInfo(rigid, -1)[:2] == pytest.approx(
+            multibody_world.client.getDynamicsInfo(reference, -1)[:2]
+        )
+        assert np.asarray(world.client.getAABB(rigid)) == pytest.approx(
+            np.asarray(multibody_world.client.getAABB(reference)), abs=1e-9
+        )
+    state = world.save_state()
+    world.reset_arm(HOME_ARM_POSITIONS, fingers=0.2)
+    start = world.object_pose(7)
+    for _ in range(240):
+        world.step()
+    moved = math.dist(world.object_pose(7).position, start.position)
+    world.restore_state(state)
+    assert moved < 1e-4  # it rests
 
 
 def test_a_world_in_maximal_coordinates_restores_its_state_whatever_ran_before() -> None:

@@ -459,9 +459,9 @@ def test_sleeping_objects_wake_when_the_arm_reaches_them(push_lane: Validator) -
     [
         ExecutionOptions(sleeping=True),
         ExecutionOptions(solver_residual_threshold=1e-3),
-        ExecutionOptions(maximal_coordinates=True),
+        ExecutionOptions(maximal_coordinates=False),
     ],
-    ids=['sleeping', 'residual-threshold', 'maximal-coordinates'],
+    ids=['sleeping', 'residual-threshold', 'multibodies'],
 )
 def test_speed_settings_change_the_physics_but_stay_deterministic(
     push_lane: Validator, execution: ExecutionOptions
@@ -485,7 +485,7 @@ def test_speed_settings_change_the_physics_but_stay_deterministic(
 def test_speed_settings_default_to_the_reference_and_are_validated() -> None:
     options = ExecutionOptions()
     assert options.sleeping is False
-    assert options.maximal_coordinates is False  # one-body multibodies, as PyBullet creates
+    assert options.maximal_coordinates is True  # ours; False: the reference's multibodies
     assert options.solver_residual_threshold == 1e-7  # PyBullet's default
     for bad in (0.0, -1e-7, 2.0, math.nan):
         with pytest.raises(ValueError, match='solver_residual_threshold must be in'):

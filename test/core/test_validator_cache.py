@@ -150,10 +150,10 @@ def test_the_final_simulation_resumes_after_the_committed_pushes(plan: Committed
     _assert_identical(report, plan.reference)
 
 
-def test_replays_in_maximal_coordinates_are_bit_identical(plan: CommittedPlan) -> None:
-    # The world restores its own saved state (`SimWorld.restore_state`); an unrelated run
+def test_replays_with_the_reference_multibodies_are_bit_identical(plan: CommittedPlan) -> None:
+    # PyBullet restores that world's saved state (`SimWorld.restore_state`); an unrelated run
     # (the pushes from other poses) in between must not matter either.
-    execution = ExecutionOptions(maximal_coordinates=True)
+    execution = ExecutionOptions(maximal_coordinates=False)
     with Validator(plan.scene, max_snapshots=0, execution=execution) as fresh:
         reference = fresh.run(plan.steps)
     assert reference.final_poses != plan.reference.final_poses  # other physics
