@@ -423,7 +423,7 @@ class SimWorld:
         With sleeping on, ``restoreState`` restores neither which objects sleep nor how long
         they have rested. That collision pass is then a physics step taken with sleeping
         disabled, which wakes every object and zeroes its rest timer (the step's motion is
-        undone by ``restoreState``).
+        undone by the restore that follows).
 
         With maximal coordinates, ``restoreState`` is replaced by `set_motion_state` with the
         saved motion state: the robot's joints and the objects' poses and velocities are all
