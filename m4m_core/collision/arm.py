@@ -727,6 +727,45 @@ class ExactArmChecker:
         self.obstacle_ids: IntArray = obstacles.ids
         self._request = fcl.CollisionRequest()
         self._distance_request = fcl.DistanceRequest()
+        self._frame_parts: dict[str, tuple[tuple[int, FloatArray, float], ...]] = {}
+        """`_parts_rigid_with` by frame, built on first use."""
+
+    def _parts_rigid_with(self, frame: str) -> tuple[tuple[int, FloatArray, float], ...]:
+        """(body index, `frame` -> body transform, farthest reach from the frame's origin in m).
+
+        The bodies of the arm's last link and the links below it (the wrist roll link, the
+        gripper, its fingers at the checker's opening, a held object) keep their pose relative
+        to a frame among those links whatever the arm configuration.
+
+        Raises:
+            ValueError: `frame` is not one of those links.
+        """
+        parts = self._frame_parts.get(frame)
+        if parts is not None:
+            return parts
+        world = self._world
+        kinematics = world.kinematics
+        last_link = kinematics.model.joint(kinematics.arm_joints[-1]).child
+        rigid = _descendants(kinematics, last_link)
+        if frame not in rigid:
+            msg = f'{frame!r} does not move rigidly with the gripper (links below {last_link!r})'
+            raise ValueError(msg)
+        transforms = kinematics.link_transforms(
+            np.zeros(len(kinematics.arm_joints)),
+            world.options.torso,
+            world.options.finger_angle,
+            (*world.links, frame),
+        )
+        to_frame = np.linalg.inv(transforms[frame])
+        found = []
+        for index, body in enumerate(world.bodies):
+            if body.link not in rigid:
+                continue
+            relative = to_frame @ transforms[body.link] @ body.origin
+            reach = float(np.linalg.norm(relative[:3, 3]) + np.linalg.norm(body.half_extents))
+            found.append((index, relative, reach))
+        parts = self._frame_parts[frame] = tuple(found)
+        return parts
 
     def _candidates(self, q: FloatArray) -> tuple[FloatArray, IntArray, IntArray, IntArray]:
         """Body world transforms (N, B, 4, 4) and the (config, body, member) AABB overlaps."""
@@ -771,6 +810,59 @@ class ExactArmChecker:
                     placed_pair = (n, b)
                 if self._touches(b, m):
                     result[n] = True
+        return out
+
+    def frame_in_collision(
+        self,
+        frames: ArrayLike,
+        position_tolerance: float,
+        orientation_tolerance: float,
+        frame: str = GRASP_FRAME,
+    ) -> BoolArray:
+        """(N,) True where the parts rigid with `frame` collide wherever the rest of the arm is.
+
+        The parts are the bodies of the arm's last link and below (the wrist roll link, the
+        gripper with its fingers at the checker's opening, a held object), placed by (N, 4, 4)
+        poses of `frame` (one of those links) in the base frame. A pose counts as colliding
+        only if a part comes closer to an obstacle than the padding less the farthest any of
+        its points moves when `frame` is off the pose by up to `position_tolerance` (m) and
+        `orientation_tolerance` (rad) (a point r from the frame's origin moves at most
+        position + orientation * r): then every configuration placing `frame` that near the
+        pose (an IK solution within those tolerances, for this checker's torso) collides in
+        `in_collision`. A part whose move could reach the padding is not tested, so without
+        padding nothing is True.
+
+        Raises:
+            ValueError: `frame` is not rigid with the gripper.
+        """
+        poses = np.asarray(frames, dtype=np.float64).reshape(-1, 4, 4)
+        out = np.zeros(len(poses), dtype=bool)
+        obstacles = self._world.obstacles
+        for index, relative, reach in self._parts_rigid_with(frame):
+            threshold = self.options.padding - position_tolerance - orientation_tolerance * reach
+            if threshold <= 0.0:
+                continue
+            body = self._world.bodies[index]
+            placed = poses @ relative
+            half = _body_half_reach(body, placed[:, :3, :3])
+            centre = placed[:, :3, 3]
+            overlap = np.all(
+                ((centre - half)[:, None, :] <= obstacles.upper + threshold)
+                & ((centre + half)[:, None, :] >= obstacles.lower - threshold),
+                axis=-1,
+            )
+            configs, members = np.nonzero(overlap & self._allowed[index][None])
+            part = self._body_objects[index]
+            placed_config = -1
+            for n, m in zip(configs.tolist(), members.tolist(), strict=True):
+                if out[n]:
+                    continue
+                if placed_config != n:
+                    part.setTransform(fcl_transform_from_matrix(placed[n]))
+                    placed_config = n
+                member = self._obstacle_objects[m]
+                distance = fcl.distance(part, member, self._distance_request, fcl.DistanceResult())
+                out[n] = distance < threshold
         return out
 
     def colliding_objects(self, q: ArrayLike) -> frozenset[int]:

@@ -40,6 +40,16 @@ class NumericIK:
     def __init__(self, solver: NumericIKSolver | None = None) -> None:
         self.solver = solver if solver is not None else NumericIKSolver()
 
+    @property
+    def pose_tolerance(self) -> tuple[float, float]:
+        """(position m, orientation rad) by which a solution's frame may miss its target.
+
+        Makes this a `m4m_core.planning.grasps.TolerantIK`; the solutions are for the torso
+        of the solver's options (the project's `TORSO_POSITION`, as the arm checkers').
+        """
+        options = self.solver.options
+        return options.position_tolerance, options.orientation_tolerance
+
     def solutions(
         self,
         target: Pose,

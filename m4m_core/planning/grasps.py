@@ -30,7 +30,9 @@ move back to the pre-grasp and its collisions; the opening state; then the lift 
 collisions. Testing the open gripper at the grasp state already with the IK solutions is what
 made the difference: every open segment ends there, and on the cluttered level-3 scene 300001 it
 caused every failed opening (97 of the 98 candidates of one final retrieval), each of which had
-cost both straight moves (about 20 ms each) before.
+cost both straight moves (about 20 ms each) before. Cheaper still, before any IK: a height sample
+whose gripper, placed by the grasp pose alone, collides (`m4m_core.planning.gripper_gate`) would
+have all its solutions rejected by the first test, so it is not solved.
 """
 
 from __future__ import annotations
@@ -47,6 +49,7 @@ from m4m_core.deadline import Deadline
 from m4m_core.geometry import Pose
 from m4m_core.planning.cartesian import CartesianOptions, straight_line
 from m4m_core.planning.grasp_depth import GraspDepth
+from m4m_core.planning.gripper_gate import GripperGate, gripper_gate
 from m4m_core.planning.joint_planner import JointSpace, as_rows
 from m4m_core.planning.ports import ArmCollisionChecker, ArmKinematics, BoolArray, IKSolver
 from m4m_core.robot.pr2 import GRASP_FRAME
@@ -349,13 +352,16 @@ class GraspMemo:
         height_indices: Sequence[int],
         lift: float,
         depth: GraspDepth | None = None,
+        gate: GripperGate | None = None,
     ) -> list[tuple[tuple[object, ...], _HeightSample]]:
         """The (key, kinematics) of some height samples of one yaw, computed on first use.
 
         `depth` sets how far past the OoI centre each grasp goes (`GraspOptions.beyond_centre`
         without it).
 
-        The missing ones are solved together if `ik` is a `BatchIKSolver`.
+        The missing ones are solved together if `ik` is a `BatchIKSolver`. Those that `gate`
+        blocks (`m4m_core.planning.gripper_gate`: the obstacles of this call leave them no
+        grasp) are not solved, nor stored, and are left out.
         """
         keys = [
             (
@@ -383,6 +389,11 @@ class GraspMemo:
                 _height_geometry(scene, options, rng, yaw_offset, lift, depth) for rng in rngs
             ]
             posed = [(k, g) for k, g in enumerate(drawn) if g is not None]
+            gated: set[int] = set()
+            if gate is not None and posed:
+                blocked = gate([poses[0] for _, (_, poses) in posed])
+                gated = {k for (k, _), hit in zip(posed, blocked.tolist(), strict=True) if hit}
+                posed = [(k, g) for k, g in posed if k not in gated]
             targets = [poses[0] for _, (_, poses) in posed]
             solve_rngs = [rngs[k] for k, _ in posed]
             if isinstance(ik, BatchIKSolver):
@@ -396,6 +407,8 @@ class GraspMemo:
                 k: sols for (k, _), sols in zip(posed, solved, strict=True)
             }
             for k, ((key, _), geometry) in enumerate(zip(missing, drawn, strict=True)):
+                if k in gated:
+                    continue
                 if geometry is None:
                     self._heights[key] = None
                     continue
@@ -404,7 +417,7 @@ class GraspMemo:
                 self._heights[key] = _HeightSample(
                     yaw, poses, tuple(q for q in within if space.within_limits(q))
                 )
-        stored = [(key, self._heights[key]) for key in keys]
+        stored = [(key, self._heights.get(key)) for key in keys]
         return [(key, sample) for key, sample in stored if sample is not None]
 
     def move(
@@ -482,6 +495,7 @@ def sample_grasps(
     if lift < options.min_lift_height:
         return
     tests = _Tests(kinematics, space, options, checker, opening)
+    gate = gripper_gate(checker, ik, GRASP_FRAME)
     for offset_index, offset in enumerate(options.yaw_offsets):
         heights = options.height_samples if offset == 0.0 else options.offset_height_samples
         pool = heights * memo.pool_factor
@@ -492,7 +506,7 @@ def sample_grasps(
             if deadline.expired:
                 return
             for key, sample in memo.height_samples(
-                scene, ik, options, space, offset_index, run, lift, depth
+                scene, ik, options, space, offset_index, run, lift, depth, gate
             ):
                 yield from _grasps_of(sample, key, memo, tests, deadline)
 

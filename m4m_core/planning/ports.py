@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Protocol
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -77,6 +77,43 @@ class IKSolver(Protocol):
         """Up to `max_solutions` (7,) configurations placing `frame` at `target`.
 
         Solutions closest to `seed_q` (if given) come first; an empty sequence means none found.
+        """
+        ...
+
+
+@runtime_checkable
+class TolerantIK(Protocol):
+    """An `IKSolver` that says how far its solutions' frames may miss their targets."""
+
+    @property
+    def pose_tolerance(self) -> tuple[float, float]:
+        """(position in m, orientation in rad)."""
+        ...
+
+
+@runtime_checkable
+class FrameCollisionChecker(Protocol):
+    """An `ArmCollisionChecker` that can test the gripper from one frame's pose alone."""
+
+    def in_collision(self, q_batch: FloatArray) -> BoolArray:
+        """As `ArmCollisionChecker.in_collision`."""
+        ...
+
+    def colliding_objects(self, q: FloatArray) -> frozenset[int]:
+        """As `ArmCollisionChecker.colliding_objects`."""
+        ...
+
+    def frame_in_collision(
+        self,
+        frames: FloatArray,
+        position_tolerance: float,
+        orientation_tolerance: float,
+        frame: str,
+    ) -> BoolArray:
+        """(N,) True where every configuration near the (N, 4, 4) poses of `frame` collides.
+
+        Near: `frame` within `position_tolerance` (m) and `orientation_tolerance` (rad) of
+        the pose; collides: as `in_collision`.
         """
         ...
 

@@ -28,7 +28,8 @@ arrived at. Here full-pose IK is tried first at yaw = push direction and the pit
 `PushOptions.max_tool_deviation` of the reference orientation, closest first; the first
 collision-free start whose push passes every check is used. (Measured on the benchmark's
 clutter: at 3 cm above the floor few reachable starts are collision-free, whatever the
-orientation.)
+orientation.) A preferred orientation at which the gripper alone touches an object
+(`m4m_core.planning.gripper_gate`) is not solved: none of its solutions would be free.
 
 All randomness comes from the injected generator; the planner never reads the clock except
 through the deadline, so with a deadline that does not expire the result is a function of the
@@ -53,6 +54,7 @@ from m4m_core.geometry import Pose, quaternion_from_rpy, rotation_matrix
 from m4m_core.plan.model import JointTrajectory
 from m4m_core.planning.cartesian import CartesianOptions, PoseJacobianKinematics, straight_line
 from m4m_core.planning.grasps import BatchIKSolver
+from m4m_core.planning.gripper_gate import GripperGate, gripper_gate
 from m4m_core.planning.joint_planner import JointPath, JointSpace
 from m4m_core.planning.ports import (
     ArmCollisionChecker,
@@ -629,9 +631,10 @@ def _sample_push(
     )
     immovable = world.checker(scene, frozenset(o.id for o in scene.immovables), None)
     q_now = np.asarray(q_start, dtype=np.float64)
+    gate = gripper_gate(all_objects, ports.ik, TOOL_FRAME)
     starts = [
         np.asarray(q, dtype=np.float64)
-        for found in _preferred_starts(ports, points[0], yaw, q_now, options, rng)
+        for found in _preferred_starts(ports, points[0], yaw, q_now, options, rng, gate)
         for q in found
     ]
     preferred = rotation_matrix(quaternion_from_rpy(0.0, options.tool_pitches[0], yaw))
@@ -694,23 +697,36 @@ def _preferred_starts(
     q_now: JointArray,
     options: PushOptions,
     rng: np.random.Generator,
+    gate: GripperGate | None = None,
 ) -> list[Sequence[JointArray]]:
     """Full-pose IK of the tool at ``point`` with each preferred pitch, yaw ``yaw``.
 
     Each pitch has its own generator, spawned from ``rng``; a `BatchIKSolver` solves them
     together, with the same solutions as one at a time. (Measured on level-3 problem 300019:
-    the three IK calls of each push attempt were 60 % of the push planning time.)
+    the three IK calls of each push attempt were 60 % of the push planning time.) The pitches
+    `gate` blocks (`m4m_core.planning.gripper_gate`: the gripper there touches an object, so
+    every solution would fail `_free_starts`) get no solutions and are not solved.
     """
     targets = [Pose(point, quaternion_from_rpy(0.0, pitch, yaw)) for pitch in options.tool_pitches]
     rngs = rng.spawn(len(targets))
+    blocked = [False] * len(targets) if gate is None else gate(targets).tolist()
+    wanted = [k for k, hit in enumerate(blocked) if not hit]
+    found: dict[int, Sequence[JointArray]] = {k: [] for k, hit in enumerate(blocked) if hit}
     if isinstance(ports.ik, BatchIKSolver):
-        return ports.ik.solutions_many(
-            targets, TOOL_FRAME, rngs, options.ik_solutions, seed_q=q_now
+        solved = ports.ik.solutions_many(
+            [targets[k] for k in wanted],
+            TOOL_FRAME,
+            [rngs[k] for k in wanted],
+            options.ik_solutions,
+            seed_q=q_now,
         )
-    return [
-        ports.ik.solutions(target, TOOL_FRAME, generator, q_now, options.ik_solutions)
-        for target, generator in zip(targets, rngs, strict=True)
-    ]
+    else:
+        solved = [
+            ports.ik.solutions(targets[k], TOOL_FRAME, rngs[k], q_now, options.ik_solutions)
+            for k in wanted
+        ]
+    found.update(zip(wanted, solved, strict=True))
+    return [found[k] for k in range(len(targets))]
 
 
 def _free_starts(
