@@ -50,6 +50,19 @@ class ArmKinematics(Protocol):
         ...
 
 
+@runtime_checkable
+class WristReach(Protocol):
+    """`ArmKinematics` that bound where the arm reaches (`m4m_core.robot.kinematics`)."""
+
+    def wrist_reach(self) -> tuple[FloatArray, float]:
+        """(centre (3,), radius m) of a ball holding the wrist link's origin in every state."""
+        ...
+
+    def wrist_in(self, frame: str) -> FloatArray:
+        """(3,) the wrist link's origin in `frame`, a frame rigid with it, metres."""
+        ...
+
+
 class SphereModel(Protocol):
     """The arm's collision spheres: their centres for a batch of configurations."""
 

@@ -61,6 +61,7 @@ from m4m_core.planning.ports import (
     ArmKinematics,
     CollisionWorld,
     IKSolver,
+    WristReach,
 )
 from m4m_core.planning.status import PlanningStatus
 from m4m_core.planning.trajectory import TimingOptions, profile
@@ -72,6 +73,9 @@ JointArray = NDArray[np.float64]
 """Joint positions in radians: shape (7,) for one configuration, (n, 7) for a path."""
 
 XY = tuple[float, float]
+
+START_REACHED = 1e-3
+"""Largest distance in metres between the tool and a push start it reaches."""
 
 
 class ObjectCollision(Protocol):
@@ -576,8 +580,10 @@ def push_start_configurations(
     hi = np.where(continuous, math.pi, upper)
     q = rng.uniform(lo, hi, size=(options.start_seeds, len(lo)))
     q[0] = q_start
-    damping2 = 0.02**2
     kinematics = ports.kinematics
+    if _beyond_reach(kinematics, target):
+        return []
+    damping2 = 0.02**2
     joint = kinematics if isinstance(kinematics, PoseJacobianKinematics) else None
     for _ in range(options.start_iterations):
         if joint is not None:  # one pass down the chain for both (the same values)
@@ -595,7 +601,7 @@ def push_start_configurations(
             np.where(continuous, np.inf, upper),
         )
     poses = ports.kinematics.fk(q, TOOL_FRAME)
-    reached = np.linalg.norm(poses[:, :3, 3] - target[None, :], axis=1) <= 1e-3
+    reached = np.linalg.norm(poses[:, :3, 3] - target[None, :], axis=1) <= START_REACHED
     cosine = (np.trace(preferred.T[None] @ poses[:, :3, :3], axis1=1, axis2=2) - 1.0) / 2.0
     deviation = np.arccos(np.clip(cosine, -1.0, 1.0))
     keep = np.flatnonzero(reached & (deviation <= options.max_tool_deviation))
@@ -605,6 +611,21 @@ def push_start_configurations(
         continuous, np.mod(q - q_start + math.pi, 2 * math.pi) - math.pi, q - q_start
     )
     return [np.asarray(wrapped[i], dtype=np.float64) for i in order]
+
+
+def _beyond_reach(kinematics: ArmKinematics, target: JointArray) -> bool:
+    """Is the tool position ``target`` (3,) out of the arm's reach (no start can reach it)?
+
+    The wrist lies within `WristReach.wrist_reach` of its centre, and the tool a fixed
+    distance from the wrist, so a target farther away than both (and `START_REACHED`) is out
+    of reach whatever the orientation. (Measured on level-3 problem 300004: 61 of the 63 push
+    starts without a full-pose IK solution were that far.)
+    """
+    if not isinstance(kinematics, WristReach):
+        return False
+    centre, radius = kinematics.wrist_reach()
+    offset = float(np.linalg.norm(kinematics.wrist_in(TOOL_FRAME)))
+    return float(np.linalg.norm(target - centre)) > radius + offset + START_REACHED
 
 
 def _sample_push(

@@ -178,6 +178,8 @@ class IKSolver:
         self._continuous = ~np.isfinite(lower)
         self._lower = np.where(self._continuous, -math.pi, lower)
         self._upper = np.where(self._continuous, math.pi, upper)
+        self._reach_centre, self._reach_radius = self.kinematics.wrist_reach(self.options.torso)
+        self._wrist_in = {frame: self.kinematics.wrist_in(frame) for frame in IK_FRAMES}
 
     def solve(
         self,
@@ -252,6 +254,45 @@ class IKSolver:
             )
             raise ValueError(message)
         checked_seeds = [self._checked_seed(seed_q) for seed_q in wanted_seeds]
+        near = [k for k, goal in enumerate(goals) if self._within_reach(goal, frame)]
+        solved = self._solve(
+            [goals[k] for k in near],
+            [rngs[k] for k in near],
+            frame,
+            [checked_seeds[k] for k in near],
+            max_solutions,
+        )
+        results = dict(zip(near, solved, strict=True))
+        for k, rng in enumerate(rngs):
+            if k not in results:  # every start would have been iterated, none converged
+                starts = self.options.restarts
+                rng.uniform(self._lower, self._upper, size=(starts, self._lower.size))
+                results[k] = IKResult(IKStatus.NO_SOLUTION, (), starts)
+        return [results[k] for k in range(len(goals))]
+
+    def _within_reach(self, goal: FloatArray, frame: str) -> bool:
+        """Could a solution place `frame` at the 4x4 `goal`, as far as the arm's reach goes?
+
+        The wrist link's origin of a solution lies in the ball of
+        `ArmKinematics.wrist_reach`, and within the tolerances' worth (position, plus the
+        orientation's turn of the wrist's offset) of where `goal` puts it. A goal farther than
+        that has no solution (the solver would iterate every start in vain).
+        """
+        wrist = self._wrist_in[frame]
+        placed = goal[:3, :3] @ wrist + goal[:3, 3]
+        options = self.options
+        slack = options.position_tolerance + options.orientation_tolerance * _norm(wrist)
+        return _norm(placed - self._reach_centre) <= self._reach_radius + slack + 1e-9
+
+    def _solve(
+        self,
+        goals: list[FloatArray],
+        rngs: Sequence[np.random.Generator],
+        frame: str,
+        checked_seeds: list[FloatArray | None],
+        max_solutions: int,
+    ) -> list[IKResult]:
+        """The batched search of `solve_many` over checked goals and seeds."""
         if not goals:
             return []
         options = self.options
@@ -565,3 +606,7 @@ def _rotation_angle(rotation: FloatArray, goal: FloatArray) -> FloatArray:
     cosine = (np.einsum('nij,nij->n', rotation, goal) - 1.0) / 2.0
     angle: FloatArray = np.arccos(np.clip(cosine, -1.0, 1.0))
     return angle
+
+
+def _norm(vector: FloatArray) -> float:
+    return math.sqrt(float(vector @ vector))

@@ -122,6 +122,46 @@ class ArmKinematics:
         """Links that move with the arm (the arm, gripper and frame links), base to tip."""
         return tuple(step.link for step in self._steps)
 
+    @property
+    def wrist_link(self) -> str:
+        """The last arm joint's child (``r_wrist_roll_link``): the links below it are rigid."""
+        return self._joints[-1].child
+
+    def wrist_reach(self, torso: float = TORSO_POSITION) -> tuple[FloatArray, float]:
+        """(centre (3,), radius in m): a ball holding the wrist link's origin in every state.
+
+        The first arm joint turns its child about that child's origin, which stays put (the
+        centre, in the base frame); every joint after it adds its origin's offset turned some
+        way, so the wrist link's origin lies within the sum of those offsets' lengths (the
+        radius; 0.821 m on the PR2: shoulder lift 0.1, elbow 0.4, wrist 0.321) of the centre.
+
+        Args:
+            torso: torso lift in metres.
+
+        Raises:
+            ValueError: the first arm joint is not revolute (its child's origin would move).
+        """
+        first = self._joints[0]
+        if first.kind not in ('revolute', 'continuous'):
+            message = f'{self.model.source}: arm joint {first.name!r} is not revolute'
+            raise ValueError(message)
+        centre = (self.root_transform(torso) @ first.origin.matrix())[:3, 3]
+        chain = self.model.chain(first.child, self.wrist_link)
+        radius = float(sum(np.linalg.norm(joint.origin.position) for joint in chain))
+        return centre, radius
+
+    def wrist_in(self, frame: str) -> FloatArray:
+        """(3,) the wrist link's origin in a frame rigid with it (the grasp or the tool frame).
+
+        Raises:
+            KeyError: `frame` is not the wrist link or a link below it.
+        """
+        self.model.chain(self.wrist_link, frame)  # raises for a frame not below the wrist
+        poses = self.link_transforms(
+            np.zeros(len(self.arm_joints)), links=(frame, self.wrist_link)
+        )
+        return np.asarray((np.linalg.inv(poses[frame]) @ poses[self.wrist_link])[:3, 3])
+
     def limits(self, kind: LimitKind = 'soft') -> tuple[FloatArray, FloatArray]:
         """(lower, upper) position limits of the arm joints, shape (7,) each, in rad.
 

@@ -192,3 +192,59 @@ def test_several_targets_solved_together_get_what_each_gets_alone() -> None:
         assert a.bit_generator.state == b.bit_generator.state
     with pytest.raises(ValueError, match='one generator and seed per target'):
         solver.solve_many(targets, together[:2])
+
+
+@pytest.mark.parametrize('torso', [0.0, 0.3])
+def test_the_wrist_never_leaves_its_reach_ball_and_reaches_its_edge(torso: float) -> None:
+    arm = default_arm()
+    centre, radius = arm.wrist_reach(torso)
+    q = reachable_configurations(np.random.default_rng(20), 20000)
+    # Straight arms reach farthest: the elbow and the shoulder lift at 0 (fully extended).
+    q[:100, 1] = 0.0
+    q[:100, 3] = 0.0
+    wrist = arm.fk(q, arm.wrist_link, torso=torso)[:, :3, 3]
+    distance = np.linalg.norm(wrist - centre, axis=1)
+    assert distance.max() <= radius + 1e-12
+    assert distance.max() >= radius - 1e-3
+    for frame in (GRASP_FRAME, TOOL_FRAME):
+        placed = arm.fk(q[:50], frame, torso=torso)
+        offset = np.append(arm.wrist_in(frame), 1.0)
+        assert np.allclose((placed @ offset)[:, :3], wrist[:50], atol=1e-12)
+    with pytest.raises(KeyError):
+        arm.wrist_in('r_forearm_link')
+
+
+def test_targets_beyond_reach_are_not_searched_yet_answered_as_the_search_would() -> None:
+    solver = IKSolver(options=IKOptions(restarts=32))
+    centre, radius = default_arm().wrist_reach()
+    beyond = Pose.from_xyz_rpy(centre[0] + radius + 0.25, centre[1], centre[2])
+    reachable = Pose.from_matrix(default_arm().fk(np.array(HOME_ARM_POSITIONS)))
+    targets = [beyond, reachable, beyond]
+    rngs = [np.random.default_rng(k) for k in range(3)]
+    pruned = solver.solve_many(targets, rngs)
+    searched_rngs = [np.random.default_rng(k) for k in range(3)]
+    goals = [t.matrix() for t in targets]
+    searched = solver._solve(goals, searched_rngs, GRASP_FRAME, [None] * 3, 1)
+    assert [r.status for r in pruned] == [
+        IKStatus.NO_SOLUTION,
+        IKStatus.SUCCESS,
+        IKStatus.NO_SOLUTION,
+    ]
+    assert pruned == searched
+    # Every generator is left where the full search leaves it.
+    for a, b in zip(rngs, searched_rngs, strict=True):
+        assert a.bit_generator.state == b.bit_generator.state
+
+
+def test_every_target_an_arm_state_reaches_is_within_reach() -> None:
+    solver = IKSolver()
+    options = solver.options
+    q = reachable_configurations(np.random.default_rng(21), 4000)
+    rng = np.random.default_rng(22)
+    for frame in (GRASP_FRAME, TOOL_FRAME):
+        for pose in default_arm().fk(q, frame):
+            # Off by just under the tolerances, as a solution may be.
+            nudged = pose.copy()
+            shift = rng.normal(size=3)
+            nudged[:3, 3] += 0.99 * options.position_tolerance * shift / np.linalg.norm(shift)
+            assert solver._within_reach(nudged, frame)

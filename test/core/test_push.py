@@ -19,7 +19,7 @@ from m4m_core.planning.adapters import NumericIK
 from m4m_core.planning.grasps import BatchIKSolver
 from m4m_core.planning.joint_planner import JointPath, JointSpace
 from m4m_core.planning.m4m import default_push_ports
-from m4m_core.planning.ports import ArmCollisionChecker
+from m4m_core.planning.ports import ArmCollisionChecker, WristReach
 from m4m_core.planning.push import (
     PushCandidate,
     PushFailure,
@@ -28,6 +28,7 @@ from m4m_core.planning.push import (
     aabb_exit_point,
     plan_push,
     point_clearance,
+    push_start_configurations,
     sample_push_points,
     shortcut_path,
 )
@@ -662,3 +663,36 @@ def test_a_pr2_push_beyond_reach_is_cut_short_and_still_moves_the_object_in_simu
     assert outcome.valid, outcome.violations
     moved = np.subtract(outcome.poses[11].position, scene[11].pose.position)
     assert moved[0] > 0.01  # deeper into the shelf, the way CBS wanted it
+
+
+class _NoReachBound:
+    """The project's kinematics without its reach bound (fk and jacobian only)."""
+
+    def __init__(self) -> None:
+        self.inner = default_push_ports().kinematics
+
+    def fk(self, q: NDArray[np.float64], frame: str) -> NDArray[np.float64]:
+        return self.inner.fk(q, frame)
+
+    def jacobian(self, q: NDArray[np.float64], frame: str) -> NDArray[np.float64]:
+        return self.inner.jacobian(q, frame)
+
+
+def test_a_push_start_beyond_reach_is_not_searched_yet_answered_as_the_search_would() -> None:
+    ports = default_push_ports()
+    assert isinstance(ports.kinematics, WristReach)
+    unbounded = replace(ports, kinematics=_NoReachBound())
+    assert not isinstance(unbounded.kinematics, WristReach)
+    centre, radius = ports.kinematics.wrist_reach()
+    reach = radius + float(np.linalg.norm(ports.kinematics.wrist_in(TOOL_FRAME)))
+    home = np.array(HOME_ARM_POSITIONS)
+    preferred = np.eye(3)
+    for distance, reachable in ((reach + 0.01, False), (0.75, True)):
+        target = centre + np.array([distance, 0.0, -0.1 if reachable else 0.0])
+        found = []
+        rngs = [np.random.default_rng(3), np.random.default_rng(3)]
+        for p, rng in zip((ports, unbounded), rngs, strict=True):
+            found.append(push_start_configurations(p, target, preferred, home, PushOptions(), rng))
+        assert len(found[0]) == len(found[1]) and bool(found[0]) is reachable
+        assert all(np.array_equal(a, b) for a, b in zip(*found, strict=True))
+        assert rngs[0].bit_generator.state == rngs[1].bit_generator.state
