@@ -114,6 +114,10 @@ class ArmKinematics:
         if tuple(j.name for j in chain if j.moves) != arm_joints:
             message = f'{model.source}: {arm_joints} is not the chain {self.arm_root} -> {tip}'
             raise ValueError(message)
+        self._wrist_balls: dict[float, tuple[FloatArray, float]] = {}
+        """`wrist_reach` by torso height, computed on first use."""
+        self._wrist_offsets: dict[str, FloatArray] = {}
+        """`wrist_in` by frame, computed on first use."""
 
     # ----------------------------------------------------------------------------- structure
 
@@ -141,13 +145,18 @@ class ArmKinematics:
         Raises:
             ValueError: the first arm joint is not revolute (its child's origin would move).
         """
+        cached = self._wrist_balls.get(torso)
+        if cached is not None:
+            return cached
         first = self._joints[0]
         if first.kind not in ('revolute', 'continuous'):
             message = f'{self.model.source}: arm joint {first.name!r} is not revolute'
             raise ValueError(message)
         centre = (self.root_transform(torso) @ first.origin.matrix())[:3, 3]
+        centre.flags.writeable = False
         chain = self.model.chain(first.child, self.wrist_link)
         radius = float(sum(np.linalg.norm(joint.origin.position) for joint in chain))
+        self._wrist_balls[torso] = (centre, radius)
         return centre, radius
 
     def wrist_in(self, frame: str) -> FloatArray:
@@ -156,11 +165,17 @@ class ArmKinematics:
         Raises:
             KeyError: `frame` is not the wrist link or a link below it.
         """
+        cached = self._wrist_offsets.get(frame)
+        if cached is not None:
+            return cached
         self.model.chain(self.wrist_link, frame)  # raises for a frame not below the wrist
         poses = self.link_transforms(
             np.zeros(len(self.arm_joints)), links=(frame, self.wrist_link)
         )
-        return np.asarray((np.linalg.inv(poses[frame]) @ poses[self.wrist_link])[:3, 3])
+        offset = np.asarray((np.linalg.inv(poses[frame]) @ poses[self.wrist_link])[:3, 3])
+        offset.flags.writeable = False
+        self._wrist_offsets[frame] = offset
+        return offset
 
     def limits(self, kind: LimitKind = 'soft') -> tuple[FloatArray, FloatArray]:
         """(lower, upper) position limits of the arm joints, shape (7,) each, in rad.
