@@ -745,10 +745,10 @@ class ExactArmChecker:
             return parts
         world = self._world
         kinematics = world.kinematics
-        last_link = kinematics.model.joint(kinematics.arm_joints[-1]).child
-        rigid = _descendants(kinematics, last_link)
+        rigid = _descendants(kinematics, kinematics.wrist_link)
         if frame not in rigid:
-            msg = f'{frame!r} does not move rigidly with the gripper (links below {last_link!r})'
+            wrist = kinematics.wrist_link
+            msg = f'{frame!r} does not move rigidly with the gripper (links below {wrist!r})'
             raise ValueError(msg)
         transforms = kinematics.link_transforms(
             np.zeros(len(kinematics.arm_joints)),

@@ -44,7 +44,7 @@ class NumericIK:
     def pose_tolerance(self) -> tuple[float, float]:
         """(position m, orientation rad) by which a solution's frame may miss its target.
 
-        Makes this a `m4m_core.planning.grasps.TolerantIK`; the solutions are for the torso
+        Makes this a `m4m_core.planning.ports.TolerantIK`; the solutions are for the torso
         of the solver's options (the project's `TORSO_POSITION`, as the arm checkers').
         """
         options = self.solver.options
