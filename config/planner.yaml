@@ -1,10 +1,11 @@
 # planner: the Retrieve action (/retrieve) and ~/retrieve_object (m4m_ros/nodes/planner.py).
 # The M4MOptions fields, 1:1, except the per-request budget, seed and algorithm, the push options
-# (arm_planner.yaml) and the in-process validation's workers and selection.
+# (arm_planner.yaml) and the in-process simulator pool's workers.
 planner:
   ros__parameters:
     object_order: paper             # 'paper' (Algorithm 1) or 'random' (reference code)
     candidates_per_push: 1
+    selection: first                # the valid candidate committed: 'first' or 'closest' to the MAPF goal
     simulate_final: true
     retrieval_attempts: 2
     reuse_simple_retrieval: true    # π̂ as the retrieval when every movable is outside its NGR

@@ -9,7 +9,10 @@ Times: ``builtin_interfaces/Duration`` holds whole nanoseconds (``sec``, ``nanos
 trajectories hold float seconds. A time goes to the nearest nanosecond on the way to a message
 (``round(t * 1e9)``) and comes back as ``ns / 1e9``, correctly rounded. So message → core →
 message is exact for any time below about 10⁶ s, and core → message → core is exact for times
-that came from a message and within 0.5 ns otherwise.
+that came from a message and within 0.5 ns otherwise. Where a trajectory must come back exactly
+as planned (a plan step, a candidate to simulate: the simulator drives each segment at Δq/Δt),
+the messages also carry each point's float time (`trajectory_times`, ``times_from_start``), and
+`trajectory_from_msg` takes it when given.
 
 Enumerations map by name: `Shape`, `ObjectKind`, `StepKind` and `ViolationKind` members have
 message constants of the same names (their numeric values differ: ``ViolationKind.TILT`` is 1,
@@ -268,22 +271,45 @@ def trajectory_to_msg(trajectory: JointTrajectory) -> JointTrajectoryMsg:
     )
 
 
-def trajectory_from_msg(msg: JointTrajectoryMsg, field: str = 'trajectory') -> JointTrajectory:
+def trajectory_times(trajectory: JointTrajectory) -> list[float]:
+    """Each point's time as planned, seconds (sent beside the nanosecond Durations)."""
+    return [float(point.time_from_start) for point in trajectory.points]
+
+
+def trajectory_from_msg(
+    msg: JointTrajectoryMsg,
+    field: str = 'trajectory',
+    times: Sequence[float] = (),
+    times_field: str = 'times_from_start',
+) -> JointTrajectory:
     """A core `JointTrajectory`; velocities, accelerations and efforts are ignored.
+
+    Args:
+        msg: the trajectory.
+        field: its path, for error messages.
+        times: each point's exact time, seconds (`trajectory_times`); empty: the Durations.
+            Each must lie within 1 ns of its point's Duration.
+        times_field: the path of ``times``, for error messages.
 
     Raises:
         MessageError: for wrong joint names, no points, mismatched lengths, non-finite
-            positions or times that do not increase, naming the point and field.
+            positions, times that do not increase or exact times that do not match the
+            Durations, naming the point and field.
     """
+    if times and len(times) != len(msg.points):
+        reason = f'has {len(times)} times for {len(msg.points)} points'
+        raise MessageError(field=times_field, reason=reason)
     points = []
     for index, point in enumerate(msg.points):
+        seconds = duration_from_msg(point.time_from_start)
+        if times:
+            exact = float(times[index])
+            if not (math.isfinite(exact) and abs(exact - seconds) <= 1e-9):
+                reason = f'{exact!r} s is not the time of point {index} ({seconds!r} s)'
+                raise MessageError(field=f'{times_field}[{index}]', reason=reason)
+            seconds = exact
         try:
-            points.append(
-                CoreTrajectoryPoint(
-                    duration_from_msg(point.time_from_start),
-                    tuple(float(v) for v in point.positions),
-                )
-            )
+            points.append(CoreTrajectoryPoint(seconds, tuple(float(v) for v in point.positions)))
         except PlanError as err:
             raise MessageError(field=f'{field}.points[{index}]', reason=err.reason) from err
     try:
@@ -316,7 +342,11 @@ def plan_step_to_msg(step: PlanStep, ooi_id: int = -1, grasp_candidate: int = -1
         grasp_candidate: ``grasp_index`` of a retrieve step (the grasp used; core plans do not
             keep it); push steps always get -1.
     """
-    msg = PlanStepMsg(kind=_STEP_TO_MSG[step.kind], trajectory=trajectory_to_msg(step.trajectory))
+    msg = PlanStepMsg(
+        kind=_STEP_TO_MSG[step.kind],
+        trajectory=trajectory_to_msg(step.trajectory),
+        times_from_start=trajectory_times(step.trajectory),
+    )
     if step.kind is StepKind.PUSH:
         assert step.object_id is not None  # PlanStep guarantees it for pushes
         msg.object_id = step.object_id
@@ -337,7 +367,12 @@ def plan_step_from_msg(msg: PlanStepMsg, field: str = 'step') -> PlanStep:
         MessageError: naming the invalid field.
     """
     kind = _enum_from_msg(_STEP_FROM_MSG, msg.kind, f'{field}.kind')
-    trajectory = trajectory_from_msg(msg.trajectory, f'{field}.trajectory')
+    trajectory = trajectory_from_msg(
+        msg.trajectory,
+        f'{field}.trajectory',
+        msg.times_from_start,
+        f'{field}.times_from_start',
+    )
     try:
         if kind is StepKind.PUSH:
             return PlanStep(kind, trajectory, object_id=int(msg.object_id))

@@ -57,11 +57,8 @@ from m4m_core.planning.m4m import (
 from m4m_core.planning.ngr import NGR, NGROptions, build_ngr
 from m4m_core.planning.ports import ArmKinematics
 from m4m_core.planning.push import ObjectCollision, PushCandidate, PushOptions
-from m4m_core.planning.push_validation import (
-    INITIAL_SLOWNESS,
-    PlanSimulator,
-    allowed_simulated_time,
-)
+from m4m_core.planning.push_validation import INITIAL_SLOWNESS, allowed_simulated_time
+from m4m_core.planning.simulator_pool import PlanSimulator
 from m4m_core.planning.status import PlanningStatus
 from m4m_core.planning.trajectory import TimingOptions, profile
 from m4m_core.robot.pr2 import HOME_ARM_POSITIONS

@@ -73,6 +73,7 @@ from m4m_core.planning.push_room import (
 )
 from m4m_core.planning.push_validation import PushValidation, Selection, ValidationResult
 from m4m_core.planning.retrieval import RetrievalPlannerImpl
+from m4m_core.planning.simulator_pool import ProcessSimulatorPool
 from m4m_core.planning.status import PlanningStatus
 from m4m_core.robot.ik import IKOptions, IKSolver
 from m4m_core.robot.kinematics import default_arm
@@ -1171,9 +1172,8 @@ def default_ports(scene: Scene, options: M4MOptions) -> tuple[M4MPorts, PushVali
     """
     kinematics = default_arm()
     retrieval = RetrievalPlannerImpl(kinematics, NumericIK(), ArmCollisionWorld())
-    validation = PushValidation(
-        functools.partial(Validator, scene), options.workers, options.selection
-    )
+    pool = ProcessSimulatorPool(functools.partial(Validator, scene), options.workers)
+    validation = PushValidation(pool, options.selection)
     ports = M4MPorts(
         retrieval=ReseededRetrieval(retrieval),
         ngr=NgrFromRetrieval(kinematics),

@@ -8,3 +8,4 @@ int32 object_id                              # the pushed object (PUSH) or the O
 int32 grasp_index                            # RETRIEVE: index of the grasp used; PUSH: -1
 uint32 grasp_point_index                     # RETRIEVE: trajectory point where the gripper closes
 trajectory_msgs/JointTrajectory trajectory   # right-arm joint trajectory [rad, s]
+float64[] times_from_start                   # [s] each point's time as planned (a Duration holds whole ns); empty: the Durations

@@ -41,7 +41,6 @@ from m4m_core.planning.m4m import (
 from m4m_core.planning.ngr import NGROptions
 from m4m_core.planning.push import PushOptions, PushPlanner
 from m4m_core.planning.retrieval import RetrievalPlannerImpl, RetrievalResult
-from m4m_core.planning.status import PlanningStatus
 from m4m_core.robot.kinematics import default_arm
 from m4m_core.robot.pr2 import HOME_ARM_POSITIONS
 from m4m_core.scene.model import ObjectKind, Scene
@@ -54,14 +53,7 @@ from m4m_ros.conversions import (
 )
 from m4m_ros.nodes import run_node
 from m4m_ros.params import declare_options
-
-_RETRIEVAL_CODES = {
-    PlanningStatus.SUCCESS: PlanRetrieval.Response.SUCCESS,
-    PlanningStatus.TIMEOUT: PlanRetrieval.Response.TIMEOUT,
-    PlanningStatus.NO_GRASP: PlanRetrieval.Response.NO_GRASP,
-    PlanningStatus.NO_RETRIEVAL_PATH: PlanRetrieval.Response.NO_RETRIEVAL_PATH,
-    PlanningStatus.INVALID_INPUT: PlanRetrieval.Response.INVALID_INPUT,
-}
+from m4m_ros.status_codes import planning_code
 
 
 class RequestError(Exception):
@@ -171,9 +163,7 @@ class ArmPlannerNode(Node):
         result: RetrievalResult = self._retrieval.plan_retrieval(
             scene, obstacles, q, deadline, rng
         )
-        response.error_code = _RETRIEVAL_CODES.get(
-            result.status, PlanRetrieval.Response.NO_RETRIEVAL_PATH
-        )
+        response.error_code = planning_code(result.status)
         if not result.succeeded or result.trajectory is None:
             response.error_message = (
                 f'plan_retrieval, object {scene.ooi_id} (OoI): {result.status.name}: '

@@ -24,7 +24,6 @@ from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 
 from m4m_core.deadline import Deadline
-from m4m_core.mapf.cbs import MapfStatus
 from m4m_core.mapf.options import CbsOptions
 from m4m_core.mapf.ports import GoalRegion
 from m4m_core.mapf.prioritised import PrioritisedOptions
@@ -37,13 +36,7 @@ from m4m_ros.conversions import MessageError, mapf_path_to_msg, voxel_grid_from_
 from m4m_ros.nodes import run_node
 from m4m_ros.nodes.arm_planner import request_scene, time_budget
 from m4m_ros.params import declare_options
-
-_CODES = {
-    MapfStatus.SUCCESS: PlanMapf.Response.SUCCESS,
-    MapfStatus.TIMEOUT: PlanMapf.Response.TIMEOUT,
-    MapfStatus.NO_SOLUTION: PlanMapf.Response.MAPF_FAILED,
-    MapfStatus.INVALID_INPUT: PlanMapf.Response.INVALID_INPUT,
-}
+from m4m_ros.status_codes import mapf_code
 
 
 def ngr_from_grid(grid: VoxelGrid) -> NGR:
@@ -87,7 +80,7 @@ class MapfPlannerNode(Node):
                     region, scene, forbidden, float(request.forbidden_half_angle)
                 )
             result = self._cbs.solve(scene, region, deadline)
-            response.error_code = _CODES[result.status]
+            response.error_code = mapf_code(result.status)
             response.expansions = result.low_level_expansions
             if result:
                 response.paths = [mapf_path_to_msg(p) for p in sorted(result.paths, key=_id)]

@@ -1,17 +1,17 @@
 """planner: the M4M loop (paper Algorithm 1) over the planning nodes, as the Retrieve action.
 
-Design "planner". `m4m_core.planning.m4m.plan_m4m` runs here unchanged; its ports are remote:
+`m4m_core.planning.m4m.plan_m4m` runs here unchanged, with remote ports:
 
 - retrieval (π̂ with the NGR, and the final retrievals): ``/arm_planner/plan_retrieval``;
 - CBS: ``/mapf_planner/plan_mapf``;
 - PlanPush: ``/arm_planner/plan_push``;
-- SimulatePush: ``~/validate`` of every ``sim_validator`` instance found (the ``validators``
-  parameter, or every ``ValidateTrajectories`` service named ``.../validate``); the candidates
-  of a batch go out in parallel, one per instance, and a candidate whose instance does not answer
-  (it died, or its call timed out) goes to another. A push candidate is first simulated in
-  isolation there (reference notes §2.5); if pushes are already committed, a valid one is
-  confirmed by replaying the plan so far, and plans of several steps are simulated, in this
-  process (`m4m_core.planning.push_validation`, the same check as `m4m plan`).
+- SimulatePush: the core's `m4m_core.planning.push_validation.PushValidation` (what is
+  simulated, the order, the choice by the ``selection`` parameter, the time margin), whose
+  simulations run on ``~/validate`` of every ``sim_validator`` instance found (the
+  ``validators`` parameter, or every ``ValidateTrajectories`` service named ``.../validate``)
+  through `m4m_ros.validator_pool.ValidatorNodePool`: the candidates of a batch go out side by
+  side, one per instance, and a candidate whose instance does not answer (it died, or its call
+  timed out) goes to another.
 
 Randomness: each retrieval and push planning call gets its own seed, drawn from the loop's one
 generator (`m4m_core.planning.m4m.stage_seed`), and the node plans with ``default_rng(seed)``:
@@ -22,9 +22,10 @@ Interfaces: the ``retrieve`` action (``m4m_msgs/action/Retrieve``) and the ``~/r
 service (``m4m_msgs/srv/RetrieveObject``, the same as one blocking call). One retrieval at a time
 (BUSY otherwise); unknown object → UNKNOWN_OBJECT; bad algorithm or budget → INVALID_INPUT; no
 scene on ``scene_topic`` nor from ``get_scene_service`` → NO_SCENE; a planning node that does not
-answer → NODE_UNAVAILABLE. Cancelling stops the search within `POLL` plus the current local
-simulation step (well under 1 s). With ``execute``, the plan goes to the executor's
-``ExecutePlan`` action and the result reports its outcome (EXECUTION_FAILED if it failed).
+answer → NODE_UNAVAILABLE. Cancelling stops the search within `POLL` seconds (a simulation
+already sent finishes on its sim_validator unwaited). With ``execute``, the plan goes to the
+executor's ``ExecutePlan`` action and the result reports its outcome (EXECUTION_FAILED if it
+failed).
 The scene, NGR, MAPF paths, pushes and retrieval are published as latched RViz markers on
 ``~/markers``.
 
@@ -39,8 +40,8 @@ import dataclasses
 import math
 import threading
 import time
-from collections.abc import Callable, Mapping, Sequence
-from concurrent.futures import Future, ThreadPoolExecutor
+from collections.abc import Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -68,7 +69,7 @@ from m4m_core.geometry import Pose
 from m4m_core.mapf.cbs import MapfResult, MapfStatus
 from m4m_core.mapf.ports import GoalRegion
 from m4m_core.mapf.problem import cell_of
-from m4m_core.plan.model import JointTrajectory, Plan, PlanStep, StepKind
+from m4m_core.plan.model import JointTrajectory, Plan, PlanStep
 from m4m_core.planning.m4m import (
     M4MOptions,
     M4MPorts,
@@ -80,28 +81,19 @@ from m4m_core.planning.m4m import (
 )
 from m4m_core.planning.push import PushCandidate, PushFailure, PushPlanResult
 from m4m_core.planning.push_room import ForbiddenDirections
-from m4m_core.planning.push_validation import (
-    INITIAL_SLOWNESS,
-    ValidationResult,
-    allowed_simulated_time,
-    choose,
-    push_outcome,
-)
+from m4m_core.planning.push_validation import PushValidation, ValidationResult
 from m4m_core.planning.status import PlanningStatus
 from m4m_core.scene.model import ObjectKind, Scene
-from m4m_core.sim.validator import PushOutcome, PushStatus, SimulationReport, Validator
+from m4m_core.sim.validator import SimulationReport
 from m4m_ros.action_client import LockedActionClient
 from m4m_ros.conversions import (
     MessageError,
     mapf_path_from_msg,
     plan_to_msg,
-    pose_from_msg,
     scene_from_msg,
     scene_to_msg,
     statistics_to_msg,
     trajectory_from_msg,
-    trajectory_to_msg,
-    violation_from_msg,
     voxel_grid_from_msg,
     voxel_grid_to_msg,
 )
@@ -110,116 +102,18 @@ from m4m_ros.nodes import run_node
 from m4m_ros.nodes.mapf_planner import ngr_from_grid
 from m4m_ros.params import declare_options, options_from_params
 from m4m_ros.qos import LATCHED
-
-POLL = 0.02
-"""Wall seconds between checks of the cancel flag and the servers while waiting, seconds."""
+from m4m_ros.remote import POLL, GoalCancelledError, NodeUnavailableError, Progress, Remote
+from m4m_ros.status_codes import mapf_status, planning_code, planning_status
+from m4m_ros.validator_pool import ValidatorNodePool
 
 JointArray = np.ndarray
 XY = tuple[float, float]
 
-NODE_EXCLUDED_OPTIONS = frozenset({'budget', 'seed', 'algorithm', 'push', 'workers', 'selection'})
+NODE_EXCLUDED_OPTIONS = frozenset({'budget', 'seed', 'algorithm', 'push', 'workers'})
 """`M4MOptions` fields that are not parameters of this node: the budget, seed and algorithm come
-with each request; PlanPush's options are the arm_planner's (``push.*``); ``workers`` and
-``selection`` configure the in-process validation pool, and this node validates on sim_validator
-nodes, committing the first valid candidate."""
+with each request; PlanPush's options are the arm_planner's (``push.*``); ``workers`` sizes the
+in-process simulator pool, and this node simulates on the sim_validator nodes it finds."""
 R = Retrieve.Result
-
-_STATUS_CODES = {
-    PlanningStatus.SUCCESS: R.SUCCESS,
-    PlanningStatus.TIMEOUT: R.TIMEOUT,
-    PlanningStatus.NO_GRASP: R.NO_GRASP,
-    PlanningStatus.NO_RETRIEVAL_PATH: R.NO_RETRIEVAL_PATH,
-    PlanningStatus.MAPF_FAILED: R.MAPF_FAILED,
-    PlanningStatus.INVALID_INPUT: R.INVALID_INPUT,
-}
-
-
-class GoalCancelledError(Exception):
-    """The goal was cancelled while a stage ran."""
-
-
-class NodeUnavailableError(Exception):
-    """A planning node did not answer (the text names it and the call)."""
-
-
-@dataclass
-class Progress:
-    """Feedback state and the cancel flag of the running goal."""
-
-    started: float = field(default_factory=time.perf_counter)
-    phase: str = Retrieve.Feedback.PHASE_RETRIEVAL
-    iteration: int = 0
-    pushes: int = 0
-    cancel: threading.Event = field(default_factory=threading.Event)
-    publish: Callable[[Progress], None] | None = None
-
-    def enter(self, phase: str) -> None:
-        """Note the phase, send feedback; raise `GoalCancelledError` if the goal was cancelled."""
-        self.check()
-        self.phase = phase
-        if self.publish is not None:
-            self.publish(self)
-
-    def check(self) -> None:
-        """Raise `GoalCancelledError` if the goal was cancelled."""
-        if self.cancel.is_set():
-            raise GoalCancelledError
-
-    @property
-    def elapsed(self) -> float:
-        """Seconds since the goal started."""
-        return time.perf_counter() - self.started
-
-
-class Remote:
-    """Blocking service calls made from a worker thread while the executor spins elsewhere."""
-
-    def __init__(self, node: Node, progress: Progress, margin: float, discovery: float) -> None:
-        self.node = node
-        self.progress = progress
-        self.margin = margin
-        self.discovery = discovery
-
-    def ready(self, client: Client, wait: float) -> bool:
-        """Wait up to ``wait`` seconds for the server (cancellable)."""
-        end = time.monotonic() + wait
-        while not client.service_is_ready():
-            self.progress.check()
-            if time.monotonic() >= end:
-                return False
-            time.sleep(POLL)
-        return True
-
-    def call(self, client: Client, request: Any, timeout: float, what: str) -> Any:
-        """The response, or `NodeUnavailableError` if the server is gone or does not answer."""
-        if not self.ready(client, self.discovery):
-            msg = f'{what}: service {client.srv_name} is not available'
-            raise NodeUnavailableError(msg)
-        future = client.call_async(request)
-        done = threading.Event()
-        future.add_done_callback(lambda _f: done.set())  # type: ignore[no-untyped-call]
-        end = time.monotonic() + timeout
-        try:
-            while not done.wait(POLL):
-                self.progress.check()
-                if time.monotonic() >= end:
-                    msg = f'{what}: {client.srv_name} did not answer within {timeout:.1f} s'
-                    raise NodeUnavailableError(msg)
-                if not client.service_is_ready():
-                    msg = f'{what}: {client.srv_name} went away during the call'
-                    raise NodeUnavailableError(msg)
-        except BaseException:
-            client.remove_pending_request(future)
-            raise
-        response = future.result()  # type: ignore[no-untyped-call]
-        if response is None:
-            msg = f'{what}: {client.srv_name} returned no response'
-            raise NodeUnavailableError(msg)
-        return response
-
-    def timeout(self, deadline: Deadline) -> float:
-        """Call timeout for a stage bounded by ``deadline``, seconds."""
-        return max(deadline.remaining, 0.0) + self.margin
 
 
 @dataclass(frozen=True, slots=True)
@@ -232,15 +126,6 @@ class RemoteRetrievalAttempt:
     grasp_index: int | None
     grasp_candidate: int
     ngr: Any
-
-
-_RETRIEVAL_STATUS = {
-    PlanRetrieval.Response.SUCCESS: PlanningStatus.SUCCESS,
-    PlanRetrieval.Response.TIMEOUT: PlanningStatus.TIMEOUT,
-    PlanRetrieval.Response.NO_GRASP: PlanningStatus.NO_GRASP,
-    PlanRetrieval.Response.NO_RETRIEVAL_PATH: PlanningStatus.NO_RETRIEVAL_PATH,
-    PlanRetrieval.Response.INVALID_INPUT: PlanningStatus.INVALID_INPUT,
-}
 
 
 class RemoteRetrieval:
@@ -283,7 +168,7 @@ class RemoteRetrieval:
         response = self.remote.call(
             self.client, request, self.remote.timeout(deadline), 'PlanRetrieval'
         )
-        status = _RETRIEVAL_STATUS.get(response.error_code, PlanningStatus.NO_RETRIEVAL_PATH)
+        status = planning_status(response.error_code, PlanningStatus.NO_RETRIEVAL_PATH)
         if status is not PlanningStatus.SUCCESS:
             return RemoteRetrievalAttempt(status, response.error_message, None, None, -1, None)
         attempt = RemoteRetrievalAttempt(
@@ -309,14 +194,6 @@ class RemoteRetrieval:
             msg = 'the NGR needs π̂ planned with compute_ngr'
             raise ValueError(msg)
         return SceneGoalRegion(scene, ngr_from_grid(voxel_grid_from_msg(grid)))
-
-
-_MAPF_STATUS = {
-    PlanMapf.Response.SUCCESS: MapfStatus.SUCCESS,
-    PlanMapf.Response.TIMEOUT: MapfStatus.TIMEOUT,
-    PlanMapf.Response.MAPF_FAILED: MapfStatus.NO_SOLUTION,
-    PlanMapf.Response.INVALID_INPUT: MapfStatus.INVALID_INPUT,
-}
 
 
 class RemoteMapf:
@@ -346,7 +223,7 @@ class RemoteMapf:
             time_budget=max(deadline.remaining, 1e-3),
         )
         response = self.remote.call(self.client, request, self.remote.timeout(deadline), 'CBS')
-        status = _MAPF_STATUS.get(response.error_code, MapfStatus.NO_SOLUTION)
+        status = mapf_status(response.error_code)
         if status is not MapfStatus.SUCCESS:
             return MapfResult(status, response.error_message, elapsed=response.planning_time)
         self.last_paths = list(response.paths)
@@ -429,128 +306,16 @@ class RemotePushPlanner:
         return PushPlanResult(object_id, candidate)
 
 
-class RemoteValidation:
-    """`PushValidationPort`: first pushes spread over the sim_validator instances.
+class FeedbackValidation:
+    """`PushValidationPort`: the core's push validation, with the goal's feedback.
 
-    As in-process (`m4m_core.planning.push_validation`), a push with nothing committed before
-    it is simulated from the scene's poses, here by the sim_validator instances; a later push
-    by replaying the committed pushes before it, here in the planner's own validator, which
-    resumes from its snapshot after them.
-
-    Args:
-        remote: the call helper.
-        scene: the problem's initial scene (replays start from it).
-        clients: the sim_validator clients, in preference order.
-        timeout: per-call timeout, seconds.
-        min_displacement: least displacement of a valid push, metres.
+    Enters the simulation phase (which also checks the cancel flag) before each call and counts
+    the pushes committed, for the Retrieve feedback; everything else is `PushValidation`'s.
     """
 
-    def __init__(
-        self,
-        remote: Remote,
-        scene: Scene,
-        clients: Sequence[Client],
-        timeout: float,
-        min_displacement: float,
-        local: Callable[[], Validator],
-        pool: ThreadPoolExecutor,
-    ) -> None:
-        self.remote = remote
-        self.scene = scene
-        self.clients = list(clients)
-        self.timeout = timeout
-        self.min_displacement = min_displacement
-        self._local = local
-        self._pool = pool
-        self.lost: list[str] = []
-        self.simulated = 0
-
-    def _request(
-        self, scene: Scene, step: PlanStep, deadline: Deadline
-    ) -> ValidateTrajectories.Request:
-        trajectory = step.trajectory
-        request = ValidateTrajectories.Request(
-            scene=scene_to_msg(scene),
-            candidates=[trajectory_to_msg(trajectory)],
-            pushed_object_id=step.object_id if step.kind is StepKind.PUSH else -1,
-            grasp_object_id=scene.ooi_id if step.kind is StepKind.RETRIEVE else -1,
-            start_positions=[float(v) for v in trajectory.arm_positions(0)],
-            stop_at_first_violation=True,
-            time_budget=max(deadline.remaining, 1e-3),
-        )
-        if step.kind is StepKind.RETRIEVE:
-            assert step.grasp_index is not None
-            request.grasp_point_index = step.grasp_index + 1
-        return request
-
-    def _alive(self) -> list[Client]:
-        return [c for c in self.clients if c.srv_name not in self.lost]
-
-    def _simulate_remote(self, requests: Sequence[Any], deadline: Deadline) -> list[Any]:
-        """Each request's first outcome, spread over the instances; failover on loss."""
-        results: list[Any] = [None] * len(requests)
-        pending = list(range(len(requests)))
-        while pending:
-            alive = [c for c in self._alive() if c.service_is_ready()]
-            if not alive:
-                alive = [c for c in self._alive() if self.remote.ready(c, self.remote.discovery)]
-            if not alive:
-                names = ', '.join(c.srv_name for c in self.clients) or 'none found'
-                msg = f'SimulatePush: no sim_validator answers (tried {names})'
-                raise NodeUnavailableError(msg)
-            futures: dict[int, Future[Any]] = {}
-            for slot, index in enumerate(pending):
-                client = alive[slot % len(alive)]
-                futures[index] = self._pool.submit(
-                    self.remote.call, client, requests[index], self.timeout, 'SimulatePush'
-                )
-            failed: list[int] = []
-            for index, future in futures.items():
-                try:
-                    response = future.result()
-                except NodeUnavailableError as err:
-                    self.remote.node.get_logger().warning(f'{err}; failing over')  # type: ignore[no-untyped-call]
-                    failed.append(index)
-                    self._mark_lost(err)
-                    continue
-                if response.error_code not in (
-                    ValidateTrajectories.Response.SUCCESS,
-                    ValidateTrajectories.Response.TIMEOUT,
-                ):
-                    msg = f'SimulatePush: {response.error_message}'
-                    raise NodeUnavailableError(msg)
-                results[index] = response.outcomes[0] if response.outcomes else None
-            pending = failed
-            self.remote.progress.check()
-            if deadline.expired:
-                break
-        return results
-
-    def _mark_lost(self, err: NodeUnavailableError) -> None:
-        text = str(err)
-        for client in self.clients:
-            if client.srv_name in text:
-                self.lost.append(client.srv_name)
-
-    def _outcome(self, msg: Any, object_id: int, before: Pose) -> PushOutcome:
-        poses = {p.id: pose_from_msg(p.pose) for p in msg.final_poses}
-        violations = tuple(violation_from_msg(v) for v in msg.violations)
-        displacement = math.dist(before.position, poses[object_id].position)
-        if violations:
-            status = PushStatus.VIOLATION
-        elif msg.valid:
-            status = PushStatus.VALID
-        else:
-            status = PushStatus.NOT_MOVED
-        return PushOutcome(status, violations, poses, displacement, 0.0, msg.simulation_time)
-
-    def _run_local(self, steps: Sequence[PlanStep], stop_at_first: bool) -> SimulationReport:
-        future = self._pool.submit(lambda: self._local().run(steps, stop_at_first=stop_at_first))
-        while True:
-            try:
-                return future.result(timeout=POLL)
-            except TimeoutError:
-                self.remote.progress.check()
+    def __init__(self, validation: PushValidation, progress: Progress) -> None:
+        self.validation = validation
+        self.progress = progress
 
     def validate(
         self,
@@ -560,90 +325,16 @@ class RemoteValidation:
         deadline: Deadline,
     ) -> ValidationResult:
         """See `PushValidationPort`."""
-        self.remote.progress.enter(Retrieve.Feedback.PHASE_SIMULATION)
-        started = time.perf_counter()
-        steps = [PlanStep(StepKind.PUSH, c.trajectory, object_id=c.object_id) for c in candidates]
-        if committed:
-            outcomes = self._replay(steps, committed, poses, deadline)
-        else:
-            outcomes = self._first_push(steps, poses, deadline)
-        chosen = choose(candidates, outcomes, 'first')
-        if chosen is not None:
-            self.remote.progress.pushes += 1
-        timed_out = deadline.expired and chosen is None
-        return ValidationResult(
-            chosen, outcomes, len(outcomes), time.perf_counter() - started, timed_out
-        )
-
-    def _first_push(
-        self, steps: Sequence[PlanStep], poses: Mapping[int, Pose], deadline: Deadline
-    ) -> dict[int, PushOutcome]:
-        """Outcomes of candidate first pushes, by the sim_validators, up to the first valid."""
-        current = self.scene.with_poses(dict(poses))
-        requests = [self._request(current, s, deadline) for s in steps]
-        outcomes: dict[int, PushOutcome] = {}
-        for index, msg in enumerate(self._simulate_remote(requests, deadline)):
-            if msg is None or not msg.simulated:
-                continue
-            self.simulated += 1
-            object_id = steps[index].object_id
-            assert object_id is not None
-            outcomes[index] = self._outcome(msg, object_id, poses[object_id])
-            if outcomes[index].valid:
-                break
-        return outcomes
-
-    def _replay(
-        self,
-        steps: Sequence[PlanStep],
-        committed: Sequence[PlanStep],
-        poses: Mapping[int, Pose],
-        deadline: Deadline,
-    ) -> dict[int, PushOutcome]:
-        """Outcomes of candidates replayed after the committed pushes, up to the first valid."""
-        outcomes: dict[int, PushOutcome] = {}
-        for index, step in enumerate(steps):
-            if deadline.expired:
-                break
-            object_id = step.object_id
-            assert object_id is not None
-            report = self._run_local([*committed, step], stop_at_first=True)
-            self.simulated += 1
-            outcomes[index] = push_outcome(
-                report, object_id, poses[object_id], self.min_displacement
-            )
-            if outcomes[index].valid:
-                break
-        return outcomes
+        self.progress.enter(Retrieve.Feedback.PHASE_SIMULATION)
+        result = self.validation.validate(candidates, committed, poses, deadline)
+        if result.chosen is not None:
+            self.progress.pushes += 1
+        return result
 
     def simulate(self, steps: Sequence[PlanStep], deadline: Deadline) -> SimulationReport | None:
-        """See `PushValidationPort`; a lone retrieval is simulated by a sim_validator."""
-        self.remote.progress.enter(Retrieve.Feedback.PHASE_SIMULATION)
-        lone_retrieval = len(steps) == 1 and steps[0].kind is StepKind.RETRIEVE
-        # The planner's validator resumes the committed pushes: only the rest takes time.
-        resumed = 0 if lone_retrieval else self._local().resumable_steps(steps)
-        stepped = steps[resumed:]
-        expected = allowed_simulated_time(stepped) * INITIAL_SLOWNESS
-        if expected > deadline.remaining:
-            return None
-        if lone_retrieval:
-            (msg,) = self._simulate_remote(
-                [self._request(self.scene, steps[0], deadline)], deadline
-            )
-            if msg is None:
-                return None
-            violations = tuple(violation_from_msg(v) for v in msg.violations)
-            return SimulationReport(
-                violations=violations,
-                final_poses={p.id: pose_from_msg(p.pose) for p in msg.final_poses},
-                retrieval_attempted=True,
-                retrieved=bool(msg.valid),
-                simulated_time=0.0,
-                wall_time=msg.simulation_time,
-                steps_executed=0,
-                stopped_early=bool(violations),
-            )
-        return self._run_local(steps, stop_at_first=False)
+        """See `PushValidationPort`."""
+        self.progress.enter(Retrieve.Feedback.PHASE_SIMULATION)
+        return self.validation.simulate(steps, deadline)
 
 
 @dataclass(frozen=True, slots=True)
@@ -719,8 +410,6 @@ class PlannerNode(Node):
         self._scene_lock = threading.Lock()
         self._scene_msg: SceneMsg | None = None
         self._pool = ThreadPoolExecutor(max_workers=8, thread_name_prefix='planner')
-        self._local_validators: dict[Scene, Validator] = {}
-        self._local_lock = threading.Lock()
         self._progress: Progress | None = None
         self._arm_retrieval = self.create_client(
             PlanRetrieval,
@@ -805,17 +494,6 @@ class PlannerNode(Node):
                     ValidateTrajectories, name, callback_group=self._group
                 )
         return [self._validator_clients[n] for n in names]
-
-    def _local_validator(self, scene: Scene) -> Callable[[], Validator]:
-        def get() -> Validator:
-            with self._local_lock:
-                if scene not in self._local_validators:
-                    for old in self._local_validators.values():
-                        old.close()
-                    self._local_validators = {scene: Validator(scene)}
-                return self._local_validators[scene]
-
-        return get
 
     # Goals --------------------------------------------------------------------------------
 
@@ -954,15 +632,15 @@ class PlannerNode(Node):
             scene = dataclasses.replace(scene, ooi_id=request.object_id, pregrasp=None)
         retrieval = RemoteRetrieval(remote, self._arm_retrieval)
         mapf = RemoteMapf(remote, self._mapf)
-        validation = RemoteValidation(
+        pool = ValidatorNodePool(
             remote,
             scene,
             self._validators(settings.validators, settings.discovery_timeout),
             settings.validation_timeout,
-            settings.min_push_displacement,
-            self._local_validator(scene),
             self._pool,
         )
+        core = PushValidation(pool, options.selection, settings.min_push_displacement)
+        validation = FeedbackValidation(core, progress)
         ports = M4MPorts(
             retrieval, retrieval, mapf, RemotePushPlanner(remote, self._arm_push), validation
         )
@@ -983,7 +661,7 @@ class PlannerNode(Node):
     def _fill(
         self, result: Retrieve.Result, outcome: M4MResult, scene: Scene, retrieval: RemoteRetrieval
     ) -> None:
-        result.error_code = _STATUS_CODES.get(outcome.status, R.INTERNAL_ERROR)
+        result.error_code = planning_code(outcome.status)
         result.error_message = '' if outcome.succeeded else f'retrieve: {outcome.message}'
         grasp = retrieval.grasp_candidate(outcome.plan)
         result.plan = plan_to_msg(outcome.plan, ooi_id=scene.ooi_id, grasp_candidate=grasp)
@@ -1043,12 +721,8 @@ class PlannerNode(Node):
         return future.result()
 
     def destroy_node(self) -> None:
-        """Stop the worker pool and the local simulators, then the node."""
+        """Stop the worker pool, then the node."""
         self._pool.shutdown(wait=False, cancel_futures=True)
-        with self._local_lock:
-            for validator in self._local_validators.values():
-                validator.close()
-            self._local_validators.clear()
         super().destroy_node()  # type: ignore[no-untyped-call]
 
 

@@ -1,14 +1,17 @@
 """sim_validator: PyBullet simulation of candidate trajectories as the ``~/validate`` service.
 
-Design "sim_validator". ``m4m_msgs/ValidateTrajectories``: every candidate is simulated with
-`m4m_core.sim.validator.Validator` (the simulator `m4m plan` validates with) from the request's
-scene and arm state, followed by the settling period. A candidate that pushes
-``pushed_object_id`` is valid if nothing is violated and the object moved more than
-``execution.min_push_displacement`` (`Validator.simulate_push`, reference notes §2.5); a
+``m4m_msgs/ValidateTrajectories``: every candidate is simulated with
+`m4m_core.sim.validator.Validator` (the simulator `m4m plan` validates with), after the
+request's committed steps, followed by the settling period. A candidate that pushes
+``pushed_object_id`` is judged by the core's `m4m_core.planning.simulator_pool.evaluate` (the
+judgement of `m4m plan`, paper §IV-C): with nothing committed it is simulated alone from the
+current poses, otherwise after replaying the committed steps from the scene; it is valid if
+nothing is violated and the object moved more than the request's ``min_push_displacement`` (or
+``execution.min_push_displacement``). A push's rollout always ends at its first violation. A
 retrieval (``grasp_object_id`` = the OoI, the gripper closing at ``grasp_point_index``) is valid
 if nothing is violated and the OoI came out of the shelf. Each outcome lists the violations
-(``step_index`` = the candidate's index), every non-shelf object's final pose and the ids of the
-objects that moved.
+(``step_index`` = the candidate's index), every non-shelf object's final pose, the ids of the
+objects that moved and the simulated and resumed durations.
 
 Several instances may run (``--ros-args -r __node:=sim_validator_1``); the planner spreads
 candidates over them. One request is simulated at a time per instance (PyBullet is not
@@ -22,6 +25,7 @@ import math
 import time
 from collections import OrderedDict
 from collections.abc import Mapping
+from dataclasses import dataclass
 
 import numpy as np
 from m4m_msgs.msg import CandidateOutcome, ObjectPose
@@ -31,10 +35,18 @@ from rclpy.node import Node
 from m4m_core.deadline import Deadline
 from m4m_core.geometry import Pose
 from m4m_core.plan.model import PlanError, PlanStep, StepKind
+from m4m_core.planning.simulator_pool import PushTask, evaluate
 from m4m_core.scene.model import ObjectKind, Scene
 from m4m_core.sim.constraints import ConstraintOptions
 from m4m_core.sim.validator import ExecutionOptions, Validator
-from m4m_ros.conversions import MessageError, pose_to_msg, trajectory_from_msg, violation_to_msg
+from m4m_ros.conversions import (
+    MessageError,
+    plan_step_from_msg,
+    pose_from_msg,
+    pose_to_msg,
+    trajectory_from_msg,
+    violation_to_msg,
+)
 from m4m_ros.nodes import run_node
 from m4m_ros.nodes.arm_planner import RequestError, request_scene, start_positions, time_budget
 from m4m_ros.params import declare_options
@@ -123,9 +135,14 @@ class SimValidatorNode(Node):
             )
         if not request.candidates:
             raise MessageError(field='candidates', reason='no candidate trajectory')
+        times = list(request.candidate_times)
+        if times and len(times) != sum(len(msg.points) for msg in request.candidates):
+            reason = f'has {len(times)} times, not one per candidate point'
+            raise MessageError(field='candidate_times', reason=reason)
         steps = []
         for index, msg in enumerate(request.candidates):
-            trajectory = trajectory_from_msg(msg, f'candidates[{index}]')
+            mine, times = times[: len(msg.points)], times[len(msg.points) :]
+            trajectory = trajectory_from_msg(msg, f'candidates[{index}]', mine, 'candidate_times')
             try:
                 if pushed >= 0:
                     steps.append(PlanStep(StepKind.PUSH, trajectory, object_id=pushed))
@@ -144,8 +161,11 @@ class SimValidatorNode(Node):
         arm_start = start_positions(request.start_positions)
         deadline = Deadline(time_budget(request.time_budget))
         steps = self._steps(request, scene)
+        committed = tuple(
+            plan_step_from_msg(s, f'committed[{i}]') for i, s in enumerate(request.committed)
+        )
+        poses = _current_poses(request, scene)
         validator = self._validator(scene)
-        poses = {o.id: o.pose for o in scene.objects if o.kind is not ObjectKind.SHELF}
         outcomes: list[CandidateOutcome] = []
         response.error_code = Response.SUCCESS
         for index, step in enumerate(steps):
@@ -159,47 +179,57 @@ class SimValidatorNode(Node):
                     )
                 outcomes.append(CandidateOutcome(simulated=False))
                 continue
-            outcome = self._simulate(validator, step, poses, arm_start, request, index)
+            run = _Candidate(committed, step, poses, arm_start, index)
+            outcome = self._simulate(validator, run, request)
             if outcome.valid and response.first_valid_index < 0:
                 response.first_valid_index = index
             outcomes.append(outcome)
         response.outcomes = outcomes
 
     def _simulate(
-        self,
-        validator: Validator,
-        step: PlanStep,
-        poses: Mapping[int, Pose],
-        arm_start: np.ndarray,
-        request: ValidateTrajectories.Request,
-        index: int,
+        self, validator: Validator, run: _Candidate, request: ValidateTrajectories.Request
     ) -> CandidateOutcome:
         started = time.perf_counter()
-        stop = bool(request.stop_at_first_violation)
+        step = run.step
         if step.kind is StepKind.PUSH:
             assert step.object_id is not None
-            push = validator.simulate_push(
-                poses,
-                [float(v) for v in arm_start],
+            start = step.trajectory.arm_positions(0)
+            if not run.committed and not np.allclose(run.arm_start, start, atol=1e-9):
+                raise MessageError(
+                    field='start_positions',
+                    reason=f'candidates[{run.index}] is a push: it starts at its first point',
+                )
+            displacement = float(request.min_push_displacement)
+            task = PushTask(
+                run.committed,
                 step.trajectory,
                 step.object_id,
-                stop_at_first=stop,
+                run.poses,
+                displacement if displacement > 0 else self._execution.min_push_displacement,
             )
-            violations, final, valid = push.violations, push.poses, push.valid
+            push = evaluate(validator, task)
+            violations, final, valid, retrieved = push.violations, push.poses, push.valid, False
+            simulated, resumed = push.simulated_time, push.resumed_time
         else:
             report = validator.run(
-                [step],
-                arm_start=[float(v) for v in arm_start],
-                stop_at_first=stop,
+                [*run.committed, step],
+                arm_start=None if run.committed else [float(v) for v in run.arm_start],
+                stop_at_first=bool(request.stop_at_first_violation),
             )
             violations, final, valid = report.violations, report.final_poses, report.ok
+            retrieved, simulated, resumed = (
+                report.retrieved,
+                report.simulated_time,
+                report.resumed_time,
+            )
         violation_msgs = [violation_to_msg(v) for v in violations]
         for v in violation_msgs:
-            v.step_index = index
+            v.step_index = run.index
         moved = [
             oid
             for oid, pose in sorted(final.items())
-            if oid in poses and math.dist(pose.position, poses[oid].position) > MOVED_DISTANCE
+            if oid in run.poses
+            and math.dist(pose.position, run.poses[oid].position) > MOVED_DISTANCE
         ]
         return CandidateOutcome(
             simulated=True,
@@ -210,7 +240,34 @@ class SimValidatorNode(Node):
             ],
             moved_ids=moved,
             simulation_time=time.perf_counter() - started,
+            simulated_duration=float(simulated),
+            resumed_duration=float(resumed),
+            retrieved=bool(retrieved),
         )
+
+
+@dataclass(frozen=True, slots=True)
+class _Candidate:
+    """One candidate of a request, with what it is simulated after."""
+
+    committed: tuple[PlanStep, ...]
+    step: PlanStep
+    poses: Mapping[int, Pose]
+    arm_start: np.ndarray
+    index: int
+
+
+def _current_poses(request: ValidateTrajectories.Request, scene: Scene) -> dict[int, Pose]:
+    """Each non-shelf object's pose after the committed steps (the request's, else the scene's)."""
+    poses = {o.id: o.pose for o in scene.objects if o.kind is not ObjectKind.SHELF}
+    for index, item in enumerate(request.current_poses):
+        if int(item.id) not in poses:
+            raise MessageError(
+                field=f'current_poses[{index}].id',
+                reason=f'object {item.id} is not a non-shelf object of the scene',
+            )
+        poses[int(item.id)] = pose_from_msg(item.pose, f'current_poses[{index}].pose')
+    return poses
 
 
 def main(args: list[str] | None = None) -> int:

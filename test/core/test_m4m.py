@@ -39,6 +39,7 @@ from m4m_core.planning.m4m import (
 from m4m_core.planning.push import PushCandidate, PushFailure, PushPlanResult
 from m4m_core.planning.push_room import ForbiddenDirections
 from m4m_core.planning.push_validation import PushValidation, ValidationResult
+from m4m_core.planning.simulator_pool import ProcessSimulatorPool
 from m4m_core.planning.status import PlanningStatus
 from m4m_core.robot.pr2 import HOME_ARM_POSITIONS
 from m4m_core.scene.library import load_reference_scene
@@ -788,7 +789,7 @@ def test_one_or_two_simulator_processes_choose_the_same_real_push() -> None:
     chosen = []
     for workers in (1, 2):
         factory = functools.partial(Validator, scene)
-        with PushValidation(factory, workers, 'closest') as validation:
+        with PushValidation(ProcessSimulatorPool(factory, workers), 'closest') as validation:
             result = validation.validate(candidates, (), poses, Deadline(120))
         assert result.chosen is not None and result.outcome is not None
         chosen.append((result.chosen, result.outcome.poses))

@@ -15,6 +15,7 @@ from m4m_core.geometry import Pose
 from m4m_core.plan.model import JointTrajectory, PlanStep, StepKind
 from m4m_core.planning.push import PushCandidate
 from m4m_core.planning.push_validation import PushValidation, choose
+from m4m_core.planning.simulator_pool import ProcessSimulatorPool
 from m4m_core.sim.constraints import Violation, ViolationKind
 from m4m_core.sim.validator import PushOutcome, PushStatus, SimulationReport
 
@@ -106,7 +107,7 @@ def batch() -> list[PushCandidate]:
 def test_one_and_two_workers_choose_the_same_candidate(selection: str) -> None:
     results = []
     for workers in (1, 2):
-        with PushValidation(ScriptedSimulator, workers, selection) as pv:  # type: ignore[arg-type]
+        with PushValidation(ProcessSimulatorPool(ScriptedSimulator, workers), selection) as pv:  # type: ignore[arg-type]
             results.append(pv.validate(batch(), COMMITTED, POSES, Deadline(30)))
     serial, parallel = results
     expected = 1 if selection == 'first' else 3
@@ -117,7 +118,7 @@ def test_one_and_two_workers_choose_the_same_candidate(selection: str) -> None:
 
 def test_after_committed_pushes_every_candidate_is_judged_by_its_replay_alone() -> None:
     sim = ScriptedSimulator()
-    with PushValidation(lambda: sim, workers=1, selection='closest') as pv:
+    with PushValidation(ProcessSimulatorPool(lambda: sim), selection='closest') as pv:
         result = pv.validate(batch(), COMMITTED, POSES, Deadline(30))
     assert sim.isolated == 0 and sim.replays == 5
     assert result.outcomes[4].status is PushStatus.VIOLATION  # valid alone, not in the replay
@@ -127,14 +128,14 @@ def test_after_committed_pushes_every_candidate_is_judged_by_its_replay_alone() 
 
 def test_without_committed_pushes_the_isolated_simulation_is_the_replay() -> None:
     sim = ScriptedSimulator()
-    with PushValidation(lambda: sim, workers=1) as pv:
+    with PushValidation(ProcessSimulatorPool(lambda: sim)) as pv:
         result = pv.validate(batch()[4:], (), POSES, Deadline(30))
     assert sim.replays == 0 and sim.isolated == 1 and result.chosen == 0
 
 
 def test_serial_first_valid_stops_simulating_after_the_choice() -> None:
     sim = ScriptedSimulator()
-    with PushValidation(lambda: sim, workers=1) as pv:
+    with PushValidation(ProcessSimulatorPool(lambda: sim)) as pv:
         result = pv.validate(batch(), COMMITTED, POSES, Deadline(30))
     assert result.chosen == 1
     assert sim.replays == 2 and result.simulated == 2
@@ -143,17 +144,17 @@ def test_serial_first_valid_stops_simulating_after_the_choice() -> None:
 
 def test_no_valid_candidate_is_reported_with_reasons() -> None:
     invalid = [candidate(False, False, 0.0, (0.75, -0.45)) for _ in range(3)]
-    with PushValidation(ScriptedSimulator, workers=1) as pv:
+    with PushValidation(ProcessSimulatorPool(ScriptedSimulator, 1)) as pv:
         result = pv.validate(invalid, COMMITTED, POSES, Deadline(30))
     assert result.chosen is None and result.outcome is None
     assert result.describe().count('violation (shelf_contact)') == 3
-    with PushValidation(ScriptedSimulator, workers=1) as pv:
+    with PushValidation(ProcessSimulatorPool(ScriptedSimulator, 1)) as pv:
         result = pv.validate(invalid, (), POSES, Deadline(30))
     assert result.describe().count('not_moved') == 3
 
 
 def test_an_expired_deadline_simulates_nothing() -> None:
-    with PushValidation(ScriptedSimulator, workers=1) as pv:
+    with PushValidation(ProcessSimulatorPool(ScriptedSimulator, 1)) as pv:
         result = pv.validate(batch(), COMMITTED, POSES, Deadline(0.0))
     assert result.chosen is None and result.timed_out and result.simulated == 0
 
@@ -161,7 +162,7 @@ def test_an_expired_deadline_simulates_nothing() -> None:
 def test_the_pool_returns_by_the_deadline() -> None:
     slow = [candidate(True, True, 1.5, (0.7, -0.3)) for _ in range(2)]
     quick = [candidate(False, False, 0.0, (0.0, 0.0))] * 2
-    with PushValidation(ScriptedSimulator, workers=2) as pv:
+    with PushValidation(ProcessSimulatorPool(ScriptedSimulator, 2)) as pv:
         pv.validate(quick, COMMITTED, POSES, Deadline(30))  # start the workers
         started = time.monotonic()
         result = pv.validate(slow, COMMITTED, POSES, Deadline(0.5))
@@ -183,9 +184,9 @@ def test_closest_breaks_ties_by_candidate_order() -> None:
 
 def test_bad_arguments_are_rejected() -> None:
     with pytest.raises(ValueError, match='workers'):
-        PushValidation(ScriptedSimulator, workers=0)
+        PushValidation(ProcessSimulatorPool(ScriptedSimulator, 0))
     with pytest.raises(ValueError, match='selection'):
-        PushValidation(ScriptedSimulator, selection='best')  # type: ignore[arg-type]
+        PushValidation(ProcessSimulatorPool(ScriptedSimulator), selection='best')  # type: ignore[arg-type]
 
 
 def test_nothing_is_simulated_that_would_end_after_the_deadline() -> None:
@@ -195,7 +196,7 @@ def test_nothing_is_simulated_that_would_end_after_the_deadline() -> None:
     long_push = PushCandidate(
         OBJECT, ten_seconds, long_push.waypoints, 0, 0, ((0, 0, 0.8),), (0.7, -0.3)
     )
-    with PushValidation(lambda: sim, workers=1) as pv:
+    with PushValidation(ProcessSimulatorPool(lambda: sim)) as pv:
         # (10 s + 4 s allowance) x 0.25 wall s per simulated s = 3.5 s > 1 s left.
         assert pv.expected_wall_time([COMMITTED[0]]) == pytest.approx(1.0)
         result = pv.validate([long_push], (), POSES, Deadline(1.0))
@@ -213,7 +214,7 @@ def test_steps_a_simulator_resumes_are_not_counted_against_the_deadline() -> Non
     for resumable, simulated in ((0, False), (3, True)):
         # The whole replay: 3 x 3.5 s + 1 s expected; without the 3 resumed pushes 1 s.
         sim = ScriptedSimulator(resumable)
-        with PushValidation(lambda: sim, workers=1) as pv:  # noqa: B023 (used in the loop)
+        with PushValidation(ProcessSimulatorPool(lambda: sim)) as pv:  # noqa: B023 (used in the loop)
             result = pv.validate([push], committed, POSES, Deadline(5.0))
             assert (result.chosen == 0) is simulated and result.timed_out is not simulated
             final = pv.simulate([*committed, retrieval], Deadline(5.0))

@@ -20,6 +20,7 @@ from m4m_core.deadline import Deadline
 from m4m_core.plan.model import PlanStep, StepKind
 from m4m_core.planning.m4m import M4MOptions, default_ports
 from m4m_core.planning.push_validation import PushValidation
+from m4m_core.planning.simulator_pool import ProcessSimulatorPool
 from m4m_core.robot.pr2 import HOME_ARM_POSITIONS
 from m4m_core.scene.library import load_reference_scene
 from m4m_core.scene.model import ObjectKind, Scene
@@ -70,7 +71,7 @@ def plan() -> Iterator[CommittedPlan]:
         made.append(Validator(scene))
         return made[-1]
 
-    validation = PushValidation(factory)
+    validation = PushValidation(ProcessSimulatorPool(factory))
     rng = np.random.default_rng(0)
     q = np.asarray(HOME_ARM_POSITIONS)
     current, pushes = scene, list[PlanStep]()

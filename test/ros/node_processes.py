@@ -2,15 +2,43 @@
 
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
+import sys
 import threading
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 WAIT_TIMEOUT = 30.0
 """Default for `wait_for`, seconds (discovery alone can take 2-3 s on a loaded machine)."""
+
+
+def ros_env(tmp: Path, domain_id: int) -> dict[str, str]:
+    """The environment of a node process: own domain, loopback only, logs under ``tmp``."""
+    env = dict(os.environ)
+    env.update(
+        ROS_DOMAIN_ID=str(domain_id),
+        ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+        ROS_LOG_DIR=str(tmp),
+        PYTHONUNBUFFERED='1',
+    )
+    return env
+
+
+def start_node(
+    node: str, tmp: Path, domain_id: int, *ros_args: str, name: str | None = None
+) -> subprocess.Popen[bytes]:
+    """``python -m m4m_ros.nodes.<node> --ros-args ...`` as a process logging to ``tmp``."""
+    command = [sys.executable, '-m', f'm4m_ros.nodes.{node}', '--ros-args', *ros_args]
+    if name is not None:
+        command += ['-r', f'__node:={name}']
+    with (tmp / f'{name or node}.log').open('ab') as log:
+        return subprocess.Popen(
+            command, env=ros_env(tmp, domain_id), stdout=log, stderr=subprocess.STDOUT
+        )
 
 
 def stop_node(process: subprocess.Popen[bytes]) -> int:

@@ -18,9 +18,8 @@ pytest.importorskip('m4m_msgs')
 
 from m4m_msgs.action import Retrieve  # noqa: E402
 from m4m_msgs.msg import Scene as SceneMsg  # noqa: E402
-from node_processes import stop_node, wait_for  # noqa: E402
+from node_processes import start_node, stop_node, wait_for  # noqa: E402
 from rclpy.context import Context  # noqa: E402
-from test_planner_nodes import start_node  # noqa: E402
 
 from m4m_core.scene.library import load_reference_scene  # noqa: E402
 from m4m_ros.commander import M4MCommander  # noqa: E402

@@ -143,6 +143,34 @@ def test_trajectory_core_round_trip_is_within_half_a_nanosecond(times: list[floa
     assert conv.trajectory_from_msg(conv.trajectory_to_msg(back)) == back
 
 
+@FAST
+@given(st.lists(st.floats(0.0, 1e3, allow_nan=False), min_size=2, max_size=6, unique=True))
+def test_a_plan_step_comes_back_exactly_as_planned(times: list[float]) -> None:
+    times = sorted(times)
+    if any(b - a < 2e-9 for a, b in itertools.pairwise(times)):
+        return  # closer than the message's nanosecond resolution
+    trajectory = JointTrajectory.from_arrays(times, [[0.1 * i] * 7 for i in range(len(times))])
+    step = PlanStep(StepKind.PUSH, trajectory, object_id=12)
+    assert conv.plan_step_from_msg(conv.plan_step_to_msg(step)) == step
+
+
+def test_exact_times_that_do_not_match_the_durations_name_the_field() -> None:
+    trajectory = JointTrajectory.from_arrays([0.0, 1 / 3, 2 / 3], [[0.0] * 7] * 3)
+    msg = conv.plan_step_to_msg(PlanStep(StepKind.PUSH, trajectory, object_id=12))
+    msg.times_from_start = [0.0, 1 / 3]
+    with pytest.raises(MessageError, match=r'^step\.times_from_start: has 2 times for 3 points'):
+        conv.plan_step_from_msg(msg)
+    msg.times_from_start = [0.0, 1 / 3 + 1e-6, 2 / 3]
+    with pytest.raises(MessageError, match=r'^step\.times_from_start\[1\]: .* not the time'):
+        conv.plan_step_from_msg(msg)
+    msg.times_from_start = [0.0, math.nan, 2 / 3]
+    with pytest.raises(MessageError, match=r'^step\.times_from_start\[1\]'):
+        conv.plan_step_from_msg(msg)
+    msg.times_from_start = []  # the Durations alone: within half a nanosecond
+    back = conv.plan_step_from_msg(msg).trajectory
+    assert abs(back.points[1].time_from_start - 1 / 3) <= 0.5e-9
+
+
 def test_duration_uses_whole_nanoseconds() -> None:
     assert conv.duration_to_msg(1.5) == Duration(sec=1, nanosec=500_000_000)
     assert conv.duration_from_msg(Duration(sec=2, nanosec=1)) == 2.000000001

@@ -27,9 +27,8 @@ pytest.importorskip('m4m_msgs')
 
 from m4m_msgs.action import Retrieve  # noqa: E402
 from m4m_msgs.msg import Scene as SceneMsg  # noqa: E402
-from node_processes import SpinningNode, stop_node, wait_for  # noqa: E402
+from node_processes import SpinningNode, ros_env, start_node, stop_node, wait_for  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
-from test_planner_nodes import ros_env, start_node  # noqa: E402
 
 from m4m_core.plan.io import read_plan  # noqa: E402
 from m4m_core.scene.library import load_reference_scene, save_scene  # noqa: E402

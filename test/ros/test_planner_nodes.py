@@ -10,9 +10,7 @@ The scene comes from this test on the planner's latched scene topic.
 from __future__ import annotations
 
 import dataclasses
-import os
 import subprocess
-import sys
 import threading
 import time
 from collections.abc import Iterator
@@ -36,7 +34,7 @@ from m4m_msgs.srv import (  # noqa: E402
     RetrieveObject,
     ValidateTrajectories,
 )
-from node_processes import SpinningNode, stop_node, wait_for  # noqa: E402
+from node_processes import SpinningNode, start_node, stop_node, wait_for  # noqa: E402
 from rcl_interfaces.msg import Parameter as ParameterMsg  # noqa: E402
 from rcl_interfaces.msg import ParameterType, ParameterValue  # noqa: E402
 from rcl_interfaces.srv import DescribeParameters, ListParameters, SetParameters  # noqa: E402
@@ -60,31 +58,6 @@ EASY = '000010'
 """A level-0 reference scene: planned (retrieval + final simulation) in about 3 s."""
 HARD = '200000'
 """A level-2 scene (10 movables) that keeps the M4M loop busy for its whole budget here."""
-
-
-def ros_env(tmp: Path, domain_id: int) -> dict[str, str]:
-    """The environment of a node process: own domain, loopback only, logs under ``tmp``."""
-    env = dict(os.environ)
-    env.update(
-        ROS_DOMAIN_ID=str(domain_id),
-        ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
-        ROS_LOG_DIR=str(tmp),
-        PYTHONUNBUFFERED='1',
-    )
-    return env
-
-
-def start_node(
-    node: str, tmp: Path, domain_id: int, *ros_args: str, name: str | None = None
-) -> subprocess.Popen[bytes]:
-    """``python -m m4m_ros.nodes.<node> --ros-args ...`` as a process logging to ``tmp``."""
-    command = [sys.executable, '-m', f'm4m_ros.nodes.{node}', '--ros-args', *ros_args]
-    if name is not None:
-        command += ['-r', f'__node:={name}']
-    with (tmp / f'{name or node}.log').open('ab') as log:
-        return subprocess.Popen(
-            command, env=ros_env(tmp, domain_id), stdout=log, stderr=subprocess.STDOUT
-        )
 
 
 @dataclass
@@ -337,7 +310,7 @@ def test_planner_parameters_are_the_option_fields_and_bad_values_are_refused(
     listed = client.call(ListParameters, '/planner/list_parameters', ListParameters.Request())
     names = set(listed.result.names)
     fields = {f.name for f in dataclasses.fields(M4MOptions)}
-    assert fields - NODE_EXCLUDED_OPTIONS <= names
+    assert fields - NODE_EXCLUDED_OPTIONS <= names, fields - NODE_EXCLUDED_OPTIONS - names
     assert not names & NODE_EXCLUDED_OPTIONS
     assert {f.name for f in dataclasses.fields(PlannerNodeOptions)} <= names
     described = client.call(

@@ -15,8 +15,7 @@ import pytest
 
 pytest.importorskip('rclpy')
 
-from node_processes import wait_for
-from test_planner_nodes import start_node
+from node_processes import start_node, wait_for
 
 DOMAIN_ID = 20  # distinct per ROS test module (see test/ros/README.md)
 

@@ -1,0 +1,119 @@
+"""Blocking service calls from a goal's worker thread, with the goal's feedback and cancel flag.
+
+The planner node runs the M4M loop in a worker thread while its executor spins in others; the
+loop's remote ports (`m4m_ros.nodes.planner`, `m4m_ros.validator_pool`) call the planning nodes
+through `Remote`, which gives up on a server that is gone or silent (`NodeUnavailableError`)
+and stops within `POLL` seconds when the goal is cancelled (`GoalCancelledError`).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from m4m_msgs.action import Retrieve
+from rclpy.client import Client
+from rclpy.node import Node
+
+from m4m_core.deadline import Deadline
+
+POLL = 0.02
+"""Wall seconds between checks of the cancel flag and the servers while waiting."""
+
+
+class GoalCancelledError(Exception):
+    """The goal was cancelled while a stage ran."""
+
+
+class NodeUnavailableError(Exception):
+    """A planning node did not answer (the text names it and the call)."""
+
+
+@dataclass
+class Progress:
+    """Feedback state and the cancel flag of the running goal."""
+
+    started: float = field(default_factory=time.perf_counter)
+    phase: str = Retrieve.Feedback.PHASE_RETRIEVAL
+    iteration: int = 0
+    pushes: int = 0
+    cancel: threading.Event = field(default_factory=threading.Event)
+    publish: Callable[[Progress], None] | None = None
+
+    def enter(self, phase: str) -> None:
+        """Note the phase, send feedback; raise `GoalCancelledError` if the goal was cancelled."""
+        self.check()
+        self.phase = phase
+        if self.publish is not None:
+            self.publish(self)
+
+    def check(self) -> None:
+        """Raise `GoalCancelledError` if the goal was cancelled."""
+        if self.cancel.is_set():
+            raise GoalCancelledError
+
+    @property
+    def elapsed(self) -> float:
+        """Seconds since the goal started."""
+        return time.perf_counter() - self.started
+
+
+class Remote:
+    """Blocking service calls made from a worker thread while the executor spins elsewhere.
+
+    Args:
+        node: the node owning the clients.
+        progress: the goal's feedback and cancel flag.
+        margin: added to a stage's remaining budget as its call timeout, seconds.
+        discovery: how long to wait for a server to appear, seconds.
+    """
+
+    def __init__(self, node: Node, progress: Progress, margin: float, discovery: float) -> None:
+        self.node = node
+        self.progress = progress
+        self.margin = margin
+        self.discovery = discovery
+
+    def ready(self, client: Client, wait: float) -> bool:
+        """Wait up to ``wait`` seconds for the server (cancellable)."""
+        end = time.monotonic() + wait
+        while not client.service_is_ready():
+            self.progress.check()
+            if time.monotonic() >= end:
+                return False
+            time.sleep(POLL)
+        return True
+
+    def call(self, client: Client, request: Any, timeout: float, what: str) -> Any:
+        """The response, or `NodeUnavailableError` if the server is gone or does not answer."""
+        if not self.ready(client, self.discovery):
+            msg = f'{what}: service {client.srv_name} is not available'
+            raise NodeUnavailableError(msg)
+        future = client.call_async(request)
+        done = threading.Event()
+        future.add_done_callback(lambda _f: done.set())  # type: ignore[no-untyped-call]  # rclpy's Future is untyped
+        end = time.monotonic() + timeout
+        try:
+            while not done.wait(POLL):
+                self.progress.check()
+                if time.monotonic() >= end:
+                    msg = f'{what}: {client.srv_name} did not answer within {timeout:.1f} s'
+                    raise NodeUnavailableError(msg)
+                if not client.service_is_ready():
+                    msg = f'{what}: {client.srv_name} went away during the call'
+                    raise NodeUnavailableError(msg)
+        except BaseException:
+            client.remove_pending_request(future)
+            raise
+        response = future.result()  # type: ignore[no-untyped-call]  # rclpy's Future is untyped
+        if response is None:
+            msg = f'{what}: {client.srv_name} returned no response'
+            raise NodeUnavailableError(msg)
+        return response
+
+    def timeout(self, deadline: Deadline) -> float:
+        """Call timeout for a stage bounded by ``deadline``, seconds."""
+        return max(deadline.remaining, 0.0) + self.margin
