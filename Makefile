@@ -54,7 +54,8 @@ bench-cbs: setup
 	$(PY) -m m4m_core.cli.main bench-cbs --level 15 --output bench/results/cbs_level3.md
 
 # Table I at the paper's scale (about 13 h on 2 cores); resumes where the results file ends.
-# bench/results/paper/ holds the runs made with the objects as multibodies (before session 20).
+# bench/results/paper/ holds the runs made with the objects as multibodies; this target writes
+# the series with the validator's default physics (rigid bodies) into bench/results/paper_rigid/.
 bench-paper: setup
 	$(PY) -m m4m_core.cli.main bench run --preset paper --workers 2 --results bench/results/paper_rigid/results.jsonl
 	$(PY) -m m4m_core.cli.main bench summary bench/results/paper_rigid/results.jsonl --out bench/results/paper_rigid
