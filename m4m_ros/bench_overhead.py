@@ -54,7 +54,9 @@ from typing import Any
 import numpy as np
 
 from m4m_core.plan.model import Plan, StepKind
-from m4m_core.planning.m4m import M4MOptions, M4MPorts, M4MResult, M4MStats
+from m4m_core.planning.m4m.options import M4MOptions
+from m4m_core.planning.m4m.ports import M4MPorts
+from m4m_core.planning.m4m.results import M4MResult, M4MStats
 from m4m_core.planning.push_validation import PushValidation
 from m4m_core.scene.model import Scene
 
@@ -575,7 +577,7 @@ class InProcessPlanner:
         self._validations: list[PushValidation] = []
 
     def _ports_for(self, scene: Scene) -> M4MPorts:
-        from m4m_core.planning.m4m import default_ports
+        from m4m_core.wiring import default_ports
 
         if self._ports is None or scene != self._scene:
             fresh, validation = default_ports(scene, self.options)
@@ -590,7 +592,7 @@ class InProcessPlanner:
 
     def plan(self, scene: Scene) -> tuple[float, float, M4MResult]:
         """Wall time (s), CPU time of this process (s) and result of `plan_m4m`."""
-        from m4m_core.planning.m4m import plan_m4m
+        from m4m_core.planning.m4m.loop import plan_m4m
 
         ports = self._ports_for(scene)
         cpu = time.process_time()

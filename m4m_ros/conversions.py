@@ -45,7 +45,7 @@ from m4m_core.scene.errors import SceneError
 from m4m_core.scene.model import ObjectKind, Scene, SceneObject, Shape
 
 if TYPE_CHECKING:  # these modules load PyBullet: imported where needed, not at start-up
-    from m4m_core.planning.m4m import M4MStats
+    from m4m_core.planning.m4m.results import M4MStats
     from m4m_core.sim.constraints import Violation
 
 PLANNING_FRAME = 'base_footprint'
@@ -566,6 +566,6 @@ def statistics_from_msg(msg: PlanningStatistics) -> M4MStats:
 
     Those are ``retrieval_calls``, ``pushes_planned``, ``pushes_probed`` and ``pushes_undone``.
     """
-    from m4m_core.planning.m4m import M4MStats
+    from m4m_core.planning.m4m.results import M4MStats
 
     return M4MStats(**{name: getattr(msg, name) for name in _STATISTICS_FIELDS})

@@ -24,7 +24,8 @@ from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
 from m4m_core.plan.model import StepKind
-from m4m_core.planning.m4m import M4MResult, SceneGoalRegion
+from m4m_core.planning.m4m.results import M4MResult
+from m4m_core.planning.m4m.stages import SceneGoalRegion
 from m4m_core.scene.model import ObjectKind, Scene, SceneObject, Shape
 from m4m_ros.conversions import PLANNING_FRAME, pose_to_msg
 

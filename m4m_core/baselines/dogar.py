@@ -47,13 +47,8 @@ from m4m_core.collision.arm import ArmCollisionOptions, ArmSphereModel
 from m4m_core.deadline import Deadline
 from m4m_core.geometry import Pose
 from m4m_core.plan.model import Plan, PlanStep, StepKind
-from m4m_core.planning.m4m import (
-    NgrFromRetrieval,
-    PushPlannerPort,
-    RetrievalAttempt,
-    RetrievalPort,
-    SceneGoalRegion,
-)
+from m4m_core.planning.m4m.ports import PushPlannerPort, RetrievalAttempt, RetrievalPort
+from m4m_core.planning.m4m.stages import NgrFromRetrieval, SceneGoalRegion
 from m4m_core.planning.ngr import NGR, NGROptions, build_ngr
 from m4m_core.planning.ports import ArmKinematics
 from m4m_core.planning.push import ObjectCollision, PushCandidate, PushOptions
@@ -612,10 +607,11 @@ def default_dogar_ports(scene: Scene, options: DogarOptions) -> tuple[DogarPorts
     Returns:
         The ports and a context manager that closes the validator.
     """
-    from m4m_core.planning.m4m import M4MOptions, default_ports
+    from m4m_core.planning.m4m.options import M4MOptions
     from m4m_core.planning.push import FclObjectCollision
     from m4m_core.robot.kinematics import default_arm
     from m4m_core.sim.validator import Validator
+    from m4m_core.wiring import default_ports
 
     m4m_ports, validation = default_ports(scene, M4MOptions(push=options.push))
     validation.close()

@@ -38,7 +38,7 @@ from m4m_core.bench.algorithms import AlgorithmRun
 from m4m_core.deadline import Deadline
 from m4m_core.plan.model import Plan, PlanStep, StepKind
 from m4m_core.planning.joint_planner import JointPath, JointPlanner, JointSpace
-from m4m_core.planning.m4m import RetrievalPort
+from m4m_core.planning.m4m.ports import RetrievalPort
 from m4m_core.planning.ports import ArmCollisionChecker
 from m4m_core.planning.status import PlanningStatus
 from m4m_core.robot.pr2 import HOME_ARM_POSITIONS

@@ -171,7 +171,7 @@ def resolve_algorithms(
 
 @dataclass(frozen=True, slots=True)
 class M4MAlgorithm:
-    """M4M or M4M-hat (`m4m_core.planning.m4m.plan_scene`) as a `BenchmarkAlgorithm`.
+    """M4M or M4M-hat (`m4m_core.wiring.plan_scene`) as a `BenchmarkAlgorithm`.
 
     The benchmark's budget and seed replace those of ``options``; the algorithm follows
     ``name``.
@@ -192,15 +192,17 @@ class M4MAlgorithm:
 
     def solve(self, scene: Scene, budget: float, seed: int) -> AlgorithmRun:
         """Run `plan_scene` with the project's planners."""
-        from m4m_core.planning import m4m  # heavy: imported in the worker that runs it
+        # heavy: imported in the worker that runs it
+        from m4m_core.planning.m4m.options import M4MOptions
+        from m4m_core.wiring import plan_scene
 
-        options = m4m.M4MOptions(
+        options = M4MOptions(
             budget=budget,
             seed=seed,
             algorithm='m4m' if self.name == 'm4m' else 'm4m_hat',
             simulate_final=self.simulate_final,
         )
-        result = m4m.plan_scene(scene, options)
+        result = plan_scene(scene, options)
         stats = result.stats
         return AlgorithmRun(
             status=result.status.name,

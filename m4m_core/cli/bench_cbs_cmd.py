@@ -29,7 +29,7 @@ from m4m_core.mapf.problem import MapfProblem
 from m4m_core.mapf.scene_adapter import SceneCollisionModel
 from m4m_core.mapf.validator import validate_solution
 from m4m_core.planning.adapters import ArmCollisionWorld, NumericIK
-from m4m_core.planning.m4m import CbsRearrangement, NgrFromRetrieval
+from m4m_core.planning.m4m.stages import CbsRearrangement, NgrFromRetrieval
 from m4m_core.planning.push_room import PushRoomGoalRegion
 from m4m_core.planning.retrieval import RetrievalPlannerImpl
 from m4m_core.robot.kinematics import default_arm

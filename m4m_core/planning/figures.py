@@ -17,7 +17,8 @@ from matplotlib.patches import Rectangle
 
 from m4m_core.mapf.cbs import MapfResult
 from m4m_core.plan.model import JointTrajectory
-from m4m_core.planning.m4m import M4MResult, SceneGoalRegion
+from m4m_core.planning.m4m.results import M4MResult
+from m4m_core.planning.m4m.stages import SceneGoalRegion
 from m4m_core.planning.ngr import NGR
 from m4m_core.planning.ports import ArmKinematics
 from m4m_core.render.topdown import Layer, render_topdown

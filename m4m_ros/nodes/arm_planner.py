@@ -1,7 +1,7 @@
 """arm_planner: retrieval planning (with the NGR) and push planning as ROS services.
 
 Design "arm_planner". Two services, each wrapping the in-process core planner that `m4m plan`
-uses (`m4m_core.planning.m4m.default_ports`):
+uses (`m4m_core.wiring.default_ports`):
 
 - ``~/plan_retrieval`` (``m4m_msgs/PlanRetrieval``): `RetrievalPlannerImpl.plan_retrieval` with
   the shelf and the immovables as obstacles (``movables_are_obstacles: false``, π̂ of
@@ -32,12 +32,7 @@ from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 
 from m4m_core.deadline import Deadline
 from m4m_core.planning.adapters import ArmCollisionWorld, NumericIK
-from m4m_core.planning.m4m import (
-    PUSH_IK_RESTARTS,
-    NgrFromRetrieval,
-    SceneGoalRegion,
-    default_push_ports,
-)
+from m4m_core.planning.m4m.stages import NgrFromRetrieval, SceneGoalRegion
 from m4m_core.planning.ngr import NGROptions
 from m4m_core.planning.push import PushOptions, PushPlanner
 from m4m_core.planning.retrieval import RetrievalPlannerImpl, RetrievalResult
@@ -45,6 +40,7 @@ from m4m_core.planning.status import PlanningStatus
 from m4m_core.robot.kinematics import default_arm
 from m4m_core.robot.pr2 import HOME_ARM_POSITIONS
 from m4m_core.scene.model import ObjectKind, Scene
+from m4m_core.wiring import PUSH_IK_RESTARTS, default_push_ports
 from m4m_ros.conversions import (
     MessageError,
     mapf_path_from_msg,

@@ -3,7 +3,7 @@
 Design "mapf_planner". ``m4m_msgs/PlanMapf``: the scene's movables at their poses must all end
 outside the negative goal region given as a sparse voxel grid; the answer is one
 ``m4m_msgs/MapfPath`` per movable object, in object id order. It wraps
-`m4m_core.planning.m4m.CbsRearrangement` (`m4m_core.mapf.cbs.solve` on
+`m4m_core.planning.m4m.stages.CbsRearrangement` (`m4m_core.mapf.cbs.solve` on
 `MapfProblem.from_scene`, then prioritised planning when CBS reaches its limits), the port
 `m4m plan` uses. Parameters: ``cbs.*`` = `CbsOptions`, ``push_room.*`` = `PushRoomOptions`
 (goals must leave room behind the object to push it), ``prioritised.*`` = `PrioritisedOptions`
@@ -29,7 +29,7 @@ from m4m_core.mapf.options import CbsOptions
 from m4m_core.mapf.ports import GoalRegion
 from m4m_core.mapf.prioritised import PrioritisedOptions
 from m4m_core.mapf.problem import AgentPath
-from m4m_core.planning.m4m import CbsRearrangement, SceneGoalRegion
+from m4m_core.planning.m4m.stages import CbsRearrangement, SceneGoalRegion
 from m4m_core.planning.ngr import NGR, VoxelGrid
 from m4m_core.planning.push_room import ForbiddenDirections, PushRoomOptions
 from m4m_core.scene.model import Scene

@@ -69,15 +69,11 @@ from m4m_core.mapf.cbs import MapfResult, MapfStatus
 from m4m_core.mapf.ports import GoalRegion
 from m4m_core.mapf.problem import cell_of
 from m4m_core.plan.model import JointTrajectory, Plan, PlanStep, StepKind
-from m4m_core.planning.m4m import (
-    M4MOptions,
-    M4MPorts,
-    M4MResult,
-    RetrievalAttempt,
-    SceneGoalRegion,
-    plan_m4m,
-    stage_seed,
-)
+from m4m_core.planning.m4m.loop import plan_m4m
+from m4m_core.planning.m4m.options import M4MOptions
+from m4m_core.planning.m4m.ports import M4MPorts, RetrievalAttempt
+from m4m_core.planning.m4m.results import M4MResult
+from m4m_core.planning.m4m.stages import SceneGoalRegion, stage_seed
 from m4m_core.planning.push import PushCandidate, PushFailure, PushPlanResult
 from m4m_core.planning.push_room import ForbiddenDirections
 from m4m_core.planning.push_validation import (

@@ -25,7 +25,7 @@ from m4m_core.baselines.status import BaselineStatus
 from m4m_core.bench.algorithms import ALGORITHMS
 from m4m_core.geometry import Pose
 from m4m_core.plan.model import JointTrajectory, PlanStep, StepKind
-from m4m_core.planning.m4m import RetrievalAttempt
+from m4m_core.planning.m4m.ports import RetrievalAttempt
 from m4m_core.planning.ngr import NGR, NGROptions
 from m4m_core.planning.push import PushCandidate, PushPlanResult
 from m4m_core.planning.retrieval import RetrievalResult

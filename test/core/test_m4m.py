@@ -28,14 +28,9 @@ from m4m_core.mapf.problem import AgentPath, cell_of
 from m4m_core.plan.io import plan_from_json, plan_to_json, read_plan
 from m4m_core.plan.model import JointTrajectory, PlanStep, StepKind
 from m4m_core.planning.figures import write_ngr_figure, write_sequence
-from m4m_core.planning.m4m import (
-    M4MOptions,
-    M4MPorts,
-    RetrievalAttempt,
-    default_ports,
-    plan_m4m,
-    plan_scene,
-)
+from m4m_core.planning.m4m.loop import plan_m4m
+from m4m_core.planning.m4m.options import M4MOptions
+from m4m_core.planning.m4m.ports import M4MPorts, RetrievalAttempt
 from m4m_core.planning.push import PushCandidate, PushFailure, PushPlanResult
 from m4m_core.planning.push_room import ForbiddenDirections
 from m4m_core.planning.push_validation import PushValidation, ValidationResult
@@ -46,6 +41,7 @@ from m4m_core.scene.model import ObjectKind, Scene, SceneObject, Shape
 from m4m_core.scene.shelf import FLOOR_TOP_Z, shelf_part_poses
 from m4m_core.sim.constraints import Violation, ViolationKind
 from m4m_core.sim.validator import PushOutcome, PushStatus, SimulationReport, Validator
+from m4m_core.wiring import default_ports, plan_scene
 
 NGR_X = (0.6, 0.9)
 NGR_Y = (-0.6, -0.4)

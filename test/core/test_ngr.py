@@ -162,7 +162,7 @@ def test_the_goal_region_of_the_loop_also_covers_the_open_gripper(swept) -> None
     # NgrFromRetrieval (the M4M loop's NGR) with open_gripper also sweeps the fingers open on
     # the segment from the opening state to the grasp state: it contains the closed-finger
     # sweep (the default), and more.
-    from m4m_core.planning.m4m import NgrFromRetrieval
+    from m4m_core.planning.m4m.stages import NgrFromRetrieval
 
     scene, result, _, _, _ = swept
     kin = default_arm()

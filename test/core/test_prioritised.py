@@ -13,7 +13,7 @@ from m4m_core.mapf.geometry_cache import GeometryCache
 from m4m_core.mapf.low_level import plan_path
 from m4m_core.mapf.prioritised import PrioritisedOptions, solve_prioritised
 from m4m_core.mapf.scene_adapter import SceneCollisionModel
-from m4m_core.planning.m4m import CbsRearrangement
+from m4m_core.planning.m4m.stages import CbsRearrangement
 from m4m_core.planning.push_room import PushRoomOptions
 from m4m_core.scene.library import load_reference_scene
 

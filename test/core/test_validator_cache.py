@@ -18,13 +18,14 @@ from conftest_sim import LANE_Y, box, cylinder, lane_push, lane_scene, still
 
 from m4m_core.deadline import Deadline
 from m4m_core.plan.model import PlanStep, StepKind
-from m4m_core.planning.m4m import M4MOptions, default_ports
+from m4m_core.planning.m4m.options import M4MOptions
 from m4m_core.planning.push_validation import PushValidation
 from m4m_core.robot.pr2 import HOME_ARM_POSITIONS
 from m4m_core.scene.library import load_reference_scene
 from m4m_core.scene.model import ObjectKind, Scene
 from m4m_core.sim.constraints import ViolationKind
 from m4m_core.sim.validator import ExecutionOptions, SimulationReport, Validator
+from m4m_core.wiring import default_ports
 
 PUSHES = 3
 """Pushes committed on scene 100000 (at least 2 must be), each of the next movable (round robin

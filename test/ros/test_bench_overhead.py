@@ -15,7 +15,8 @@ pytest.importorskip('rclpy')
 pytest.importorskip('m4m_msgs')
 
 from m4m_core.plan.model import JointTrajectory, Plan, PlanStep, StepKind, TrajectoryPoint
-from m4m_core.planning.m4m import M4MOptions, M4MStats
+from m4m_core.planning.m4m.options import M4MOptions
+from m4m_core.planning.m4m.results import M4MStats
 from m4m_core.robot.pr2 import ARM_JOINTS, HOME_ARM_POSITIONS
 from m4m_core.scene.library import load_reference_scene
 from m4m_ros.bench_overhead import (

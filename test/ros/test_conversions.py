@@ -20,7 +20,7 @@ from m4m_msgs.msg import Violation as ViolationMsg
 from m4m_core.geometry import Pose
 from m4m_core.mapf.problem import GRID_RESOLUTION, AgentPath
 from m4m_core.plan.model import JointTrajectory, Plan, PlanStep, StepKind
-from m4m_core.planning.m4m import M4MStats
+from m4m_core.planning.m4m.results import M4MStats
 from m4m_core.planning.ngr import VoxelGrid
 from m4m_core.robot.pr2 import ARM_JOINTS
 from m4m_core.scene.library import load_reference_scene

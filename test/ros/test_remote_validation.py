@@ -20,13 +20,14 @@ pytest.importorskip('m4m_msgs')
 
 from m4m_core.deadline import Deadline
 from m4m_core.plan.model import PlanStep, StepKind
-from m4m_core.planning.m4m import M4MOptions, default_ports
+from m4m_core.planning.m4m.options import M4MOptions
 from m4m_core.planning.push import PushCandidate
 from m4m_core.planning.push_validation import MIN_DISPLACEMENT, PushValidation
 from m4m_core.robot.pr2 import HOME_ARM_POSITIONS
 from m4m_core.scene.library import load_reference_scene
 from m4m_core.scene.model import ObjectKind, Scene
 from m4m_core.sim.validator import Validator
+from m4m_core.wiring import default_ports
 from m4m_ros.nodes.planner import Progress, RemoteValidation
 
 
