@@ -8,9 +8,33 @@ for `m4m plan`, the benchmark and the ROS nodes.
 
 from __future__ import annotations
 
+import contextlib
 import functools
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING, Literal
 
-from m4m_core.planning.adapters import ArmCollisionWorld, NumericIK
+import numpy as np
+from numpy.typing import NDArray
+
+from m4m_core.collision.arm import (
+    ArmCollisionOptions,
+    ArmSphereModel,
+    AttachedObject,
+    ExactArmChecker,
+)
+from m4m_core.geometry import Pose
+from m4m_core.planning.ports import ArmCollisionChecker, Attachment
+from m4m_core.robot.ik import IKSolver as NumericIKSolver
+from m4m_core.robot.pr2 import GRASP_FRAME
+from m4m_core.sim.validator import ExecutionOptions, Validator
+
+if TYPE_CHECKING:
+    from m4m_core.baselines.dogar import DogarOptions, DogarPorts
+    from m4m_core.baselines.ompl_mamo import OmplMamoPorts
+    from m4m_core.baselines.selsim import SelSimOptions, SelSimPorts
+    from m4m_core.planning.m4m.ports import RetrievalPort
+
 from m4m_core.planning.joint_planner import JointPlanner, JointSpace
 from m4m_core.planning.m4m.loop import plan_m4m
 from m4m_core.planning.m4m.options import M4MOptions
@@ -24,11 +48,137 @@ from m4m_core.planning.m4m.stages import (
 )
 from m4m_core.planning.push import FclObjectCollision, PushPlanner, PushPorts
 from m4m_core.planning.push_validation import PushValidation
-from m4m_core.planning.retrieval import RetrievalPlannerImpl
+from m4m_core.planning.retrieval import RetrievalOptions, RetrievalPlannerImpl
 from m4m_core.robot.ik import IKOptions, IKSolver
 from m4m_core.robot.kinematics import default_arm
 from m4m_core.scene.model import Scene
-from m4m_core.sim.validator import ExecutionOptions, Validator
+
+FloatArray = NDArray[np.float64]
+CheckerKind = Literal['exact', 'sphere']
+
+
+class NumericIK:
+    """The `IKSolver` port over `m4m_core.robot.ik.IKSolver`.
+
+    Args:
+        solver: the numeric solver (default: the project's PR2 with default options).
+    """
+
+    def __init__(self, solver: NumericIKSolver | None = None) -> None:
+        self.solver = solver if solver is not None else NumericIKSolver()
+
+    @property
+    def pose_tolerance(self) -> tuple[float, float]:
+        """(position m, orientation rad) by which a solution's frame may miss its target.
+
+        Makes this a `m4m_core.planning.ports.TolerantIK`; the solutions are for the torso
+        of the solver's options (the project's `TORSO_POSITION`, as the arm checkers').
+        """
+        options = self.solver.options
+        return options.position_tolerance, options.orientation_tolerance
+
+    def solutions(
+        self,
+        target: Pose,
+        frame: str,
+        rng: np.random.Generator,
+        seed_q: FloatArray | None,
+        max_solutions: int,
+    ) -> Sequence[FloatArray]:
+        """Up to `max_solutions` configurations (rad) placing `frame` at `target`."""
+        result = self.solver.solve(target, rng, frame, seed_q, max_solutions)
+        return [np.asarray(s.positions, dtype=np.float64) for s in result.solutions]
+
+    def solutions_many(
+        self,
+        targets: Sequence[Pose],
+        frame: str,
+        rngs: Sequence[np.random.Generator],
+        max_solutions: int,
+        seed_q: FloatArray | None = None,
+    ) -> list[Sequence[FloatArray]]:
+        """`solutions` for each target (its own generator), solved together (`solve_many`).
+
+        Makes this a `m4m_core.planning.grasps.BatchIKSolver`; the results are those of
+        `solutions` target by target, every target with the seed ``seed_q``.
+        """
+        seeds = [seed_q] * len(targets)
+        results = self.solver.solve_many(targets, rngs, frame, seeds, max_solutions)
+        return [[np.asarray(s.positions, dtype=np.float64) for s in r.solutions] for r in results]
+
+
+@dataclass(frozen=True, slots=True)
+class ArmCollisionWorld:
+    """The `CollisionWorld` port over the arm checkers of `m4m_core.collision.arm`.
+
+    Attributes:
+        kind: 'exact' (FCL on the URDF primitives) or 'sphere' (the conservative sphere model).
+        padding: clearance in metres required between the arm (and held object) and obstacles,
+            in [0, 0.2].
+        virtual_table: keep the arm above the virtual table in front of the shelf.
+        finger_angle: opening of the gripper fingers the checkers model, rad, in [0, 0.548]
+            (0 = closed; the validator opens the fingers to 0.5 rad for the grasp).
+    """
+
+    kind: CheckerKind = 'exact'
+    padding: float = 0.005
+    virtual_table: bool = True
+    finger_angle: float = 0.0
+    _cache: dict[tuple[object, ...], ArmCollisionChecker] = field(
+        default_factory=dict, init=False, repr=False, compare=False, hash=False
+    )
+
+    def __post_init__(self) -> None:
+        if self.kind not in ('exact', 'sphere'):
+            msg = f"kind must be 'exact' or 'sphere', got {self.kind!r}"
+            raise ValueError(msg)
+        if not 0.0 <= self.padding <= 0.2:
+            msg = f'padding must be in [0, 0.2] m, got {self.padding}'
+            raise ValueError(msg)
+        if not 0.0 <= self.finger_angle <= 0.548:
+            msg = f'finger_angle must be in [0, 0.548] rad, got {self.finger_angle}'
+            raise ValueError(msg)
+
+    def with_finger_angle(self, angle: float, padding: float) -> ArmCollisionWorld:
+        """This world with the fingers opened to `angle` rad and `padding` m of clearance.
+
+        The copy has its own, empty cache.
+        """
+        return replace(self, finger_angle=angle, padding=padding)
+
+    def checker(
+        self, scene: Scene, obstacle_ids: frozenset[int], attached: Attachment | None
+    ) -> ArmCollisionChecker:
+        """A checker of the arm (and `attached`) against the shelf and `obstacle_ids`."""
+        key = (scene, obstacle_ids, attached)
+        cached = self._cache.get(key)
+        if cached is not None:
+            return cached
+        if len(self._cache) > 64:
+            self._cache.clear()
+        ids = frozenset(o.id for o in scene.shelf_parts) | obstacle_ids
+        held = None
+        if attached is not None:
+            if attached.frame != GRASP_FRAME:
+                msg = f'objects can only be attached to {GRASP_FRAME}, not {attached.frame}'
+                raise ValueError(msg)
+            held = AttachedObject(attached.object, attached.frame_to_object)
+            ids = ids - {attached.object.id}
+        options = ArmCollisionOptions(
+            object_ids=ids,
+            padding=self.padding,
+            virtual_table=self.virtual_table,
+            attached=held,
+            finger_angle=self.finger_angle,
+        )
+        built: ArmCollisionChecker = (
+            ExactArmChecker(scene, options)
+            if self.kind == 'exact'
+            else ArmSphereModel(scene, options)
+        )
+        self._cache[key] = built
+        return built
+
 
 PUSH_IK_RESTARTS = 32
 """IK restarts per push-start orientation of the project's push planner."""
@@ -84,3 +234,73 @@ def plan_scene(scene: Scene, options: M4MOptions | None = None) -> M4MResult:
     ports, validation = default_ports(scene, options)
     with validation:
         return plan_m4m(scene, ports, options)
+
+
+# The baselines ---------------------------------------------------------------------------------
+
+
+@contextlib.contextmanager
+def dogar_ports(scene: Scene, options: DogarOptions) -> Iterator[DogarPorts]:
+    """The project's planners bound to Dogar's ports, with a PyBullet validator of ``scene``.
+
+    The validator is closed on exit.
+    """
+    from m4m_core.baselines.dogar import DogarPorts, RobotSweep
+
+    m4m_ports, validation = default_ports(scene, M4MOptions(push=options.push))
+    validation.close()
+    with Validator(scene) as simulator:
+        yield DogarPorts(
+            retrieval=m4m_ports.retrieval,
+            regions=RobotSweep(default_arm(), options.ngr),
+            push_planner=m4m_ports.push_planner,
+            simulator=simulator,
+            object_collision=FclObjectCollision(),
+        )
+
+
+def lattice_planner(options: SelSimOptions) -> RetrievalPort:
+    """The project's retrieval planner with its joint searches on SelSim's primitive lattice."""
+    from m4m_core.baselines.selsim import PrimitiveLattice
+
+    planner = RetrievalPlannerImpl(default_arm(), NumericIK(), ArmCollisionWorld())
+    planner.joint_planner = PrimitiveLattice(planner.space, options.lattice)
+    return planner
+
+
+@contextlib.contextmanager
+def selsim_ports(scene: Scene, options: SelSimOptions) -> Iterator[SelSimPorts]:
+    """SelSim's ports: `lattice_planner` and a PyBullet validator of ``scene``, closed on exit."""
+    from m4m_core.baselines.selsim import SelSimPorts
+
+    with Validator(scene) as simulator:
+        yield SelSimPorts(lattice_planner(options), simulator)
+
+
+@contextlib.contextmanager
+def ompl_mamo_ports(
+    scene: Scene, *, immovable_padding: float = 0.01, movable_padding: float = 0.005
+) -> Iterator[OmplMamoPorts]:
+    """The project's kinematics, exact FCL checkers, retrieval planner and two validators.
+
+    Args:
+        scene: the scene the validators simulate.
+        immovable_padding: clearance kept from the shelf and immovables, metres, in [0, 0.2]
+            (larger than the retrieval planner's 5 mm: the velocity-controlled arm strays
+            from the 1° straight segments of long sampled motions).
+        movable_padding: distance below which a movable counts as touched (the motion is
+            then simulated), metres, in [0, 0.2].
+
+    The validators' PyBullet clients are closed on exit.
+    """
+    from m4m_core.baselines.ompl_mamo import OmplMamoPorts
+
+    kinematics = default_arm()
+    immovables = ArmCollisionWorld(kind='exact', padding=immovable_padding)
+    movables = ArmCollisionWorld(kind='exact', padding=movable_padding)
+    tails = RetrievalPlannerImpl(
+        kinematics, NumericIK(), ArmCollisionWorld(), RetrievalOptions(return_home=False)
+    )
+    closed_fingers = ExecutionOptions(push_finger_position=0.0)
+    with Validator(scene, execution=closed_fingers) as motions, Validator(scene) as plans:
+        yield OmplMamoPorts(kinematics, immovables, movables, tails, motions, plans)

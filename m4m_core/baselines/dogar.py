@@ -501,7 +501,7 @@ def plan_dogar(
         budget: planning time budget, seconds (> 0), simulation included.
         seed: seed of the run's only random generator (>= 0).
         options: search options.
-        ports: the stages (default: the project's planners and a PyBullet validator).
+        ports: the stages (default: `m4m_core.wiring.dogar_ports`).
 
     Raises:
         ValueError: a budget that is not a finite number > 0 or a negative seed.
@@ -514,8 +514,9 @@ def plan_dogar(
         raise ValueError(msg)
     options = options or DogarOptions()
     if ports is None:
-        built, closer = default_dogar_ports(scene, options)
-        with closer:
+        from m4m_core.wiring import dogar_ports
+
+        with dogar_ports(scene, options) as built:
             return _plan(scene, budget, seed, options, built)
     return _plan(scene, budget, seed, options, ports)
 
@@ -588,44 +589,6 @@ class RobotSweep:
         return build_ngr(states, spheres, self.kinematics, options=self.options)
 
 
-class _Closer:
-    def __init__(self, simulator: object) -> None:
-        self.simulator = simulator
-
-    def __enter__(self) -> _Closer:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        close = getattr(self.simulator, 'close', None)
-        if callable(close):
-            close()
-
-
-def default_dogar_ports(scene: Scene, options: DogarOptions) -> tuple[DogarPorts, _Closer]:
-    """The project's planners bound to Dogar's ports, with a PyBullet validator of ``scene``.
-
-    Returns:
-        The ports and a context manager that closes the validator.
-    """
-    from m4m_core.planning.m4m.options import M4MOptions
-    from m4m_core.planning.push import FclObjectCollision
-    from m4m_core.robot.kinematics import default_arm
-    from m4m_core.sim.validator import Validator
-    from m4m_core.wiring import default_ports
-
-    m4m_ports, validation = default_ports(scene, M4MOptions(push=options.push))
-    validation.close()
-    simulator = Validator(scene)
-    ports = DogarPorts(
-        retrieval=m4m_ports.retrieval,
-        regions=RobotSweep(default_arm(), options.ngr),
-        push_planner=m4m_ports.push_planner,
-        simulator=simulator,
-        object_collision=FclObjectCollision(),
-    )
-    return ports, _Closer(simulator)
-
-
 # Benchmark adapter ----------------------------------------------------------------------------
 
 
@@ -671,7 +634,6 @@ __all__ = [
     'RobotSweep',
     'SweptVolumes',
     'closest_outside_cell',
-    'default_dogar_ports',
     'dogar_algorithm',
     'merge_regions',
     'objects_to_rearrange',

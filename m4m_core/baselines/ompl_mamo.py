@@ -60,16 +60,13 @@ from m4m_core.bench.algorithms import AlgorithmRun
 from m4m_core.deadline import Deadline
 from m4m_core.geometry import Pose
 from m4m_core.plan.model import JointTrajectory, Plan, PlanStep, StepKind
-from m4m_core.planning.adapters import ArmCollisionWorld, NumericIK
 from m4m_core.planning.joint_planner import JointSpace
 from m4m_core.planning.ports import ArmCollisionChecker, ArmKinematics, CollisionWorld
-from m4m_core.planning.retrieval import RetrievalOptions, RetrievalPlannerImpl
 from m4m_core.planning.status import PlanningStatus
 from m4m_core.planning.trajectory import TimingOptions, segment_durations, whole_steps
-from m4m_core.robot.kinematics import default_arm
 from m4m_core.robot.pr2 import ARM_JOINTS, ARM_LIMITS, GRASP_FRAME, HOME_ARM_POSITIONS, TOOL_FRAME
 from m4m_core.scene.model import Scene
-from m4m_core.sim.validator import ExecutionOptions, SimulationReport, Validator
+from m4m_core.sim.validator import SimulationReport
 from m4m_core.sim.world import STEPS_PER_SECOND
 
 FloatArray = NDArray[np.float64]
@@ -242,33 +239,6 @@ class OmplMamoPorts:
     tails: GraspTailPlanner
     motion_simulator: StepSimulator
     plan_simulator: StepSimulator
-
-
-@contextlib.contextmanager
-def default_ports(
-    scene: Scene, *, immovable_padding: float = 0.01, movable_padding: float = 0.005
-) -> Iterator[OmplMamoPorts]:
-    """The project's kinematics, exact FCL checkers, retrieval planner and two validators.
-
-    Args:
-        scene: the scene the validators simulate.
-        immovable_padding: clearance kept from the shelf and immovables, metres, in [0, 0.2]
-            (larger than the retrieval planner's 5 mm: the velocity-controlled arm strays
-            from the 1° straight segments of long sampled motions).
-        movable_padding: distance below which a movable counts as touched (the motion is
-            then simulated), metres, in [0, 0.2].
-
-    The validators' PyBullet clients are closed on exit.
-    """
-    kinematics = default_arm()
-    immovables = ArmCollisionWorld(kind='exact', padding=immovable_padding)
-    movables = ArmCollisionWorld(kind='exact', padding=movable_padding)
-    tails = RetrievalPlannerImpl(
-        kinematics, NumericIK(), ArmCollisionWorld(), RetrievalOptions(return_home=False)
-    )
-    closed_fingers = ExecutionOptions(push_finger_position=0.0)
-    with Validator(scene, execution=closed_fingers) as motions, Validator(scene) as plans:
-        yield OmplMamoPorts(kinematics, immovables, movables, tails, motions, plans)
 
 
 def joint_space() -> JointSpace:
@@ -718,7 +688,8 @@ def plan_ompl_mamo(
         budget: time limit of the whole call (grasp tails, sampling, simulation), seconds.
         seed: seeds OMPL's generator and the numpy generator of everything else (>= 0).
         options: tuning (default `OmplMamoOptions()`).
-        ports: what to plan with (default `default_ports`, built and closed here).
+        ports: what to plan with (default `m4m_core.wiring.ompl_mamo_ports`, built and closed
+            here).
     """
     began = time.perf_counter()
     deadline = Deadline(budget) if budget >= 0 and math.isfinite(budget) else None
@@ -734,7 +705,9 @@ def plan_ompl_mamo(
     options = options if options is not None else OmplMamoOptions()
     if ports is not None:
         return _plan(scene, planner_name, deadline, seed, options, ports, began)
-    with default_ports(scene) as built:
+    from m4m_core.wiring import ompl_mamo_ports
+
+    with ompl_mamo_ports(scene) as built:
         return _plan(scene, planner_name, deadline, seed, options, built, began)
 
 

@@ -357,8 +357,8 @@ def plan_selsim(
         budget: planning time budget, seconds (> 0), tracking simulations included.
         seed: seed of the run's only random generator (>= 0).
         options: lattice and tracking options.
-        ports: the phases (default: the project's retrieval planner on the primitive lattice
-            and a PyBullet validator).
+        ports: the phases (default: `m4m_core.wiring.selsim_ports`: the project's retrieval
+            planner on the primitive lattice and a PyBullet validator).
 
     Raises:
         ValueError: a budget that is not a finite number > 0 or a negative seed.
@@ -372,15 +372,10 @@ def plan_selsim(
     options = options or SelSimOptions()
     if ports is not None:
         return _plan(scene, budget, seed, options, ports)
-    from m4m_core.sim.validator import Validator
+    from m4m_core.wiring import selsim_ports
 
-    simulator = Validator(scene)
-    try:
-        return _plan(
-            scene, budget, seed, options, SelSimPorts(lattice_planner(options), simulator)
-        )
-    finally:
-        simulator.close()
+    with selsim_ports(scene, options) as built:
+        return _plan(scene, budget, seed, options, built)
 
 
 def _plan(
@@ -451,17 +446,6 @@ def _plan(
     )
 
 
-def lattice_planner(options: SelSimOptions) -> RetrievalPort:
-    """The project's retrieval planner with its joint searches on the primitive lattice."""
-    from m4m_core.planning.adapters import ArmCollisionWorld, NumericIK
-    from m4m_core.planning.retrieval import RetrievalPlannerImpl
-    from m4m_core.robot.kinematics import default_arm
-
-    planner = RetrievalPlannerImpl(default_arm(), NumericIK(), ArmCollisionWorld())
-    planner.joint_planner = PrimitiveLattice(planner.space, options.lattice)
-    return planner
-
-
 @dataclass(frozen=True, slots=True)
 class SelSimAlgorithm:
     """SelSim as a benchmark algorithm (`m4m_core.bench.algorithms.BenchmarkAlgorithm`).
@@ -504,7 +488,6 @@ __all__ = [
     'SelSimPorts',
     'SelSimResult',
     'TrackingSimulator',
-    'lattice_planner',
     'plan_selsim',
     'primitives',
     'selsim_algorithm',

@@ -28,13 +28,13 @@ from m4m_core.mapf.errors import InvalidSolutionError
 from m4m_core.mapf.problem import MapfProblem
 from m4m_core.mapf.scene_adapter import SceneCollisionModel
 from m4m_core.mapf.validator import validate_solution
-from m4m_core.planning.adapters import ArmCollisionWorld, NumericIK
 from m4m_core.planning.m4m.stages import CbsRearrangement, NgrFromRetrieval
 from m4m_core.planning.push_room import PushRoomGoalRegion
 from m4m_core.planning.retrieval import RetrievalPlannerImpl
 from m4m_core.robot.kinematics import default_arm
 from m4m_core.robot.pr2 import HOME_ARM_POSITIONS
 from m4m_core.scene.library import load_reference_scene, reference_scene_ids
+from m4m_core.wiring import ArmCollisionWorld, NumericIK
 
 DEFAULT_OUTPUT = Path('bench/results/cbs_level3.md')
 

@@ -18,11 +18,11 @@ from pathlib import Path
 import numpy as np
 
 from m4m_core.deadline import Deadline
-from m4m_core.planning.adapters import ArmCollisionWorld, NumericIK
 from m4m_core.planning.retrieval import RetrievalPlannerImpl, RetrievalResult
 from m4m_core.robot.kinematics import default_arm
 from m4m_core.robot.pr2 import HOME_ARM_POSITIONS
 from m4m_core.scene.library import load_reference_scene, reference_scene_ids
+from m4m_core.wiring import ArmCollisionWorld, NumericIK
 
 DEFAULT_OUTPUT = Path('bench/results/retrieval_level0.md')
 

@@ -31,7 +31,6 @@ from rclpy.node import Node
 from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 
 from m4m_core.deadline import Deadline
-from m4m_core.planning.adapters import ArmCollisionWorld, NumericIK
 from m4m_core.planning.m4m.stages import NgrFromRetrieval, SceneGoalRegion
 from m4m_core.planning.ngr import NGROptions
 from m4m_core.planning.push import PushOptions, PushPlanner
@@ -40,7 +39,7 @@ from m4m_core.planning.status import PlanningStatus
 from m4m_core.robot.kinematics import default_arm
 from m4m_core.robot.pr2 import HOME_ARM_POSITIONS
 from m4m_core.scene.model import ObjectKind, Scene
-from m4m_core.wiring import PUSH_IK_RESTARTS, default_push_ports
+from m4m_core.wiring import PUSH_IK_RESTARTS, ArmCollisionWorld, NumericIK, default_push_ports
 from m4m_ros.conversions import (
     MessageError,
     mapf_path_from_msg,

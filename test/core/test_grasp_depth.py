@@ -10,13 +10,13 @@ import pytest
 
 from m4m_core.collision.arm import ArmCollisionOptions, ExactArmChecker
 from m4m_core.geometry import Pose
-from m4m_core.planning.adapters import NumericIK
 from m4m_core.planning.grasp_depth import GraspDepth, support
 from m4m_core.robot.kinematics import default_arm
 from m4m_core.robot.pr2 import GRASP_FRAME
 from m4m_core.scene.library import load_reference_scene
 from m4m_core.scene.model import Scene, SceneObject, Shape
 from m4m_core.scene.shelf import FLOOR_TOP_Z
+from m4m_core.wiring import NumericIK
 
 OPEN = 0.5
 """Finger angle of the open gripper (the validator's), rad."""

@@ -11,7 +11,6 @@ import pytest
 
 from m4m_core.deadline import Deadline
 from m4m_core.geometry import Pose
-from m4m_core.planning.adapters import ArmCollisionWorld, NumericIK
 from m4m_core.planning.grasps import (
     BatchIKSolver,
     GraspCandidate,
@@ -29,6 +28,7 @@ from m4m_core.robot.pr2 import GRASP_FRAME
 from m4m_core.scene.library import load_reference_scene
 from m4m_core.scene.model import Scene
 from m4m_core.scene.shelf import FLOOR_TOP_Z, INTERIOR_MAX
+from m4m_core.wiring import ArmCollisionWorld, NumericIK
 
 WORLD = ArmCollisionWorld()
 

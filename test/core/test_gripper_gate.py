@@ -17,7 +17,6 @@ from numpy.typing import NDArray
 from m4m_core.collision.arm import ExactArmChecker
 from m4m_core.deadline import Deadline
 from m4m_core.geometry import Pose
-from m4m_core.planning.adapters import ArmCollisionWorld, NumericIK
 from m4m_core.planning.grasps import GraspOptions, sample_grasps
 from m4m_core.planning.gripper_gate import gripper_gate
 from m4m_core.planning.push import PushOptions, plan_push
@@ -26,7 +25,7 @@ from m4m_core.robot.kinematics import default_arm
 from m4m_core.robot.pr2 import ARM_LIMITS, GRASP_FRAME, HOME_ARM_POSITIONS, TOOL_FRAME
 from m4m_core.scene.library import load_reference_scene
 from m4m_core.scene.model import Scene
-from m4m_core.wiring import default_push_ports
+from m4m_core.wiring import ArmCollisionWorld, NumericIK, default_push_ports
 
 ARM = default_arm()
 LOWER = np.array([max(limit.soft_lower, -np.pi) for limit in ARM_LIMITS])

@@ -11,7 +11,6 @@ import pytest
 from m4m_core.collision.arm import ArmCollisionOptions, ArmSphereModel
 from m4m_core.deadline import Deadline
 from m4m_core.geometry import Pose
-from m4m_core.planning.adapters import ArmCollisionWorld, NumericIK
 from m4m_core.planning.joint_planner import JointSpace
 from m4m_core.planning.ngr import NGR, NGROptions, build_ngr
 from m4m_core.planning.ports import Attachment
@@ -20,6 +19,7 @@ from m4m_core.robot.kinematics import default_arm
 from m4m_core.robot.pr2 import GRASP_FRAME, HOME_ARM_POSITIONS
 from m4m_core.scene.library import load_reference_scene
 from m4m_core.scene.model import ObjectKind, Scene, SceneObject, Shape
+from m4m_core.wiring import ArmCollisionWorld, NumericIK
 
 OPTIONS = NGROptions()
 

@@ -15,7 +15,6 @@ from numpy.typing import NDArray
 
 from m4m_core.deadline import Deadline
 from m4m_core.geometry import Pose
-from m4m_core.planning.adapters import NumericIK
 from m4m_core.planning.grasps import BatchIKSolver
 from m4m_core.planning.joint_planner import JointPath, JointSpace
 from m4m_core.planning.ports import ArmCollisionChecker, WristReach
@@ -38,7 +37,7 @@ from m4m_core.scene.library import load_reference_scene
 from m4m_core.scene.model import ObjectKind, Scene, SceneObject, Shape
 from m4m_core.scene.shelf import FLOOR_TOP_Z, shelf_part_poses
 from m4m_core.sim.validator import Validator
-from m4m_core.wiring import default_push_ports
+from m4m_core.wiring import NumericIK, default_push_ports
 
 TOOL_RADIUS = 0.02
 

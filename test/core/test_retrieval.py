@@ -13,7 +13,6 @@ from m4m_core.collision.arm import ArmCollisionOptions, AttachedObject, ExactArm
 from m4m_core.deadline import Deadline
 from m4m_core.geometry import Pose
 from m4m_core.plan.model import Plan, PlanStep, StepKind
-from m4m_core.planning.adapters import ArmCollisionWorld, NumericIK
 from m4m_core.planning.cartesian import PoseJacobianKinematics, rotation_vector, straight_line
 from m4m_core.planning.joint_planner import JointSpace
 from m4m_core.planning.retrieval import (
@@ -29,6 +28,7 @@ from m4m_core.robot.pr2 import ARM_JOINTS, ARM_LIMITS, GRASP_FRAME, HOME_ARM_POS
 from m4m_core.scene.library import load_reference_scene
 from m4m_core.scene.model import Scene
 from m4m_core.sim.validator import Validator, distance_to_object
+from m4m_core.wiring import ArmCollisionWorld, NumericIK
 
 HOME = np.array(HOME_ARM_POSITIONS)
 VELOCITY_LIMITS = np.array([lim.velocity for lim in ARM_LIMITS])

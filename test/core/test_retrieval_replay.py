@@ -13,13 +13,13 @@ import pytest
 
 from m4m_core.deadline import Deadline
 from m4m_core.plan.model import Plan, PlanStep, StepKind
-from m4m_core.planning.adapters import ArmCollisionWorld, NumericIK
 from m4m_core.planning.retrieval import RetrievalPlannerImpl
 from m4m_core.robot.kinematics import default_arm
 from m4m_core.robot.pr2 import HOME_ARM_POSITIONS
 from m4m_core.scene.library import load_reference_scene
 from m4m_core.scene.shelf import FLOOR_TOP_Z, INTERIOR_MIN
 from m4m_core.sim.validator import SimulationStatus, Validator
+from m4m_core.wiring import ArmCollisionWorld, NumericIK
 
 pytestmark = pytest.mark.slow
 
