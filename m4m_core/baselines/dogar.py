@@ -42,7 +42,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from m4m_core.baselines.status import RETRIEVAL_FAILURES, BaselineStatus
-from m4m_core.bench.algorithms import AlgorithmRun
+from m4m_core.bench.algorithms import AlgorithmRun, baseline_run
 from m4m_core.collision.arm import ArmCollisionOptions, ArmSphereModel
 from m4m_core.deadline import Deadline
 from m4m_core.geometry import Pose
@@ -610,15 +610,7 @@ class DogarAlgorithm:
     def solve(self, scene: Scene, budget: float, seed: int) -> AlgorithmRun:
         """Run `plan_dogar` with the project's planners."""
         result = plan_dogar(scene, budget, seed, self.options)
-        return AlgorithmRun(
-            status=result.status.name,
-            planning_time=result.planning_time,
-            simulation_time=result.simulation_time,
-            pushes=result.pushes,
-            cbs_calls=0,
-            failure_reason='' if result.succeeded else result.message,
-            plan=result.plan,
-        )
+        return baseline_run(result, result.pushes)
 
 
 def dogar_algorithm() -> DogarAlgorithm:

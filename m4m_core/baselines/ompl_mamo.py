@@ -56,7 +56,7 @@ from ompl import base as ob
 from ompl import geometric as og
 from ompl import util as ou
 
-from m4m_core.bench.algorithms import AlgorithmRun
+from m4m_core.bench.algorithms import AlgorithmRun, baseline_run
 from m4m_core.deadline import Deadline
 from m4m_core.geometry import Pose
 from m4m_core.plan.model import JointTrajectory, Plan, PlanStep, StepKind
@@ -814,16 +814,7 @@ class OmplAlgorithm:
 
     def solve(self, scene: Scene, budget: float, seed: int) -> AlgorithmRun:
         """Run `plan_ompl_mamo` with the project's ports."""
-        result = plan_ompl_mamo(scene, self.name, budget, seed, options=self.options)
-        return AlgorithmRun(
-            status=result.status.name,
-            planning_time=result.planning_time,
-            simulation_time=result.simulation_time,
-            pushes=0,
-            cbs_calls=0,
-            failure_reason='' if result.succeeded else result.message,
-            plan=result.plan,
-        )
+        return baseline_run(plan_ompl_mamo(scene, self.name, budget, seed, options=self.options))
 
 
 def kpiece_algorithm() -> OmplAlgorithm:

@@ -34,7 +34,7 @@ from numpy.typing import NDArray
 
 from m4m_core.baselines.dogar import SimulationBudget
 from m4m_core.baselines.status import RETRIEVAL_FAILURES, BaselineStatus
-from m4m_core.bench.algorithms import AlgorithmRun
+from m4m_core.bench.algorithms import AlgorithmRun, baseline_run
 from m4m_core.deadline import Deadline
 from m4m_core.plan.model import Plan, PlanStep, StepKind
 from m4m_core.planning.joint_planner import JointPath, JointPlanner, JointSpace
@@ -463,16 +463,7 @@ class SelSimAlgorithm:
 
     def solve(self, scene: Scene, budget: float, seed: int) -> AlgorithmRun:
         """Run `plan_selsim` with the project's planners."""
-        result = plan_selsim(scene, budget, seed, self.options)
-        return AlgorithmRun(
-            status=result.status.name,
-            planning_time=result.planning_time,
-            simulation_time=result.simulation_time,
-            pushes=0,
-            cbs_calls=0,
-            failure_reason='' if result.succeeded else result.message,
-            plan=result.plan,
-        )
+        return baseline_run(plan_selsim(scene, budget, seed, self.options))
 
 
 def selsim_algorithm() -> SelSimAlgorithm:

@@ -12,6 +12,7 @@ they exist, e.g. ``register_algorithm('dogar', ImportedFactory('m4m_core.x.dogar
 
 from __future__ import annotations
 
+import enum
 import functools
 import importlib
 import math
@@ -73,6 +74,58 @@ class AlgorithmRun:
     def succeeded(self) -> bool:
         """True if the planner reports a success (before the benchmark's replay check)."""
         return self.status == SUCCESS
+
+
+class BaselineResult(Protocol):
+    """What `baseline_run` reads from the result of a baseline (Dogar, SelSim, OMPL)."""
+
+    @property
+    def status(self) -> enum.Enum:
+        """SUCCESS or why not (the member's name is the run's status)."""
+        ...
+
+    @property
+    def message(self) -> str:
+        """What happened, in words."""
+        ...
+
+    @property
+    def plan(self) -> Plan | None:
+        """The plan found, or the partial one, or None."""
+        ...
+
+    @property
+    def planning_time(self) -> float:
+        """Wall time of the call, seconds."""
+        ...
+
+    @property
+    def simulation_time(self) -> float:
+        """Wall time spent simulating, seconds."""
+        ...
+
+    @property
+    def succeeded(self) -> bool:
+        """True if the plan retrieves the object of interest."""
+        ...
+
+
+def baseline_run(result: BaselineResult, pushes: int = 0) -> AlgorithmRun:
+    """The `AlgorithmRun` of a baseline's result (no CBS calls).
+
+    Args:
+        result: the baseline's result.
+        pushes: pushes in its plan (>= 0).
+    """
+    return AlgorithmRun(
+        status=result.status.name,
+        planning_time=result.planning_time,
+        simulation_time=result.simulation_time,
+        pushes=pushes,
+        cbs_calls=0,
+        failure_reason='' if result.succeeded else result.message,
+        plan=result.plan,
+    )
 
 
 class BenchmarkAlgorithm(Protocol):

@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 from conftest_sim import lane_scene, still
 
+from m4m_core.baselines.status import BaselineStatus
 from m4m_core.bench import algorithms
 from m4m_core.bench.algorithms import (
     PAPER_ALGORITHMS,
@@ -22,6 +23,7 @@ from m4m_core.bench.algorithms import (
     BenchmarkAlgorithm,
     ImportedFactory,
     UnknownAlgorithmError,
+    baseline_run,
     resolve_algorithms,
 )
 from m4m_core.bench.presets import PRESETS
@@ -337,3 +339,25 @@ def test_problems_are_a_count_per_level_or_ids_within_the_levels() -> None:
     assert bench_cmd.select_problems('200003,7', None, quick) == ['200003', '000007']
     with pytest.raises(BenchmarkError, match='200003 has 10 movables'):
         bench_cmd.select_problems('200003', [5], quick)
+
+
+@dataclass(frozen=True)
+class _BaselineOutcome:
+    status: BaselineStatus
+    message: str
+    plan: Plan | None
+    planning_time: float
+    simulation_time: float
+
+    @property
+    def succeeded(self) -> bool:
+        return self.status is BaselineStatus.SUCCESS
+
+
+def test_baseline_run_reports_a_failure_with_its_reason_and_a_success_with_its_pushes() -> None:
+    failed = baseline_run(_BaselineOutcome(BaselineStatus.TIMEOUT, 'ran out', None, 3.0, 1.0))
+    assert failed == AlgorithmRun('TIMEOUT', 3.0, 1.0, 0, 0, 'ran out')
+    plan = Plan(scene='x', steps=())
+    done = baseline_run(_BaselineOutcome(BaselineStatus.SUCCESS, 'ok', plan, 2.0, 0.5), 4)
+    assert done == AlgorithmRun('SUCCESS', 2.0, 0.5, 4, 0, '', plan)
+    assert done.plan is plan
