@@ -20,12 +20,11 @@ from numpy.typing import NDArray
 from m4m_core.collision.arm import (
     ArmCollisionOptions,
     ArmSphereModel,
-    AttachedObject,
+    Attachment,
     ExactArmChecker,
 )
 from m4m_core.geometry import Pose
-from m4m_core.planning.ports import ArmCollisionChecker, Attachment
-from m4m_core.robot.ik import IKSolver as NumericIKSolver
+from m4m_core.planning.ports import ArmCollisionChecker
 from m4m_core.robot.pr2 import GRASP_FRAME
 from m4m_core.sim.validator import ExecutionOptions, Validator
 
@@ -58,14 +57,14 @@ CheckerKind = Literal['exact', 'sphere']
 
 
 class NumericIK:
-    """The `IKSolver` port over `m4m_core.robot.ik.IKSolver`.
+    """The `InverseKinematics` port over `m4m_core.robot.ik.IKSolver`.
 
     Args:
         solver: the numeric solver (default: the project's PR2 with default options).
     """
 
-    def __init__(self, solver: NumericIKSolver | None = None) -> None:
-        self.solver = solver if solver is not None else NumericIKSolver()
+    def __init__(self, solver: IKSolver | None = None) -> None:
+        self.solver = solver if solver is not None else IKSolver()
 
     @property
     def pose_tolerance(self) -> tuple[float, float]:
@@ -162,7 +161,7 @@ class ArmCollisionWorld:
             if attached.frame != GRASP_FRAME:
                 msg = f'objects can only be attached to {GRASP_FRAME}, not {attached.frame}'
                 raise ValueError(msg)
-            held = AttachedObject(attached.object, attached.frame_to_object)
+            held = attached
             ids = ids - {attached.object.id}
         options = ArmCollisionOptions(
             object_ids=ids,

@@ -50,7 +50,7 @@ from m4m_core.plan.model import Plan, PlanStep, StepKind
 from m4m_core.planning.m4m.ports import PushPlannerPort, RetrievalAttempt, RetrievalPort
 from m4m_core.planning.m4m.stages import NgrFromRetrieval, SceneGoalRegion
 from m4m_core.planning.ngr import NGR, NGROptions, build_ngr
-from m4m_core.planning.ports import ArmKinematics
+from m4m_core.planning.ports import ForwardKinematics
 from m4m_core.planning.push import ObjectCollision, PushCandidate, PushOptions
 from m4m_core.planning.push_validation import (
     INITIAL_SLOWNESS,
@@ -574,7 +574,7 @@ class RobotSweep:
         options: NGR grid and sweep options (the same grid for π̂ and the pushes).
     """
 
-    kinematics: ArmKinematics
+    kinematics: ForwardKinematics
     options: NGROptions = field(default_factory=NGROptions)
 
     def retrieval_region(self, scene: Scene, retrieval: RetrievalAttempt) -> NGR:

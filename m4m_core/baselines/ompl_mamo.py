@@ -61,7 +61,7 @@ from m4m_core.deadline import Deadline
 from m4m_core.geometry import Pose
 from m4m_core.plan.model import JointTrajectory, Plan, PlanStep, StepKind
 from m4m_core.planning.joint_planner import JointSpace
-from m4m_core.planning.ports import ArmCollisionChecker, ArmKinematics, CollisionWorld
+from m4m_core.planning.ports import ArmCollisionChecker, CollisionWorld, ForwardKinematics
 from m4m_core.planning.status import PlanningStatus
 from m4m_core.planning.trajectory import TimingOptions, segment_durations, whole_steps
 from m4m_core.robot.pr2 import ARM_JOINTS, ARM_LIMITS, GRASP_FRAME, HOME_ARM_POSITIONS, TOOL_FRAME
@@ -233,7 +233,7 @@ class OmplMamoPorts:
             the one a plan is later judged by.
     """
 
-    kinematics: ArmKinematics
+    kinematics: ForwardKinematics
     collision: CollisionWorld
     contact: CollisionWorld
     tails: GraspTailPlanner
@@ -601,7 +601,7 @@ class _Goal(ob.GoalSampleableRegion):  # type: ignore[misc]
 class _EndEffectorProjection(ob.ProjectionEvaluator):  # type: ignore[misc]
     """KPIECE1's projection: the tool frame's xyz (reference notes §8.1)."""
 
-    def __init__(self, space: Any, kinematics: ArmKinematics) -> None:
+    def __init__(self, space: Any, kinematics: ForwardKinematics) -> None:
         super().__init__(space)
         self.kinematics = kinematics
 

@@ -1,6 +1,6 @@
 """Collision checks of the PR2 right arm against a scene, for many configurations at once.
 
-Two checkers share one port, `ArmCollisionChecker`:
+Two checkers implement the planners' port `m4m_core.planning.ports.ArmCollisionChecker`:
 
 - `ArmSphereModel`: spheres generated to contain every collision primitive of the right arm and
   gripper (``urdf/pr2.urdf``), so it never calls a colliding configuration free; their exact
@@ -23,7 +23,6 @@ import functools
 import math
 from collections.abc import Iterator
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
 
 import fcl
 import numpy as np
@@ -80,23 +79,26 @@ def virtual_table() -> SceneObject:
 
 
 @dataclass(frozen=True, slots=True)
-class AttachedObject:
-    """An object held rigidly in the gripper (carried during extraction).
+class Attachment:
+    """An object rigidly held by the gripper (carried during extraction).
 
     Attributes:
-        obj: the object (its own pose is ignored; its id is dropped from the obstacles).
-        in_grasp_frame: pose of the object's centre in the grasp frame
-            (``r_gripper_finger_dummy_planning_link``).
+        object: the held object (its own pose is ignored: the transform below places it; its
+            id is dropped from the obstacles).
+        frame: the robot frame the object is fixed to (the grasp frame,
+            ``r_gripper_finger_dummy_planning_link``, for the arm checkers).
+        frame_to_object: the pose of the object's centre in `frame`.
     """
 
-    obj: SceneObject
-    in_grasp_frame: Pose
+    object: SceneObject
+    frame: str
+    frame_to_object: Pose
 
     @classmethod
-    def from_grasp(cls, obj: SceneObject, grasp_pose: Pose) -> AttachedObject:
+    def from_grasp(cls, obj: SceneObject, grasp_pose: Pose) -> Attachment:
         """The object where it is now, held by a gripper whose grasp frame is at `grasp_pose`."""
         relative = np.linalg.inv(grasp_pose.matrix()) @ obj.pose.matrix()
-        return cls(obj, Pose.from_matrix(relative))
+        return cls(obj, GRASP_FRAME, Pose.from_matrix(relative))
 
 
 @dataclass(frozen=True, slots=True)
@@ -124,7 +126,7 @@ class ArmCollisionOptions:
     virtual_table: bool = True
     self_collision: bool = True
     self_collision_from: str = 'r_elbow_flex_link'
-    attached: AttachedObject | None = None
+    attached: Attachment | None = None
     torso: float = TORSO_POSITION
     finger_angle: float = 0.0
 
@@ -141,22 +143,6 @@ class ArmCollisionOptions:
                 f'got {self.finger_angle}'
             )
             raise ValueError(msg)
-
-
-@runtime_checkable
-class ArmCollisionChecker(Protocol):
-    """Port for arm collision checks, used by the retrieval and push planners."""
-
-    def in_collision(self, q_batch: ArrayLike) -> BoolArray:
-        """(N,) True where an (N, 7) batch of arm configurations (rad) collides."""
-        ...
-
-    def colliding_objects(self, q: ArrayLike) -> frozenset[int]:
-        """Ids hit by the arm (or the held object) at one configuration (7,), in rad.
-
-        Scene object ids, `VIRTUAL_TABLE_ID`, or `ROBOT_BODY_ID` for self-collision.
-        """
-        ...
 
 
 # ------------------------------------------------------------------------------ the world
@@ -236,7 +222,7 @@ class _ArmWorld:
                 f'scene {scene.name!r} uses id {VIRTUAL_TABLE_ID}, reserved for the virtual table'
             )
             raise ValueError(msg)
-        objects = [scene[i] for i in sorted(ids) if attached is None or i != attached.obj.id]
+        objects = [scene[i] for i in sorted(ids) if attached is None or i != attached.object.id]
         if options.virtual_table:
             objects.append(virtual_table())
         members = [(o.id, o.shape, o.pose.matrix(), o.half_extents) for o in objects]
@@ -263,12 +249,12 @@ class _ArmWorld:
         if attached is not None:
             bodies.append(
                 _Body(
-                    GRASP_FRAME,
-                    attached.obj.shape,
-                    attached.in_grasp_frame.matrix(),
-                    attached.obj.half_extents,
+                    attached.frame,
+                    attached.object.shape,
+                    attached.frame_to_object.matrix(),
+                    attached.object.half_extents,
                     options.self_collision,
-                    attached.obj.id,
+                    attached.object.id,
                 )
             )
         self.bodies = tuple(bodies)
@@ -886,10 +872,9 @@ def _matrix(rotation: FloatArray, centre: FloatArray) -> FloatArray:
 __all__ = [
     'ROBOT_BODY_ID',
     'VIRTUAL_TABLE_ID',
-    'ArmCollisionChecker',
     'ArmCollisionOptions',
     'ArmSphereModel',
-    'AttachedObject',
+    'Attachment',
     'ExactArmChecker',
     'SphereModelOptions',
     'virtual_table',

@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation, Slerp
 
 from m4m_core.planning.joint_planner import JointSpace
-from m4m_core.planning.ports import ArmKinematics
+from m4m_core.planning.ports import ForwardKinematics
 
 FloatArray = NDArray[np.float64]
 
@@ -29,11 +29,11 @@ class PoseJacobianKinematics(Protocol):
     """Kinematics that also give a frame's pose and Jacobian from one pass down the chain."""
 
     def fk(self, q: FloatArray, frame: str) -> FloatArray:
-        """As `ArmKinematics.fk`."""
+        """As `ForwardKinematics.fk`."""
         ...
 
     def jacobian(self, q: FloatArray, frame: str) -> FloatArray:
-        """As `ArmKinematics.jacobian`."""
+        """As `ForwardKinematics.jacobian`."""
         ...
 
     def pose_and_jacobian(self, q: FloatArray, frame: str) -> tuple[FloatArray, FloatArray]:
@@ -166,7 +166,7 @@ def pose_error(current: FloatArray, target: FloatArray) -> FloatArray:
 
 
 def solve_near(
-    kinematics: ArmKinematics,
+    kinematics: ForwardKinematics,
     q_seed: FloatArray,
     target: FloatArray,
     frame: str,
@@ -211,7 +211,7 @@ def solve_near(
 
 
 def straight_line(
-    kinematics: ArmKinematics,
+    kinematics: ForwardKinematics,
     q_start: FloatArray,
     target: FloatArray,
     frame: str,

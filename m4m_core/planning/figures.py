@@ -20,9 +20,8 @@ from m4m_core.plan.model import JointTrajectory
 from m4m_core.planning.m4m.results import M4MResult
 from m4m_core.planning.m4m.stages import SceneGoalRegion
 from m4m_core.planning.ngr import NGR
-from m4m_core.planning.ports import ArmKinematics
 from m4m_core.render.topdown import Layer, render_topdown
-from m4m_core.robot.kinematics import default_arm
+from m4m_core.robot.kinematics import ArmKinematics, default_arm
 from m4m_core.robot.pr2 import GRASP_FRAME
 
 NGR_COLOR = (0.6, 0.6, 0.6)

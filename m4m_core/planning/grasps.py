@@ -51,7 +51,12 @@ from m4m_core.planning.cartesian import CartesianOptions, straight_line
 from m4m_core.planning.grasp_depth import GraspDepth
 from m4m_core.planning.gripper_gate import GripperGate, gripper_gate
 from m4m_core.planning.joint_planner import JointSpace, as_rows
-from m4m_core.planning.ports import ArmCollisionChecker, ArmKinematics, BoolArray, IKSolver
+from m4m_core.planning.ports import (
+    ArmCollisionChecker,
+    BoolArray,
+    ForwardKinematics,
+    InverseKinematics,
+)
 from m4m_core.robot.pr2 import GRASP_FRAME
 from m4m_core.scene.model import Scene
 from m4m_core.scene.shelf import FLOOR_TOP_Z, INTERIOR_MAX
@@ -138,8 +143,8 @@ class GraspOptions:
 
 
 @runtime_checkable
-class BatchIKSolver(IKSolver, Protocol):
-    """An `IKSolver` port that also solves several targets in one call.
+class BatchIKSolver(InverseKinematics, Protocol):
+    """An `InverseKinematics` port that also solves several targets in one call.
 
     `sample_grasps` hands it the height samples of a yaw together: the first alone (a grasp
     is often found at once), then all the others. `m4m_core.robot.ik.IKSolver.solve_many`
@@ -345,7 +350,7 @@ class GraspMemo:
     def height_samples(
         self,
         scene: Scene,
-        ik: IKSolver,
+        ik: InverseKinematics,
         options: GraspOptions,
         space: JointSpace,
         offset_index: int,
@@ -426,7 +431,7 @@ class GraspMemo:
         index: int,
         to_lift: bool,
         sample: _HeightSample,
-        kinematics: ArmKinematics,
+        kinematics: ForwardKinematics,
         space: JointSpace,
         options: GraspOptions,
     ) -> FloatArray | None:
@@ -453,8 +458,8 @@ class GraspMemo:
 
 def sample_grasps(
     scene: Scene,
-    kinematics: ArmKinematics,
-    ik: IKSolver,
+    kinematics: ForwardKinematics,
+    ik: InverseKinematics,
     checker: ArmCollisionChecker,
     deadline: Deadline,
     rng: np.random.Generator,
@@ -573,7 +578,7 @@ def _height_geometry(
 class _Tests:
     """What turns one collision-free IK solution into a grasp (`_Tests.candidate`)."""
 
-    kinematics: ArmKinematics
+    kinematics: ForwardKinematics
     space: JointSpace
     options: GraspOptions
     checker: ArmCollisionChecker

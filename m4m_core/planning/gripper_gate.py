@@ -21,7 +21,7 @@ from m4m_core.planning.ports import (
     ArmCollisionChecker,
     BoolArray,
     FrameCollisionChecker,
-    IKSolver,
+    InverseKinematics,
     TolerantIK,
 )
 
@@ -29,7 +29,9 @@ GripperGate = Callable[[Sequence[Pose]], BoolArray]
 """(N,) True for the target poses every IK solution of which collides."""
 
 
-def gripper_gate(checker: ArmCollisionChecker, ik: IKSolver, frame: str) -> GripperGate | None:
+def gripper_gate(
+    checker: ArmCollisionChecker, ik: InverseKinematics, frame: str
+) -> GripperGate | None:
     """The gate of `checker` for IK targets of `frame` solved by `ik`.
 
     Args:

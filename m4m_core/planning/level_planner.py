@@ -31,7 +31,7 @@ from m4m_core.planning.joint_planner import (
     SearchTree,
     as_rows,
 )
-from m4m_core.planning.ports import ArmCollisionChecker, ArmKinematics
+from m4m_core.planning.ports import ArmCollisionChecker, ForwardKinematics
 from m4m_core.planning.status import PlanningStatus
 
 FloatArray = NDArray[np.float64]
@@ -77,7 +77,7 @@ class LevelPlannerOptions:
             raise ValueError(msg)
 
 
-def tilt(kinematics: ArmKinematics, q: FloatArray, frame: str) -> FloatArray:
+def tilt(kinematics: ForwardKinematics, q: FloatArray, frame: str) -> FloatArray:
     """The angle between `frame`'s z axis and the world's at each state of `q` (n, 7), rad."""
     z = kinematics.fk(np.atleast_2d(q), frame)[:, 2, 2]
     return np.arccos(np.clip(z, -1.0, 1.0))
@@ -94,7 +94,11 @@ class LevelChecker:
     """
 
     def __init__(
-        self, inner: ArmCollisionChecker, kinematics: ArmKinematics, frame: str, tolerance: float
+        self,
+        inner: ArmCollisionChecker,
+        kinematics: ForwardKinematics,
+        frame: str,
+        tolerance: float,
     ) -> None:
         self.inner = inner
         self.kinematics = kinematics
@@ -125,7 +129,7 @@ class LevelPlanner:
 
     def __init__(
         self,
-        kinematics: ArmKinematics,
+        kinematics: ForwardKinematics,
         frame: str,
         space: JointSpace,
         options: LevelPlannerOptions | None = None,

@@ -33,10 +33,11 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.ndimage import distance_transform_edt
 
+from m4m_core.collision.arm import Attachment
 from m4m_core.collision.primitives import box_signed_distance, cylinder_signed_distance
 from m4m_core.geometry import Pose, Vector3
 from m4m_core.planning.joint_planner import JointSpace
-from m4m_core.planning.ports import ArmKinematics, Attachment, SphereModel
+from m4m_core.planning.ports import ForwardKinematics, SphereModel
 from m4m_core.scene.model import ObjectKind, Scene, SceneObject, Shape
 
 FloatArray = NDArray[np.float64]
@@ -224,7 +225,7 @@ def _densify(
 def build_ngr(
     states: FloatArray,
     sphere_model: SphereModel,
-    kinematics: ArmKinematics,
+    kinematics: ForwardKinematics,
     held: Attachment | None = None,
     attach_index: int = -1,
     options: NGROptions | None = None,

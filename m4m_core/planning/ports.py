@@ -9,18 +9,14 @@ lengths in metres; poses 4x4 homogeneous transforms in ``base_footprint``.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
-from typing import TYPE_CHECKING, Protocol, runtime_checkable
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
 
-from m4m_core.deadline import Deadline
+from m4m_core.collision.arm import Attachment
 from m4m_core.geometry import Pose
-from m4m_core.scene.model import Scene, SceneObject
-
-if TYPE_CHECKING:
-    from m4m_core.planning.retrieval import RetrievalResult
+from m4m_core.scene.model import Scene
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -38,7 +34,7 @@ class ArmCollisionChecker(Protocol):
         ...
 
 
-class ArmKinematics(Protocol):
+class ForwardKinematics(Protocol):
     """Forward kinematics and Jacobians of the arm (torso fixed)."""
 
     def fk(self, q: FloatArray, frame: str) -> FloatArray:
@@ -52,7 +48,7 @@ class ArmKinematics(Protocol):
 
 @runtime_checkable
 class WristReach(Protocol):
-    """`ArmKinematics` that bound where the arm reaches (`m4m_core.robot.kinematics`)."""
+    """`ForwardKinematics` that bound where the arm reaches (`m4m_core.robot.kinematics`)."""
 
     def wrist_reach(self) -> tuple[FloatArray, float]:
         """(centre (3,), radius m) of a ball holding the wrist link's origin in every state."""
@@ -76,7 +72,7 @@ class SphereModel(Protocol):
         ...
 
 
-class IKSolver(Protocol):
+class InverseKinematics(Protocol):
     """Inverse kinematics of one frame of the arm, returning limit-respecting solutions."""
 
     def solutions(
@@ -96,7 +92,7 @@ class IKSolver(Protocol):
 
 @runtime_checkable
 class TolerantIK(Protocol):
-    """An `IKSolver` that says how far its solutions' frames may miss their targets."""
+    """An `InverseKinematics` that says how far its solutions' frames may miss their targets."""
 
     @property
     def pose_tolerance(self) -> tuple[float, float]:
@@ -131,21 +127,6 @@ class FrameCollisionChecker(Protocol):
         ...
 
 
-@dataclass(frozen=True, slots=True)
-class Attachment:
-    """An object rigidly held by the gripper.
-
-    Attributes:
-        object: the held object (its pose field is ignored: the transform below places it).
-        frame: the robot frame the object is fixed to (the grasp frame).
-        frame_to_object: the object's pose in `frame`, as a `Pose`.
-    """
-
-    object: SceneObject
-    frame: str
-    frame_to_object: Pose
-
-
 class CollisionWorld(Protocol):
     """Builds collision checkers for a scene, per obstacle set and held object."""
 
@@ -156,29 +137,5 @@ class CollisionWorld(Protocol):
 
         The shelf parts (and any virtual table of the implementation) are always obstacles;
         `obstacle_ids` adds scene objects; the attached object is never its own obstacle.
-        """
-        ...
-
-
-class RetrievalPlanner(Protocol):
-    """``PlanRetrieval`` of the paper's Algorithm 1."""
-
-    def plan_retrieval(
-        self,
-        scene: Scene,
-        obstacle_ids: frozenset[int],
-        start_q: FloatArray,
-        deadline: Deadline,
-        rng: np.random.Generator,
-    ) -> RetrievalResult:
-        """Plan approach, grasp, lift and extraction of ``scene.ooi`` from `start_q`.
-
-        Args:
-            scene: the scene at its current object poses.
-            obstacle_ids: the objects treated as obstacles (the immovables for π̂, every object
-                for the final plan); the OoI is handled by the planner and may be included.
-            start_q: (7,) current arm state in rad.
-            deadline: the time budget.
-            rng: the only source of randomness.
         """
         ...

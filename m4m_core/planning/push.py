@@ -58,9 +58,9 @@ from m4m_core.planning.gripper_gate import GripperGate, gripper_gate
 from m4m_core.planning.joint_planner import JointPath, JointSpace
 from m4m_core.planning.ports import (
     ArmCollisionChecker,
-    ArmKinematics,
     CollisionWorld,
-    IKSolver,
+    ForwardKinematics,
+    InverseKinematics,
     WristReach,
 )
 from m4m_core.planning.status import PlanningStatus
@@ -130,8 +130,8 @@ class PushPorts:
             the final retrievals all refused their start state, and the run failed.)
     """
 
-    kinematics: ArmKinematics
-    ik: IKSolver
+    kinematics: ForwardKinematics
+    ik: InverseKinematics
     collision_world: CollisionWorld
     object_collision: ObjectCollision
     joint_planner: JointPathPlanner
@@ -613,7 +613,7 @@ def push_start_configurations(
     return [np.asarray(wrapped[i], dtype=np.float64) for i in order]
 
 
-def _beyond_reach(kinematics: ArmKinematics, target: JointArray) -> bool:
+def _beyond_reach(kinematics: ForwardKinematics, target: JointArray) -> bool:
     """Is the tool position ``target`` (3,) out of the arm's reach (no start can reach it)?
 
     The wrist lies within `WristReach.wrist_reach` of its centre, and the tool a fixed

@@ -54,6 +54,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
+from m4m_core.collision.arm import Attachment
 from m4m_core.deadline import Deadline
 from m4m_core.geometry import Pose
 from m4m_core.plan.model import JointTrajectory
@@ -70,11 +71,10 @@ from m4m_core.planning.joint_planner import JointPlanner, JointPlannerOptions, J
 from m4m_core.planning.level_planner import LevelPlanner, LevelPlannerOptions
 from m4m_core.planning.ports import (
     ArmCollisionChecker,
-    ArmKinematics,
-    Attachment,
     BoolArray,
     CollisionWorld,
-    IKSolver,
+    ForwardKinematics,
+    InverseKinematics,
 )
 from m4m_core.planning.status import PlanningStatus
 from m4m_core.planning.trajectory import TimingOptions, densify, segment_durations
@@ -354,7 +354,7 @@ class _LevelCandidate:
 
 
 class RetrievalPlannerImpl:
-    """The retrieval planner (the `RetrievalPlanner` port).
+    """The retrieval planner (the M4M loop's `m4m_core.planning.m4m.ports.RetrievalPort`).
 
     Args:
         kinematics: forward kinematics and Jacobians of the arm.
@@ -371,8 +371,8 @@ class RetrievalPlannerImpl:
 
     def __init__(
         self,
-        kinematics: ArmKinematics,
-        ik: IKSolver,
+        kinematics: ForwardKinematics,
+        ik: InverseKinematics,
         collision: CollisionWorld,
         options: RetrievalOptions | None = None,
         space: JointSpace | None = None,

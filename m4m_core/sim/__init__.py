@@ -4,7 +4,6 @@ from m4m_core.sim.constraints import ConstraintOptions, Violation, ViolationKind
 from m4m_core.sim.validator import (
     ExecutionOptions,
     PushOutcome,
-    PushSimulator,
     PushStatus,
     SimulationReport,
     SimulationStatus,
@@ -16,7 +15,6 @@ __all__ = [
     'ConstraintOptions',
     'ExecutionOptions',
     'PushOutcome',
-    'PushSimulator',
     'PushStatus',
     'SimWorld',
     'SimulationReport',

@@ -40,7 +40,6 @@ from collections import OrderedDict
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Protocol
 
 import numpy as np
 
@@ -371,31 +370,6 @@ class PushOutcome:
             wall_time=report.wall_time,
             resumed_time=report.resumed_time,
         )
-
-
-class PushSimulator(Protocol):
-    """The port through which the push planner validates candidate pushes.
-
-    Implemented in-process by `Validator` and over ROS by the sim_validator client.
-    """
-
-    def simulate_push(
-        self,
-        scene_poses: Mapping[int, Pose],
-        arm_start: Sequence[float],
-        trajectory: JointTrajectory,
-        pushed_object_id: int,
-    ) -> PushOutcome:
-        """Simulate one push trajectory from given object poses and arm state.
-
-        Args:
-            scene_poses: the current pose of (some or all) non-shelf objects by id; others are
-                at their scene poses.
-            arm_start: the arm's joint positions in `ARM_JOINTS` order before the push, rad.
-            trajectory: the push trajectory (approach, push, retreat).
-            pushed_object_id: the movable object the push is meant to move.
-        """
-        ...
 
 
 _CONTINUOUS = np.array([limit.continuous for limit in ARM_LIMITS])
@@ -902,7 +876,7 @@ class Validator:
         *,
         stop_at_first: bool = True,
     ) -> PushOutcome:
-        """Simulate one candidate push (`PushSimulator`); reference notes §2.5.
+        """Simulate one candidate push (the push validation's SimulatePush); reference notes §2.5.
 
         Args:
             scene_poses: current poses of some or all non-shelf objects (others: scene poses).

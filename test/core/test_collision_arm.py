@@ -8,10 +8,9 @@ import pytest
 from m4m_core.collision.arm import (
     ROBOT_BODY_ID,
     VIRTUAL_TABLE_ID,
-    ArmCollisionChecker,
     ArmCollisionOptions,
     ArmSphereModel,
-    AttachedObject,
+    Attachment,
     ExactArmChecker,
     SphereModelOptions,
 )
@@ -114,7 +113,6 @@ def test_home_is_free_and_padding_matches_clearance() -> None:
     scene = load_reference_scene(100000)
     home = np.array(HOME_ARM_POSITIONS)
     for checker in (ArmSphereModel(scene), ExactArmChecker(scene)):
-        assert isinstance(checker, ArmCollisionChecker)
         assert not checker.in_collision(home[None])[0]
         assert checker.colliding_objects(home) == frozenset()
     model = ArmSphereModel(scene)
@@ -171,14 +169,14 @@ def test_attached_object_is_checked_but_not_against_itself() -> None:
     home = np.array(HOME_ARM_POSITIONS)
     grasp = Pose.from_matrix(ARM.fk(home, GRASP_FRAME))
     # Carry the OoI 10 cm ahead of the grasp frame at home: free of the shelf there.
-    held = AttachedObject(ooi, Pose((0.1, 0.0, 0.0)))
+    held = Attachment(ooi, GRASP_FRAME, Pose((0.1, 0.0, 0.0)))
     options = ArmCollisionOptions(attached=held)
     for checker in (ExactArmChecker(scene, options), ArmSphereModel(scene, options)):
         assert ooi.id not in checker.colliding_objects(home)
     # Held where an immovable obstacle stands, it collides with that obstacle.
     obstacle = scene.obstacles[0]
-    overlapping = AttachedObject.from_grasp(ooi.moved_to(obstacle.pose), grasp)
-    assert overlapping.obj.id == ooi.id
+    overlapping = Attachment.from_grasp(ooi.moved_to(obstacle.pose), grasp)
+    assert overlapping.object.id == ooi.id
     options = ArmCollisionOptions(attached=overlapping)
     exact_hits = ExactArmChecker(scene, options).colliding_objects(home)
     sphere_model = ArmSphereModel(scene, options)

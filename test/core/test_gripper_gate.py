@@ -20,7 +20,7 @@ from m4m_core.geometry import Pose
 from m4m_core.planning.grasps import GraspOptions, sample_grasps
 from m4m_core.planning.gripper_gate import gripper_gate
 from m4m_core.planning.push import PushOptions, plan_push
-from m4m_core.robot.ik import IKSolver as NumericIKSolver
+from m4m_core.robot.ik import IKSolver
 from m4m_core.robot.kinematics import default_arm
 from m4m_core.robot.pr2 import ARM_LIMITS, GRASP_FRAME, HOME_ARM_POSITIONS, TOOL_FRAME
 from m4m_core.scene.library import load_reference_scene
@@ -159,7 +159,7 @@ class UntolerantIK:
 class CountingIK(NumericIK):
     """The project's IK, counting the targets it is asked to solve."""
 
-    def __init__(self, solver: NumericIKSolver | None = None) -> None:
+    def __init__(self, solver: IKSolver | None = None) -> None:
         super().__init__(solver)
         self.targets = 0
 

@@ -8,12 +8,11 @@ import math
 import numpy as np
 import pytest
 
-from m4m_core.collision.arm import ArmCollisionOptions, ArmSphereModel
+from m4m_core.collision.arm import ArmCollisionOptions, ArmSphereModel, Attachment
 from m4m_core.deadline import Deadline
 from m4m_core.geometry import Pose
 from m4m_core.planning.joint_planner import JointSpace
 from m4m_core.planning.ngr import NGR, NGROptions, build_ngr
-from m4m_core.planning.ports import Attachment
 from m4m_core.planning.retrieval import RetrievalPlannerImpl, RetrievalResult
 from m4m_core.robot.kinematics import default_arm
 from m4m_core.robot.pr2 import GRASP_FRAME, HOME_ARM_POSITIONS

@@ -21,10 +21,11 @@ from m4m_core.baselines.ompl_mamo import (
     grasp_tail_from_retrieval,
     plan_ompl_mamo,
 )
+from m4m_core.collision.arm import Attachment
 from m4m_core.deadline import Deadline
 from m4m_core.geometry import Pose
 from m4m_core.plan.model import JointTrajectory, PlanStep, StepKind
-from m4m_core.planning.ports import ArmCollisionChecker, Attachment
+from m4m_core.planning.ports import ArmCollisionChecker
 from m4m_core.robot.kinematics import default_arm
 from m4m_core.robot.pr2 import ARM_JOINTS, HOME_ARM_POSITIONS
 from m4m_core.scene.library import load_reference_scene

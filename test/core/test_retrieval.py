@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from m4m_core.collision.arm import ArmCollisionOptions, AttachedObject, ExactArmChecker
+from m4m_core.collision.arm import ArmCollisionOptions, Attachment, ExactArmChecker
 from m4m_core.deadline import Deadline
 from m4m_core.geometry import Pose
 from m4m_core.plan.model import Plan, PlanStep, StepKind
@@ -155,7 +155,9 @@ def test_trajectory_is_free_under_the_exact_checker(results, scene_id: str) -> N
     )
     carrying = ExactArmChecker(
         scene,
-        ArmCollisionOptions(object_ids=others, attached=AttachedObject(scene.ooi, held_at)),
+        ArmCollisionOptions(
+            object_ids=others, attached=Attachment(scene.ooi, GRASP_FRAME, held_at)
+        ),
     )
     # From the end of the lift on, the held OoI (and arm) are free too.
     lift_end = (
@@ -354,7 +356,10 @@ def test_a_blocked_straight_retreat_gives_way_to_a_level_path_home() -> None:
     )
     others = frozenset(o.id for o in scene.obstacles) | frozenset(o.id for o in scene.shelf_parts)
     carrying = ExactArmChecker(
-        scene, ArmCollisionOptions(object_ids=others, attached=AttachedObject(scene.ooi, held_at))
+        scene,
+        ArmCollisionOptions(
+            object_ids=others, attached=Attachment(scene.ooi, GRASP_FRAME, held_at)
+        ),
     )
     assert not carrying.in_collision(carried).any()
     step = PlanStep(StepKind.RETRIEVE, result.trajectory, grasp_index=g)

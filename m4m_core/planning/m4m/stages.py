@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from m4m_core.collision.arm import ArmCollisionOptions, ArmSphereModel
+from m4m_core.collision.arm import ArmCollisionOptions, ArmSphereModel, Attachment
 from m4m_core.deadline import Deadline
 from m4m_core.geometry import Pose
 from m4m_core.mapf.cbs import MapfResult, MapfStatus
@@ -25,8 +25,7 @@ from m4m_core.planning.m4m.ports import (
     RetrievalPort,
 )
 from m4m_core.planning.ngr import NGR, NGROptions, build_ngr
-from m4m_core.planning.ports import ArmKinematics as ArmKinematicsModel
-from m4m_core.planning.ports import Attachment
+from m4m_core.planning.ports import ForwardKinematics
 from m4m_core.planning.push import PushPlanResult
 from m4m_core.planning.push_room import PushRoomGoalRegion, PushRoomOptions
 from m4m_core.robot.pr2 import GRASP_FRAME
@@ -69,7 +68,7 @@ class NgrFromRetrieval:
             planner's `RetrievalOptions.finger_opening`).
     """
 
-    kinematics: ArmKinematicsModel
+    kinematics: ForwardKinematics
     options: NGROptions = field(default_factory=NGROptions)
     open_gripper: bool = False
     finger_opening: float = 0.5
