@@ -26,7 +26,8 @@ from m4m_core.collision.arm import (
 from m4m_core.geometry import Pose
 from m4m_core.planning.ports import ArmCollisionChecker
 from m4m_core.robot.pr2 import GRASP_FRAME
-from m4m_core.sim.validator import ExecutionOptions, Validator
+from m4m_core.sim.execution_options import ExecutionOptions
+from m4m_core.sim.validator import Validator
 
 if TYPE_CHECKING:
     from m4m_core.baselines.dogar import DogarOptions, DogarPorts

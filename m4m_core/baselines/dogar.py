@@ -62,7 +62,7 @@ from m4m_core.planning.trajectory import TimingOptions, profile
 from m4m_core.robot.pr2 import HOME_ARM_POSITIONS
 from m4m_core.scene.model import ObjectKind, Scene
 from m4m_core.scene.shelf import INTERIOR_MAX, INTERIOR_MIN
-from m4m_core.sim.validator import SimulationReport
+from m4m_core.sim.report import SimulationReport
 
 JointArray = NDArray[np.float64]
 XY = tuple[float, float]

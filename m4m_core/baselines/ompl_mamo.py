@@ -66,7 +66,7 @@ from m4m_core.planning.status import PlanningStatus
 from m4m_core.planning.trajectory import TimingOptions, segment_durations, whole_steps
 from m4m_core.robot.pr2 import ARM_JOINTS, ARM_LIMITS, GRASP_FRAME, HOME_ARM_POSITIONS, TOOL_FRAME
 from m4m_core.scene.model import Scene
-from m4m_core.sim.validator import SimulationReport
+from m4m_core.sim.report import SimulationReport
 from m4m_core.sim.world import STEPS_PER_SECOND
 
 FloatArray = NDArray[np.float64]

@@ -43,7 +43,7 @@ from m4m_core.planning.ports import ArmCollisionChecker
 from m4m_core.planning.status import PlanningStatus
 from m4m_core.robot.pr2 import HOME_ARM_POSITIONS
 from m4m_core.scene.model import Scene
-from m4m_core.sim.validator import SimulationReport
+from m4m_core.sim.report import SimulationReport
 
 FloatArray = NDArray[np.float64]
 

@@ -37,7 +37,8 @@ from m4m_core.robot.ik import IKSolver
 from m4m_core.robot.pr2 import ARM_LIMITS, HOME_ARM_POSITIONS, TOOL_FRAME
 from m4m_core.scene.library import load_reference_scene, reference_scene_ids
 from m4m_core.scene.model import Scene
-from m4m_core.sim.validator import ExecutionOptions, Validator
+from m4m_core.sim.execution_options import ExecutionOptions
+from m4m_core.sim.validator import Validator
 from m4m_core.sim.world import (
     DEFAULT_SOLVER_ITERATIONS,
     DEFAULT_SOLVER_RESIDUAL_THRESHOLD,

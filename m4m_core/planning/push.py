@@ -205,7 +205,7 @@ class PushOptions:
             preferred. The M4M loop replans from wherever the partial push leaves the objects.
         min_partial_advance: how far a partial push's tool must go beyond the stand-off, so
             that it moves the object, metres (> 0). The simulation still requires the object
-            to move (`m4m_core.sim.validator.ExecutionOptions.min_push_displacement`).
+            to move (`m4m_core.sim.execution_options.ExecutionOptions.min_push_displacement`).
     """
 
     sigma: float = 0.025

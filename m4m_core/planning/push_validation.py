@@ -39,7 +39,7 @@ from m4m_core.deadline import Deadline
 from m4m_core.geometry import Pose
 from m4m_core.plan.model import JointTrajectory, PlanStep, StepKind
 from m4m_core.planning.push import PushCandidate
-from m4m_core.sim.validator import PushOutcome, SimulationReport
+from m4m_core.sim.report import PushOutcome, SimulationReport
 
 Selection = Literal['first', 'closest']
 

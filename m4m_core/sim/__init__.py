@@ -1,14 +1,9 @@
 """PyBullet simulation: the world of a scene and the PR2, constraint checks, plan validation."""
 
 from m4m_core.sim.constraints import ConstraintOptions, Violation, ViolationKind
-from m4m_core.sim.validator import (
-    ExecutionOptions,
-    PushOutcome,
-    PushStatus,
-    SimulationReport,
-    SimulationStatus,
-    Validator,
-)
+from m4m_core.sim.execution_options import ExecutionOptions
+from m4m_core.sim.report import PushOutcome, PushStatus, SimulationReport, SimulationStatus
+from m4m_core.sim.validator import Validator
 from m4m_core.sim.world import SimWorld
 
 __all__ = [

@@ -45,7 +45,8 @@ from m4m_core.sim.constraints import (
     Violation,
     ViolationKind,
 )
-from m4m_core.sim.validator import ExecutionOptions, create_world, distance_to_object
+from m4m_core.sim.execution import create_world, distance_to_object
+from m4m_core.sim.execution_options import ExecutionOptions
 from m4m_core.sim.world import RIGID_JOINTS, STEPS_PER_SECOND, TIME_STEP
 
 MAX_FINGER_POSITION = 0.548

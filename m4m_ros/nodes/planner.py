@@ -85,7 +85,8 @@ from m4m_core.planning.push_validation import (
 )
 from m4m_core.planning.status import PlanningStatus
 from m4m_core.scene.model import ObjectKind, Scene
-from m4m_core.sim.validator import PushOutcome, PushStatus, SimulationReport, Validator
+from m4m_core.sim.report import PushOutcome, PushStatus, SimulationReport
+from m4m_core.sim.validator import Validator
 from m4m_ros.action_client import LockedActionClient
 from m4m_ros.conversions import (
     MessageError,

@@ -42,8 +42,8 @@ from m4m_core.scene.errors import SceneError
 from m4m_core.scene.library import load_scene
 from m4m_core.scene.model import ObjectKind, Scene
 from m4m_core.sim.constraints import ConstraintOptions
+from m4m_core.sim.execution_options import ExecutionOptions
 from m4m_core.sim.live import MAX_FINGER_POSITION, LiveSim, LiveSimOptions
-from m4m_core.sim.validator import ExecutionOptions
 from m4m_core.sim.world import STEPS_PER_SECOND
 from m4m_ros.conversions import (
     PLANNING_FRAME,

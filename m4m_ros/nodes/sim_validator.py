@@ -33,7 +33,8 @@ from m4m_core.geometry import Pose
 from m4m_core.plan.model import PlanError, PlanStep, StepKind
 from m4m_core.scene.model import ObjectKind, Scene
 from m4m_core.sim.constraints import ConstraintOptions
-from m4m_core.sim.validator import ExecutionOptions, Validator
+from m4m_core.sim.execution_options import ExecutionOptions
+from m4m_core.sim.validator import Validator
 from m4m_ros.conversions import MessageError, pose_to_msg, trajectory_from_msg, violation_to_msg
 from m4m_ros.nodes import run_node
 from m4m_ros.nodes.arm_planner import RequestError, request_scene, start_positions, time_budget

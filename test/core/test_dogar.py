@@ -35,7 +35,8 @@ from m4m_core.robot.pr2 import ARM_JOINTS, HOME_ARM_POSITIONS
 from m4m_core.scene.library import load_reference_scene
 from m4m_core.scene.model import ObjectKind, Scene
 from m4m_core.scene.shelf import INTERIOR_MAX, INTERIOR_MIN
-from m4m_core.sim.validator import PushOutcome, PushStatus, SimulationReport, Validator
+from m4m_core.sim.report import PushOutcome, PushStatus, SimulationReport
+from m4m_core.sim.validator import Validator
 
 HOME = np.asarray(HOME_ARM_POSITIONS)
 

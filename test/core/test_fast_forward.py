@@ -37,8 +37,10 @@ from m4m_core.plan.model import JointTrajectory, PlanStep, StepKind
 from m4m_core.robot.pr2 import ARM_LIMITS, HOME_ARM_POSITIONS
 from m4m_core.scene.model import ObjectKind, Scene
 from m4m_core.sim.constraints import ViolationKind
+from m4m_core.sim.execution_options import ExecutionOptions
 from m4m_core.sim.fast_forward import FastForward
-from m4m_core.sim.validator import ExecutionOptions, SimulationReport, Validator
+from m4m_core.sim.report import SimulationReport
+from m4m_core.sim.validator import Validator
 from m4m_core.sim.world import SimWorld
 
 STEPPED = ExecutionOptions(fast_forward=False)

@@ -28,8 +28,9 @@ from m4m_core.plan.model import JointTrajectory, PlanStep, StepKind
 from m4m_core.robot.pr2 import ARM_JOINTS, HOME_ARM_POSITIONS, TORSO_JOINT, TORSO_POSITION
 from m4m_core.scene.model import ObjectKind, Scene
 from m4m_core.sim.constraints import ViolationKind
+from m4m_core.sim.execution_options import ExecutionOptions
 from m4m_core.sim.live import LiveSim, LiveSimOptions, wrapped_joint_gap
-from m4m_core.sim.validator import ExecutionOptions, Validator
+from m4m_core.sim.validator import Validator
 
 PUSHED = 7
 LANE_END = 0.60

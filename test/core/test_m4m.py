@@ -40,7 +40,8 @@ from m4m_core.scene.library import load_reference_scene
 from m4m_core.scene.model import ObjectKind, Scene, SceneObject, Shape
 from m4m_core.scene.shelf import FLOOR_TOP_Z, shelf_part_poses
 from m4m_core.sim.constraints import Violation, ViolationKind
-from m4m_core.sim.validator import PushOutcome, PushStatus, SimulationReport, Validator
+from m4m_core.sim.report import PushOutcome, PushStatus, SimulationReport
+from m4m_core.sim.validator import Validator
 from m4m_core.wiring import default_ports, plan_scene
 
 NGR_X = (0.6, 0.9)

@@ -31,7 +31,8 @@ from m4m_core.robot.pr2 import ARM_JOINTS, HOME_ARM_POSITIONS
 from m4m_core.scene.library import load_reference_scene
 from m4m_core.scene.model import Scene
 from m4m_core.sim.constraints import Violation, ViolationKind
-from m4m_core.sim.validator import SimulationReport, Validator
+from m4m_core.sim.report import SimulationReport
+from m4m_core.sim.validator import Validator
 from m4m_core.sim.world import STEPS_PER_SECOND
 
 HOME = np.asarray(HOME_ARM_POSITIONS)

@@ -16,7 +16,7 @@ from m4m_core.plan.model import JointTrajectory, PlanStep, StepKind
 from m4m_core.planning.push import PushCandidate
 from m4m_core.planning.push_validation import PushValidation, choose
 from m4m_core.sim.constraints import Violation, ViolationKind
-from m4m_core.sim.validator import PushOutcome, PushStatus, SimulationReport
+from m4m_core.sim.report import PushOutcome, PushStatus, SimulationReport
 
 OBJECT = 10
 START = Pose((0.75, -0.5, 0.85))

@@ -27,7 +27,8 @@ from m4m_core.robot.kinematics import default_arm
 from m4m_core.robot.pr2 import ARM_JOINTS, ARM_LIMITS, GRASP_FRAME, HOME_ARM_POSITIONS
 from m4m_core.scene.library import load_reference_scene
 from m4m_core.scene.model import Scene
-from m4m_core.sim.validator import Validator, distance_to_object
+from m4m_core.sim.execution import distance_to_object
+from m4m_core.sim.validator import Validator
 from m4m_core.wiring import ArmCollisionWorld, NumericIK
 
 HOME = np.array(HOME_ARM_POSITIONS)

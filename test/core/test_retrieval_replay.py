@@ -18,7 +18,8 @@ from m4m_core.robot.kinematics import default_arm
 from m4m_core.robot.pr2 import HOME_ARM_POSITIONS
 from m4m_core.scene.library import load_reference_scene
 from m4m_core.scene.shelf import FLOOR_TOP_Z, INTERIOR_MIN
-from m4m_core.sim.validator import SimulationStatus, Validator
+from m4m_core.sim.report import SimulationStatus
+from m4m_core.sim.validator import Validator
 from m4m_core.wiring import ArmCollisionWorld, NumericIK
 
 pytestmark = pytest.mark.slow

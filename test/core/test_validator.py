@@ -41,7 +41,9 @@ from m4m_core.sim.constraints import (
     Violation,
     ViolationKind,
 )
-from m4m_core.sim.validator import ExecutionOptions, PushStatus, SimulationStatus, Validator
+from m4m_core.sim.execution_options import ExecutionOptions
+from m4m_core.sim.report import PushStatus, SimulationStatus
+from m4m_core.sim.validator import Validator
 from m4m_core.sim.world import TIME_STEP, SimWorld
 
 FAR = 8

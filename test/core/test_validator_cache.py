@@ -24,7 +24,9 @@ from m4m_core.robot.pr2 import HOME_ARM_POSITIONS
 from m4m_core.scene.library import load_reference_scene
 from m4m_core.scene.model import ObjectKind, Scene
 from m4m_core.sim.constraints import ViolationKind
-from m4m_core.sim.validator import ExecutionOptions, SimulationReport, Validator
+from m4m_core.sim.execution_options import ExecutionOptions
+from m4m_core.sim.report import SimulationReport
+from m4m_core.sim.validator import Validator
 from m4m_core.wiring import default_ports
 
 PUSHES = 3

@@ -18,7 +18,7 @@ from m4m_core.planning.push import PushCandidate, PushPlanResult
 from m4m_core.planning.push_validation import ValidationResult
 from m4m_core.planning.status import PlanningStatus
 from m4m_core.scene.model import Scene
-from m4m_core.sim.validator import SimulationReport
+from m4m_core.sim.report import SimulationReport
 
 JointArray = NDArray[np.float64]
 XY = tuple[float, float]
