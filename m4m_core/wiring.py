@@ -17,12 +17,9 @@ from typing import TYPE_CHECKING, Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from m4m_core.collision.arm import (
-    ArmCollisionOptions,
-    ArmSphereModel,
-    Attachment,
-    ExactArmChecker,
-)
+from m4m_core.collision.arm_exact import ExactArmChecker
+from m4m_core.collision.arm_spheres import ArmSphereModel
+from m4m_core.collision.arm_world import ArmCollisionOptions, Attachment
 from m4m_core.geometry import Pose
 from m4m_core.planning.ports import ArmCollisionChecker
 from m4m_core.robot.pr2 import GRASP_FRAME

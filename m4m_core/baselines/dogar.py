@@ -43,7 +43,8 @@ from numpy.typing import NDArray
 
 from m4m_core.baselines.status import RETRIEVAL_FAILURES, BaselineStatus
 from m4m_core.bench.algorithms import AlgorithmRun, baseline_run
-from m4m_core.collision.arm import ArmCollisionOptions, ArmSphereModel
+from m4m_core.collision.arm_spheres import ArmSphereModel
+from m4m_core.collision.arm_world import ArmCollisionOptions
 from m4m_core.deadline import Deadline
 from m4m_core.geometry import Pose
 from m4m_core.plan.model import Plan, PlanStep, StepKind

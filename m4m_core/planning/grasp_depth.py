@@ -48,7 +48,7 @@ import fcl
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from m4m_core.collision.arm import primitive_shape
+from m4m_core.collision.arm_world import primitive_shape
 from m4m_core.collision.objects import object_geometry_cached
 from m4m_core.collision.primitives import fcl_geometry, fcl_transform_from_matrix
 from m4m_core.geometry import Pose, rotation_matrix

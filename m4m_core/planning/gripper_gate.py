@@ -3,9 +3,10 @@
 The wrist roll link, the gripper and its fingers (and a held object) keep their pose relative
 to the grasp and tool frames whatever the arm configuration. So where they collide with the
 obstacles at a target pose of one of those frames, every IK solution of that pose collides too
-(the IK's tolerances allowed for, `m4m_core.collision.arm.ExactArmChecker.frame_in_collision`),
-and a planner that rejects colliding solutions would drop them all. The gate drops the target
-before it is solved: the planners yield the same grasps and pushes, sooner. (Measured on
+(the IK's tolerances allowed for,
+`m4m_core.collision.arm_exact.ExactArmChecker.frame_in_collision`), and a planner that rejects
+colliding solutions would drop them all. The gate drops the target before it is solved: the
+planners yield the same grasps and pushes, sooner. (Measured on
 level-3 problem 300004: 150 of the 152 grasp heights with IK solutions had every solution
 rejected for the gripper; those were the final retrievals' NO_GRASP.)
 """

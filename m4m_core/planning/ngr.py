@@ -33,7 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.ndimage import distance_transform_edt
 
-from m4m_core.collision.arm import Attachment
+from m4m_core.collision.arm_world import Attachment
 from m4m_core.collision.primitives import box_signed_distance, cylinder_signed_distance
 from m4m_core.geometry import Pose, Vector3
 from m4m_core.planning.joint_planner import JointSpace

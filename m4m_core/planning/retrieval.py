@@ -54,7 +54,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
-from m4m_core.collision.arm import Attachment
+from m4m_core.collision.arm_world import Attachment
 from m4m_core.deadline import Deadline
 from m4m_core.geometry import Pose
 from m4m_core.plan.model import JointTrajectory

@@ -5,14 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from m4m_core.collision.arm import (
+from m4m_core.collision.arm_exact import ExactArmChecker
+from m4m_core.collision.arm_spheres import ArmSphereModel, SphereModelOptions
+from m4m_core.collision.arm_world import (
     ROBOT_BODY_ID,
     VIRTUAL_TABLE_ID,
     ArmCollisionOptions,
-    ArmSphereModel,
     Attachment,
-    ExactArmChecker,
-    SphereModelOptions,
 )
 from m4m_core.geometry import Pose
 from m4m_core.robot.kinematics import default_arm

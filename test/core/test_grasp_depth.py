@@ -8,7 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from m4m_core.collision.arm import ArmCollisionOptions, ExactArmChecker
+from m4m_core.collision.arm_exact import ExactArmChecker
+from m4m_core.collision.arm_world import ArmCollisionOptions
 from m4m_core.geometry import Pose
 from m4m_core.planning.grasp_depth import GraspDepth, support
 from m4m_core.robot.kinematics import default_arm

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from numpy.typing import NDArray
 
-from m4m_core.collision.arm import ExactArmChecker
+from m4m_core.collision.arm_exact import ExactArmChecker
 from m4m_core.deadline import Deadline
 from m4m_core.geometry import Pose
 from m4m_core.planning.grasps import GraspOptions, sample_grasps

@@ -8,7 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from m4m_core.collision.arm import ArmCollisionOptions, ArmSphereModel, Attachment
+from m4m_core.collision.arm_spheres import ArmSphereModel
+from m4m_core.collision.arm_world import ArmCollisionOptions, Attachment
 from m4m_core.deadline import Deadline
 from m4m_core.geometry import Pose
 from m4m_core.planning.joint_planner import JointSpace

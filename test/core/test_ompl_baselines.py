@@ -21,7 +21,7 @@ from m4m_core.baselines.ompl_mamo import (
     grasp_tail_from_retrieval,
     plan_ompl_mamo,
 )
-from m4m_core.collision.arm import Attachment
+from m4m_core.collision.arm_world import Attachment
 from m4m_core.deadline import Deadline
 from m4m_core.geometry import Pose
 from m4m_core.plan.model import JointTrajectory, PlanStep, StepKind

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from m4m_core.collision.arm import ArmCollisionOptions, Attachment, ExactArmChecker
+from m4m_core.collision.arm_exact import ExactArmChecker
+from m4m_core.collision.arm_world import ArmCollisionOptions, Attachment
 from m4m_core.deadline import Deadline
 from m4m_core.geometry import Pose
 from m4m_core.plan.model import Plan, PlanStep, StepKind

@@ -7,7 +7,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from m4m_core.collision.arm import ArmCollisionOptions, ArmSphereModel, Attachment
+from m4m_core.collision.arm_spheres import ArmSphereModel
+from m4m_core.collision.arm_world import ArmCollisionOptions, Attachment
 from m4m_core.deadline import Deadline
 from m4m_core.geometry import Pose
 from m4m_core.mapf.cbs import MapfResult, MapfStatus
