@@ -14,12 +14,12 @@ from pathlib import Path
 
 import numpy as np
 
-from m4m_core.cli.bench_sim_cmd import sweep_push
 from m4m_core.plan.model import PlanStep, StepKind
 from m4m_core.render.snapshot import render_snapshot
 from m4m_core.render.topdown import render_topdown
 from m4m_core.scene.errors import SceneError
 from m4m_core.scene.library import load_scene
+from m4m_core.sim.scripted import sweep_push
 from m4m_core.sim.validator import Validator
 
 DEFAULT_SCENE = '200000'

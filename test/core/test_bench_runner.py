@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import pytest
-from conftest_sim import lane_scene, still
+from sim_scenes import lane_scene, still
 
 from m4m_core.baselines.status import BaselineStatus
 from m4m_core.bench import algorithms

@@ -14,7 +14,9 @@ from typing import Any, cast
 import numpy as np
 import pybullet
 import pytest
-from conftest_sim import (
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from sim_scenes import (
     LANE_START_X,
     LANE_Y,
     OOI_ID,
@@ -29,10 +31,7 @@ from conftest_sim import (
     shelf_objects,
     still,
 )
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
-from m4m_core.cli.bench_sim_cmd import timed_trajectory, tool_line
 from m4m_core.plan.model import JointTrajectory, PlanStep, StepKind
 from m4m_core.robot.pr2 import ARM_LIMITS, HOME_ARM_POSITIONS
 from m4m_core.scene.model import ObjectKind, Scene
@@ -40,6 +39,7 @@ from m4m_core.sim.constraints import ViolationKind
 from m4m_core.sim.execution_options import ExecutionOptions
 from m4m_core.sim.fast_forward import FastForward
 from m4m_core.sim.report import SimulationReport
+from m4m_core.sim.scripted import timed_trajectory, tool_line
 from m4m_core.sim.validator import Validator
 from m4m_core.sim.world import SimWorld
 

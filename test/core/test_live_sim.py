@@ -1,6 +1,6 @@
 """The streaming simulation (`LiveSim`): tracking, agreement with the Validator, grasping.
 
-Scenes and tool-line trajectories come from `conftest_sim` (the tool sweeps along +x in a lane
+Scenes and tool-line trajectories come from `sim_scenes` (the tool sweeps along +x in a lane
 of the shelf); the offline `Validator` is the independent reference for the final poses.
 """
 
@@ -12,7 +12,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from conftest_sim import (
+from sim_scenes import (
     LANE_Y,
     OOI_ID,
     cylinder,
@@ -23,13 +23,13 @@ from conftest_sim import (
     shelf_objects,
 )
 
-from m4m_core.cli.bench_sim_cmd import timed_trajectory
 from m4m_core.plan.model import JointTrajectory, PlanStep, StepKind
 from m4m_core.robot.pr2 import ARM_JOINTS, HOME_ARM_POSITIONS, TORSO_JOINT, TORSO_POSITION
 from m4m_core.scene.model import ObjectKind, Scene
 from m4m_core.sim.constraints import ViolationKind
 from m4m_core.sim.execution_options import ExecutionOptions
 from m4m_core.sim.live import LiveSim, LiveSimOptions, wrapped_joint_gap
+from m4m_core.sim.scripted import timed_trajectory
 from m4m_core.sim.validator import Validator
 
 PUSHED = 7

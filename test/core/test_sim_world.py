@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import pybullet
 import pytest
-from conftest_sim import LANE_Y, box, cylinder, lane_scene
 from matplotlib import image as mpl_image
+from sim_scenes import LANE_Y, box, cylinder, lane_scene
 
 from m4m_core.geometry import Pose
 from m4m_core.render.snapshot import render_snapshot

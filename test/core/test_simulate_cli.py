@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 
 import pytest
-from conftest_sim import LANE_Y, box, lane_push, lane_scene, still
+from sim_scenes import LANE_Y, box, lane_push, lane_scene, still
 
 from m4m_core.cli import simulate_cmd
 from m4m_core.plan.io import plan_to_dict, write_plan

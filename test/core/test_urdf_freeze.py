@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import pybullet
 import pytest
-from conftest_sim import lane_scene
 from pybullet_utils.bullet_client import BulletClient
+from sim_scenes import lane_scene
 
 from m4m_core.geometry import quaternion_from_rpy, rotation_matrix
 from m4m_core.robot.kinematics import default_arm

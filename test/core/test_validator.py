@@ -1,6 +1,6 @@
 """The PyBullet validator with the real PR2 URDF: violations, pushes, retrieval, determinism.
 
-Trajectories move the tool along a straight lane into the shelf (see `conftest_sim`); each
+Trajectories move the tool along a straight lane into the shelf (see `sim_scenes`); each
 scenario is checked against a control (the same motion without the object involved) or against
 a quantity computed independently of the constraint checker (final poses).
 """
@@ -13,7 +13,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from conftest_sim import (
+from sim_scenes import (
     LANE_Y,
     OOI_ID,
     PUSH_Z,
@@ -28,7 +28,6 @@ from conftest_sim import (
     still,
 )
 
-from m4m_core.cli.bench_sim_cmd import timed_trajectory, tool_line
 from m4m_core.geometry import Pose, tilt_angle
 from m4m_core.plan.model import JointTrajectory, PlanError, PlanStep, StepKind
 from m4m_core.robot.pr2 import ARM_LIMITS, HOME_ARM_POSITIONS
@@ -43,6 +42,7 @@ from m4m_core.sim.constraints import (
 )
 from m4m_core.sim.execution_options import ExecutionOptions
 from m4m_core.sim.report import PushStatus, SimulationStatus
+from m4m_core.sim.scripted import timed_trajectory, tool_line
 from m4m_core.sim.validator import Validator
 from m4m_core.sim.world import TIME_STEP, SimWorld
 

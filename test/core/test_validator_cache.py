@@ -14,7 +14,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 import pytest
-from conftest_sim import LANE_Y, box, cylinder, lane_push, lane_scene, still
+from sim_scenes import LANE_Y, box, cylinder, lane_push, lane_scene, still
 
 from m4m_core.deadline import Deadline
 from m4m_core.plan.model import PlanStep, StepKind

@@ -28,13 +28,13 @@ from node_processes import SpinningNode, stop_node, wait_for  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
-from m4m_core.cli.bench_sim_cmd import timed_trajectory  # noqa: E402
 from m4m_core.deadline import Deadline  # noqa: E402
 from m4m_core.plan.model import Plan, PlanStep, StepKind  # noqa: E402
 from m4m_core.planning.retrieval import RetrievalPlannerImpl  # noqa: E402
 from m4m_core.robot.kinematics import default_arm  # noqa: E402
 from m4m_core.robot.pr2 import ARM_JOINTS, HOME_ARM_POSITIONS  # noqa: E402
 from m4m_core.scene.library import load_reference_scene  # noqa: E402
+from m4m_core.sim.scripted import timed_trajectory  # noqa: E402
 from m4m_core.wiring import ArmCollisionWorld, NumericIK  # noqa: E402
 from m4m_ros.action_client import LockedActionClient  # noqa: E402
 from m4m_ros.conversions import plan_to_msg  # noqa: E402

@@ -14,12 +14,12 @@ import math
 
 import numpy as np
 
-from m4m_core.cli.bench_sim_cmd import timed_trajectory, tool_line
 from m4m_core.geometry import Pose
 from m4m_core.plan.model import JointTrajectory
 from m4m_core.robot.pr2 import HOME_ARM_POSITIONS
 from m4m_core.scene.model import ObjectKind, Scene, SceneObject, Shape
 from m4m_core.scene.shelf import FLOOR_TOP_Z, SHELF_FRICTION, shelf_part_poses
+from m4m_core.sim.scripted import timed_trajectory, tool_line
 
 LANE_Y = -0.5
 PUSH_Z = 0.85
