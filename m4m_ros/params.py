@@ -9,12 +9,16 @@ change with that message as the reason.
 Convention (nothing else is parsed):
 
 - **Description**: the field's entry in the class docstring's Google ``Attributes:`` section
-  (where the units and bounds are stated), or ``metadata['description']``.
-- **Ranges**: optional field metadata ``min`` and ``max`` (inclusive, in the field's unit) become
-  the descriptor's ``floating_point_range`` (float fields) or ``integer_range`` (int fields), so
-  ``ros2 param describe`` shows them and rclpy rejects values outside them. Example::
+  (where the units and bounds are stated), or ``metadata['description']``
+  (`m4m_core.options.option_fields`).
+- **Ranges**: the bounds declared with `m4m_core.options.bound` (``min``, ``max``, in the
+  field's unit) become the descriptor's ``floating_point_range`` (float fields) or
+  ``integer_range`` (int fields), so ``ros2 param describe`` shows them and rclpy rejects values
+  outside them. Descriptor ranges are inclusive, so an exclusive bound becomes the nearest value
+  inside it: the next representable float (`math.nextafter`) or the next integer. The range
+  then holds exactly the values the dataclass accepts. Example::
 
-      time_budget: float = field(default=60.0, metadata={'min': 0.0, 'max': 600.0})
+      time_budget: float = field(default=60.0, metadata=bound(unit='s', min=0.0, max=600.0))
 
 - **Read-only**: field metadata ``read_only: True`` (for settings a node reads only at start).
 - **Types**: ``bool``, ``int``, ``float``, ``str``, an `enum.Enum` (a string parameter holding
@@ -29,7 +33,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
-import inspect
+import math
 import sys
 import typing
 from collections.abc import Collection, Mapping
@@ -43,6 +47,8 @@ from rcl_interfaces.msg import (
 )
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+
+from m4m_core.options import Bound, option_fields
 
 T = TypeVar('T')
 
@@ -99,30 +105,6 @@ class _FieldSpec:
         return value
 
 
-def field_docs(options_cls: type) -> dict[str, str]:
-    """Per field, its text in the class docstring's ``Attributes:`` section (one line)."""
-    doc = inspect.cleandoc(options_cls.__doc__ or '')
-    docs: dict[str, list[str]] = {}
-    current: list[str] | None = None
-    inside = False
-    for line in doc.splitlines():
-        if line.strip() == 'Attributes:':
-            inside = True
-            continue
-        if not inside:
-            continue
-        if line and not line.startswith(' '):
-            break
-        stripped = line.strip()
-        indent = len(line) - len(line.lstrip())
-        name, sep, text = stripped.partition(':')
-        if indent == 4 and sep and name.isidentifier():
-            current = docs.setdefault(name, [text.strip()])
-        elif current is not None and stripped:
-            current.append(stripped)
-    return {name: ' '.join(parts) for name, parts in docs.items()}
-
-
 def _spec(options_cls: type, field: dataclasses.Field[Any], hint: Any, prefix: str) -> _FieldSpec:
     name = prefix + field.name
     origin = typing.get_origin(hint)
@@ -159,20 +141,24 @@ def _specs(options_cls: type, prefix: str, exclude: Collection[str]) -> list[_Fi
     return [_spec(options_cls, f, hints[f.name], prefix) for f in fields if f.name not in exclude]
 
 
-def _descriptor(spec: _FieldSpec, field: dataclasses.Field[Any], doc: str) -> ParameterDescriptor:
-    metadata = field.metadata
-    description = str(metadata.get('description', doc))
+def _descriptor(
+    spec: _FieldSpec, field: dataclasses.Field[Any], rule: Bound, description: str
+) -> ParameterDescriptor:
     if spec.enum_type is not None:
         description += f' One of {[m.value for m in spec.enum_type]}.'
     elif spec.choices:
         description += f' One of {list(spec.choices)}.'
     descriptor = ParameterDescriptor(name=spec.parameter, type=spec.kind.value)
     descriptor.description = description
-    descriptor.read_only = bool(metadata.get('read_only', False))
-    low, high = metadata.get('min'), metadata.get('max')
+    descriptor.read_only = bool(field.metadata.get('read_only', False))
+    low, high = rule.min, rule.max
     if low is None and high is None:
         return descriptor
     if spec.kind is Parameter.Type.DOUBLE:
+        if low is not None and rule.min_exclusive:
+            low = math.nextafter(low, math.inf)
+        if high is not None and rule.max_exclusive:
+            high = math.nextafter(high, -math.inf)
         descriptor.floating_point_range = [
             FloatingPointRange(
                 from_value=float(low if low is not None else -sys.float_info.max),
@@ -181,13 +167,12 @@ def _descriptor(spec: _FieldSpec, field: dataclasses.Field[Any], doc: str) -> Pa
             )
         ]
     elif spec.kind is Parameter.Type.INTEGER:
-        descriptor.integer_range = [
-            IntegerRange(
-                from_value=int(low if low is not None else _INT64_MIN),
-                to_value=int(high if high is not None else _INT64_MAX),
-                step=0,
-            )
-        ]
+        from_value, to_value = _INT64_MIN, _INT64_MAX
+        if low is not None:
+            from_value = math.floor(low) + 1 if rule.min_exclusive else math.ceil(low)
+        if high is not None:
+            to_value = math.ceil(high) - 1 if rule.max_exclusive else math.floor(high)
+        descriptor.integer_range = [IntegerRange(from_value=from_value, to_value=to_value, step=0)]
     else:
         msg = f'{spec.parameter}: min/max metadata needs an int or float field'
         raise TypeError(msg)
@@ -225,16 +210,14 @@ def declare_options(
             one of a ``Literal`` field's choices.
         rclpy.exceptions.InvalidParameterValueException: for a value outside a declared range.
     """
-    fields = {f.name: f for f in dataclasses.fields(options_cls)}  # type: ignore[arg-type]
-    docs = field_docs(options_cls)
+    fields = {f.field.name: f for f in option_fields(options_cls)}
     specs = _specs(options_cls, prefix, exclude)
     for spec in specs:
-        field = fields[spec.field]
-        default = _default(field)
-        value = spec.to_parameter_value(default)
+        option = fields[spec.field]
+        value = spec.to_parameter_value(_default(option.field))
         if spec.is_array and not value:
             value = spec.kind
-        descriptor = _descriptor(spec, field, docs.get(spec.field, ''))
+        descriptor = _descriptor(spec, option.field, option.bound, option.description)
         node.declare_parameter(spec.parameter, value, descriptor)
     by_parameter = {s.parameter: s for s in specs}
 

@@ -28,12 +28,13 @@ from rclpy.parameter import Parameter as _RclpyParameter  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
 
+from m4m_core.options import bound, check_options, field_docs  # noqa: E402
 from m4m_core.scene.library import load_reference_scene  # noqa: E402
 from m4m_core.scene.model import Scene  # noqa: E402
 from m4m_ros.conversions import scene_from_msg  # noqa: E402
 from m4m_ros.nodes.scene_publisher import detections_of  # noqa: E402
 from m4m_ros.object_database import load_object_database  # noqa: E402
-from m4m_ros.params import declare_options, field_docs, options_from_params  # noqa: E402
+from m4m_ros.params import declare_options, options_from_params  # noqa: E402
 from m4m_ros.qos import LATCHED, RELIABLE_STREAM  # noqa: E402
 
 Parameter: Any = _RclpyParameter  # untyped constructor
@@ -281,19 +282,25 @@ class _ToyOptions:
         min_budget: the smallest budget in seconds,
             never negative.
         attempts: how many tries, 1 to 10.
+        step: a step in metres, > 0.
+        below: a count below 5.
         name: a label.
         gains: per-joint gains, dimensionless.
         verbose: log more.
     """
 
-    time_budget: float = field(default=60.0, metadata={'min': 0.0, 'max': 600.0})
-    min_budget: float = field(default=1.0, metadata={'min': 0.0})
-    attempts: int = field(default=3, metadata={'min': 1, 'max': 10})
+    time_budget: float = field(default=60.0, metadata=bound(unit='s', min=0.0, max=600.0))
+    min_budget: float = field(default=1.0, metadata=bound(unit='s', min=0.0))
+    attempts: int = field(default=3, metadata=bound(min=1, max=10))
+    step: float = field(default=0.5, metadata=bound(unit='m', min=0.0, min_exclusive=True))
+    below: int = field(default=0, metadata=bound(max=5, max_exclusive=True))
     name: str = 'toy'
     gains: tuple[float, ...] = (1.0, 2.0)
     verbose: bool = False
 
     def __post_init__(self) -> None:
+        check_options(self)
+        # relates two fields, which per-field bounds cannot state
         if self.time_budget <= self.min_budget:
             msg = (
                 f'time_budget ({self.time_budget} s) must exceed min_budget ({self.min_budget} s)'
@@ -338,6 +345,15 @@ def test_declare_options_declares_described_ranged_parameters(toy_node: Any) -> 
     )
     attempts = toy_node.describe_parameter('toy.attempts')
     assert (attempts.integer_range[0].from_value, attempts.integer_range[0].to_value) == (1, 10)
+    # exclusive bounds become the nearest inclusive value the dataclass accepts
+    step = toy_node.describe_parameter('toy.step').floating_point_range[0]
+    assert (step.from_value, step.to_value) == (math.nextafter(0.0, 1.0), sys.float_info.max)
+    below = toy_node.describe_parameter('toy.below').integer_range[0]
+    assert (below.from_value, below.to_value) == (-(2**63), 4)
+    (zero_step,) = toy_node.set_parameters([Parameter('toy.step', value=0.0)])
+    assert not zero_step.successful
+    (five,) = toy_node.set_parameters([Parameter('toy.below', value=5)])
+    assert not five.successful
     assert list(toy_node.get_parameter('toy.gains').value) == [1.0, 2.0]
 
     out_of_range = toy_node.set_parameters([Parameter('toy.attempts', value=11)])[0]
