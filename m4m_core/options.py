@@ -260,19 +260,36 @@ def _bounds(cls: type) -> tuple[tuple[str, Bound], ...]:
 def _read_bounds(cls: type) -> Iterator[tuple[str, Bound]]:
     if not dataclasses.is_dataclass(cls):
         return
-    hints: dict[str, Any] | None = None
+    hints = _hints(cls)
     for field in dataclasses.fields(cls):
         metadata = dict(field.metadata)
         keys = {key: metadata[key] for key in _KEYS if key in metadata}
-        if 'choices' not in keys and 'Literal' in str(field.type):
-            if hints is None:
-                module = sys.modules.get(cls.__module__)
-                hints = typing.get_type_hints(cls, vars(module) if module else None)
-            keys['choices'] = _literal_choices(hints[field.name])
+        if 'choices' not in keys and field.name in hints:
+            choices = _literal_choices(hints[field.name])
+            if choices is not None:
+                keys['choices'] = choices
         if keys:
             if keys.get('choices') is not None:
                 keys['choices'] = tuple(keys['choices'])
             yield field.name, Bound(**keys)
+
+
+def _hints(cls: type) -> dict[str, Any]:
+    """The resolved annotations of ``cls``; field by field if some name cannot be resolved."""
+    module = sys.modules.get(cls.__module__)
+    namespace = dict(vars(module)) if module else {}
+    try:
+        return typing.get_type_hints(cls, namespace)
+    except NameError:  # an annotation names an import made only for type checking
+        hints: dict[str, Any] = {}
+        for field in dataclasses.fields(cls):
+            try:
+                hints[field.name] = (
+                    eval(field.type, namespace) if isinstance(field.type, str) else field.type
+                )
+            except NameError:
+                continue
+        return hints
 
 
 def _literal_choices(hint: Any) -> tuple[object, ...] | None:

@@ -16,7 +16,8 @@ Convention (nothing else is parsed):
   ``integer_range`` (int fields), so ``ros2 param describe`` shows them and rclpy rejects values
   outside them. Descriptor ranges are inclusive, so an exclusive bound becomes the nearest value
   inside it: the next representable float (`math.nextafter`) or the next integer. The range
-  then holds exactly the values the dataclass accepts. Example::
+  then holds exactly the values the dataclass accepts. Bounds on a tuple field's elements give
+  no descriptor range (rclpy has none for arrays); the dataclass still checks them. Example::
 
       time_budget: float = field(default=60.0, metadata=bound(unit='s', min=0.0, max=600.0))
 
@@ -152,8 +153,8 @@ def _descriptor(
     descriptor.description = description
     descriptor.read_only = bool(field.metadata.get('read_only', False))
     low, high = rule.min, rule.max
-    if low is None and high is None:
-        return descriptor
+    if (low is None and high is None) or spec.is_array:
+        return descriptor  # rclpy has no ranges for arrays: the dataclass checks each element
     if spec.kind is Parameter.Type.DOUBLE:
         if low is not None and rule.min_exclusive:
             low = math.nextafter(low, math.inf)

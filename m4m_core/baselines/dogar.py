@@ -46,6 +46,7 @@ from m4m_core.bench.algorithms import AlgorithmRun
 from m4m_core.collision.arm import ArmCollisionOptions, ArmSphereModel
 from m4m_core.deadline import Deadline
 from m4m_core.geometry import Pose
+from m4m_core.options import bound, check_options
 from m4m_core.plan.model import Plan, PlanStep, StepKind
 from m4m_core.planning.m4m import (
     NgrFromRetrieval,
@@ -92,38 +93,24 @@ class DogarOptions:
         start_q: the arm's start state, radians (default the home state).
     """
 
-    goal_sigma: float = 0.025
-    pushes_per_object: int = 1
-    cell_resolution: float = 0.01
-    search_radius: float = 0.6
-    retrieval_attempts: int = 1
+    goal_sigma: float = field(default=0.025, metadata=bound(unit='m', min=0.0))
+    pushes_per_object: int = field(default=1, metadata=bound(min=1))
+    cell_resolution: float = field(
+        default=0.01, metadata=bound(unit='m', min=0.0, min_exclusive=True)
+    )
+    search_radius: float = field(
+        default=0.6, metadata=bound(unit='m', min=0.0, min_exclusive=True)
+    )
+    retrieval_attempts: int = field(default=1, metadata=bound(min=0))
     push: PushOptions = field(default_factory=PushOptions)
     timing: TimingOptions = field(default_factory=TimingOptions)
     ngr: NGROptions = field(default_factory=NGROptions)
-    start_q: tuple[float, ...] = HOME_ARM_POSITIONS
+    start_q: tuple[float, ...] = field(
+        default=HOME_ARM_POSITIONS, metadata=bound(unit='rad', length=len(HOME_ARM_POSITIONS))
+    )
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.goal_sigma) and self.goal_sigma >= 0):
-            msg = f'DogarOptions.goal_sigma must be a finite number >= 0 m, got {self.goal_sigma}'
-            raise ValueError(msg)
-        for name in ('cell_resolution', 'search_radius'):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                msg = f'DogarOptions.{name} must be a finite number > 0 m, got {value}'
-                raise ValueError(msg)
-        if self.pushes_per_object < 1:
-            msg = f'DogarOptions.pushes_per_object must be >= 1, got {self.pushes_per_object}'
-            raise ValueError(msg)
-        if self.retrieval_attempts < 0:
-            msg = f'DogarOptions.retrieval_attempts must be >= 0, got {self.retrieval_attempts}'
-            raise ValueError(msg)
-        if len(self.start_q) != len(HOME_ARM_POSITIONS) or not all(
-            math.isfinite(v) for v in self.start_q
-        ):
-            msg = (
-                f'DogarOptions.start_q must be 7 finite joint positions (rad), got {self.start_q}'
-            )
-            raise ValueError(msg)
+        check_options(self)
 
 
 class SweptVolumes(Protocol):

@@ -58,7 +58,9 @@ from ompl import util as ou
 
 from m4m_core.bench.algorithms import AlgorithmRun
 from m4m_core.deadline import Deadline
+from m4m_core.errors import OptionsError
 from m4m_core.geometry import Pose
+from m4m_core.options import bound, check_options
 from m4m_core.plan.model import JointTrajectory, Plan, PlanStep, StepKind
 from m4m_core.planning.adapters import ArmCollisionWorld, NumericIK
 from m4m_core.planning.joint_planner import JointSpace
@@ -108,41 +110,36 @@ class OmplMamoOptions:
             names: 'LOG_NONE', 'LOG_ERROR', 'LOG_WARN', 'LOG_INFO', 'LOG_DEBUG').
     """
 
-    goal_bias: float = 0.05
-    range_fraction: float = 0.2
-    interpolation_step: float = math.radians(1.0)
-    goal_position_tolerance: float = 0.015
-    goal_orientation_tolerance: float = 0.05
-    goal_joint_snap: float = math.radians(10.0)
-    grasp_tails: int = 3
-    grasp_time: float = 5.0
-    grasp_time_fraction: float = 0.25
+    goal_bias: float = field(default=0.05, metadata=bound(min=0.0, max=1.0))
+    range_fraction: float = field(
+        default=0.2, metadata=bound(min=0.0, max=1.0, min_exclusive=True)
+    )
+    interpolation_step: float = field(
+        default=math.radians(1.0), metadata=bound(unit='rad', min=0.0, max=0.2, min_exclusive=True)
+    )
+    goal_position_tolerance: float = field(
+        default=0.015, metadata=bound(unit='m', min=0.0, min_exclusive=True)
+    )
+    goal_orientation_tolerance: float = field(
+        default=0.05, metadata=bound(unit='rad', min=0.0, max=math.pi, min_exclusive=True)
+    )
+    goal_joint_snap: float = field(
+        default=math.radians(10.0), metadata=bound(unit='rad', min=0.0, max=math.pi)
+    )
+    grasp_tails: int = field(default=3, metadata=bound(min=1))
+    grasp_time: float = field(default=5.0, metadata=bound(unit='s', min=0.0, min_exclusive=True))
+    grasp_time_fraction: float = field(
+        default=0.25, metadata=bound(min=0.0, max=1.0, min_exclusive=True)
+    )
     timing: TimingOptions = field(default_factory=TimingOptions)
     ompl_log_level: str = 'LOG_ERROR'
 
     def __post_init__(self) -> None:
-        checks: list[tuple[str, float, float, float, bool]] = [
-            ('goal_bias', self.goal_bias, 0.0, 1.0, True),
-            ('range_fraction', self.range_fraction, 0.0, 1.0, False),
-            ('interpolation_step', self.interpolation_step, 0.0, 0.2, False),
-            ('goal_position_tolerance', self.goal_position_tolerance, 0.0, math.inf, False),
-            ('goal_orientation_tolerance', self.goal_orientation_tolerance, 0.0, math.pi, False),
-            ('goal_joint_snap', self.goal_joint_snap, 0.0, math.pi, True),
-            ('grasp_time', self.grasp_time, 0.0, math.inf, False),
-            ('grasp_time_fraction', self.grasp_time_fraction, 0.0, 1.0, False),
-        ]
-        for name, value, low, high, low_included in checks:
-            above = value >= low if low_included else value > low
-            if not (math.isfinite(value) and above and value <= high):
-                bracket = '[' if low_included else '('
-                msg = f'OmplMamoOptions.{name} must be in {bracket}{low}, {high}], got {value}'
-                raise ValueError(msg)
-        if self.grasp_tails < 1:
-            msg = f'OmplMamoOptions.grasp_tails must be >= 1, got {self.grasp_tails}'
-            raise ValueError(msg)
+        check_options(self)
+        # OMPL's own names, which a choices list here would repeat
         if not self.ompl_log_level.startswith('LOG_') or not hasattr(ou, self.ompl_log_level):
             msg = f'OmplMamoOptions.ompl_log_level: unknown OMPL log level {self.ompl_log_level!r}'
-            raise ValueError(msg)
+            raise OptionsError(msg)
 
 
 class OmplMamoStatus(enum.Enum):
@@ -831,13 +828,11 @@ class OmplAlgorithm:
         options: tuning of the planner.
     """
 
-    name: str = 'kpiece'
+    name: str = field(default='kpiece', metadata=bound(choices=PLANNER_NAMES))
     options: OmplMamoOptions = field(default_factory=OmplMamoOptions)
 
     def __post_init__(self) -> None:
-        if self.name not in PLANNER_NAMES:
-            msg = f'OmplAlgorithm.name must be one of {list(PLANNER_NAMES)}, got {self.name!r}'
-            raise ValueError(msg)
+        check_options(self)
 
     def solve(self, scene: Scene, budget: float, seed: int) -> AlgorithmRun:
         """Run `plan_ompl_mamo` with the project's ports."""

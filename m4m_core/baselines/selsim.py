@@ -36,6 +36,7 @@ from m4m_core.baselines.dogar import SimulationBudget
 from m4m_core.baselines.status import RETRIEVAL_FAILURES, BaselineStatus
 from m4m_core.bench.algorithms import AlgorithmRun
 from m4m_core.deadline import Deadline
+from m4m_core.options import bound, check_options
 from m4m_core.plan.model import Plan, PlanStep, StepKind
 from m4m_core.planning.joint_planner import JointPath, JointPlanner, JointSpace
 from m4m_core.planning.m4m import RetrievalPort
@@ -67,34 +68,28 @@ class LatticeOptions:
         collision_step: largest joint change between collision-checked states, rad (> 0).
     """
 
-    resolution: float = math.radians(1.0)
-    long_step: float = math.radians(7.0)
-    long_joints: int = 4
-    short_step: float = math.radians(4.0)
-    short_radius: float = 0.2
-    snap_radius: float = math.radians(8.0)
-    epsilon: float = 100.0
-    max_expansions: int = 4000
-    collision_step: float = math.radians(1.0)
+    resolution: float = field(
+        default=math.radians(1.0), metadata=bound(unit='rad', min=0.0, min_exclusive=True)
+    )
+    long_step: float = field(
+        default=math.radians(7.0), metadata=bound(unit='rad', min=0.0, min_exclusive=True)
+    )
+    long_joints: int = field(default=4, metadata=bound(min=1, max=7))
+    short_step: float = field(
+        default=math.radians(4.0), metadata=bound(unit='rad', min=0.0, min_exclusive=True)
+    )
+    short_radius: float = field(default=0.2, metadata=bound(unit='rad', min=0.0))
+    snap_radius: float = field(
+        default=math.radians(8.0), metadata=bound(unit='rad', min=0.0, min_exclusive=True)
+    )
+    epsilon: float = field(default=100.0, metadata=bound(min=1.0, finite=False))
+    max_expansions: int = field(default=4000, metadata=bound(min=1))
+    collision_step: float = field(
+        default=math.radians(1.0), metadata=bound(unit='rad', min=0.0, min_exclusive=True)
+    )
 
     def __post_init__(self) -> None:
-        for name in ('resolution', 'long_step', 'short_step', 'snap_radius', 'collision_step'):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                msg = f'LatticeOptions.{name} must be a finite angle > 0 rad, got {value}'
-                raise ValueError(msg)
-        if not 1 <= self.long_joints <= 7:
-            msg = f'LatticeOptions.long_joints must be in 1..7, got {self.long_joints}'
-            raise ValueError(msg)
-        if not (math.isfinite(self.short_radius) and self.short_radius >= 0):
-            msg = f'LatticeOptions.short_radius must be >= 0 rad, got {self.short_radius}'
-            raise ValueError(msg)
-        if not self.epsilon >= 1:
-            msg = f'LatticeOptions.epsilon must be >= 1, got {self.epsilon}'
-            raise ValueError(msg)
-        if self.max_expansions < 1:
-            msg = f'LatticeOptions.max_expansions must be >= 1, got {self.max_expansions}'
-            raise ValueError(msg)
+        check_options(self)
 
 
 def primitives(options: LatticeOptions, dimension: int = 7) -> tuple[FloatArray, FloatArray]:
@@ -273,20 +268,15 @@ class SelSimOptions:
     """
 
     lattice: LatticeOptions = field(default_factory=LatticeOptions)
-    displacement: float = 0.01
-    start_q: tuple[float, ...] = HOME_ARM_POSITIONS
+    displacement: float = field(
+        default=0.01, metadata=bound(unit='m', min=0.0, min_exclusive=True)
+    )
+    start_q: tuple[float, ...] = field(
+        default=HOME_ARM_POSITIONS, metadata=bound(unit='rad', length=len(HOME_ARM_POSITIONS))
+    )
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.displacement) and self.displacement > 0):
-            msg = f'SelSimOptions.displacement must be > 0 m, got {self.displacement}'
-            raise ValueError(msg)
-        if len(self.start_q) != len(HOME_ARM_POSITIONS) or not all(
-            math.isfinite(v) for v in self.start_q
-        ):
-            msg = (
-                f'SelSimOptions.start_q must be 7 finite joint positions (rad), got {self.start_q}'
-            )
-            raise ValueError(msg)
+        check_options(self)
 
 
 @dataclass(frozen=True, slots=True)

@@ -19,6 +19,7 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
 
+from m4m_core.options import bound, check_options
 from m4m_core.plan.model import Plan
 from m4m_core.scene.model import Scene
 
@@ -182,13 +183,11 @@ class M4MAlgorithm:
             accepting a retrieval).
     """
 
-    name: str = 'm4m'
+    name: str = field(default='m4m', metadata=bound(choices=('m4m', 'm4m_hat')))
     simulate_final: bool = True
 
     def __post_init__(self) -> None:
-        if self.name not in ('m4m', 'm4m_hat'):
-            msg = f"M4MAlgorithm.name must be 'm4m' or 'm4m_hat', got {self.name!r}"
-            raise ValueError(msg)
+        check_options(self)
 
     def solve(self, scene: Scene, budget: float, seed: int) -> AlgorithmRun:
         """Run `plan_scene` with the project's planners."""

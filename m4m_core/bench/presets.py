@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from m4m_core.bench.algorithms import PAPER_ALGORITHMS
+from m4m_core.options import bound, check_options
 from m4m_core.scene.library import REFERENCE_LEVELS, reference_scene_ids
 
 
@@ -23,34 +23,14 @@ class BenchmarkPreset:
     """
 
     name: str
-    algorithms: tuple[str, ...]
-    levels: tuple[int, ...]
-    problems_per_level: int
-    budget: float
-    seeds: tuple[int, ...]
+    algorithms: tuple[str, ...] = field(metadata=bound(min_length=1))
+    levels: tuple[int, ...] = field(metadata=bound(choices=REFERENCE_LEVELS, min_length=1))
+    problems_per_level: int = field(metadata=bound(min=1, max=100))
+    budget: float = field(metadata=bound(unit='s', min=0.0, min_exclusive=True))
+    seeds: tuple[int, ...] = field(metadata=bound(min=0, min_length=1))
 
     def __post_init__(self) -> None:
-        if not self.algorithms:
-            msg = f'preset {self.name}: algorithms must not be empty'
-            raise ValueError(msg)
-        bad_levels = [level for level in self.levels if level not in REFERENCE_LEVELS]
-        if not self.levels or bad_levels:
-            msg = (
-                f'preset {self.name}: levels must be some of {REFERENCE_LEVELS}, got {self.levels}'
-            )
-            raise ValueError(msg)
-        if not 1 <= self.problems_per_level <= 100:
-            msg = (
-                f'preset {self.name}: problems_per_level must be in 1..100, '
-                f'got {self.problems_per_level}'
-            )
-            raise ValueError(msg)
-        if not (self.budget > 0 and math.isfinite(self.budget)):
-            msg = f'preset {self.name}: budget must be finite seconds > 0, got {self.budget}'
-            raise ValueError(msg)
-        if not self.seeds or any(seed < 0 for seed in self.seeds):
-            msg = f'preset {self.name}: seeds must be one or more integers >= 0, got {self.seeds}'
-            raise ValueError(msg)
+        check_options(self)
 
     def problem_ids(self) -> tuple[str, ...]:
         """The first `problems_per_level` ids of each level, level by level."""

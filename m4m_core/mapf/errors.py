@@ -8,7 +8,7 @@ class MapfError(Exception):
 
 
 class InvalidProblemError(MapfError, ValueError):
-    """A MAPF problem or its options are malformed (duplicate agent ids, bad numbers, ...)."""
+    """A MAPF problem is malformed (duplicate agent ids, bad numbers, ...)."""
 
 
 class InvalidSolutionError(MapfError):

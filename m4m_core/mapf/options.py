@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import enum
-import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
-from m4m_core.mapf.errors import InvalidProblemError
+from m4m_core.options import bound, check_options
 
 
 class ConstraintKind(enum.Enum):
@@ -94,49 +93,27 @@ class CbsOptions:
             0.94 s throughout.)
     """
 
-    time_limit: float = 30.0
-    max_expansions: int = 3000
-    max_low_level_expansions: int = 1_000_000
-    focal_weight: float = 1.0
-    max_time_steps: int = 300
-    cost_scale: float = 1000.0
+    time_limit: float = field(
+        default=30.0, metadata=bound(unit='s', min=0.0, min_exclusive=True, finite=False)
+    )
+    max_expansions: int = field(default=3000, metadata=bound(min=1))
+    max_low_level_expansions: int = field(default=1_000_000, metadata=bound(min=1))
+    focal_weight: float = field(default=1.0, metadata=bound(min=1.0))
+    max_time_steps: int = field(default=300, metadata=bound(min=1))
+    cost_scale: float = field(default=1000.0, metadata=bound(min=0.0, min_exclusive=True))
     proximity_cost: bool = True
-    proximity_weight: float = 1.0
-    proximity_scale: float = 0.15
+    proximity_weight: float = field(default=1.0, metadata=bound(min=0.0))
+    proximity_scale: float = field(
+        default=0.15, metadata=bound(unit='m', min=0.0, min_exclusive=True)
+    )
     constraint_kind: ConstraintKind = ConstraintKind.GEOMETRIC
     goal_avoids_other_paths: bool = True
     check_swept: bool = True
     goal_heuristic: bool = False
-    goal_heuristic_after: int = 10_000
+    goal_heuristic_after: int = field(default=10_000, metadata=bound(min=0))
 
     def __post_init__(self) -> None:
-        def require(ok: bool, name: str, bound: str) -> None:
-            if not ok:
-                value = getattr(self, name)
-                msg = f'CbsOptions.{name} must be {bound}, got {value!r}'
-                raise InvalidProblemError(msg)
-
-        require(self.time_limit > 0, 'time_limit', '> 0 s')
-        require(self.max_expansions >= 1, 'max_expansions', '>= 1')
-        require(self.max_low_level_expansions >= 1, 'max_low_level_expansions', '>= 1')
-        require(
-            math.isfinite(self.focal_weight) and self.focal_weight >= 1, 'focal_weight', '>= 1'
-        )
-        require(self.max_time_steps >= 1, 'max_time_steps', '>= 1')
-        require(self.goal_heuristic_after >= 0, 'goal_heuristic_after', '>= 0')
-        require(
-            math.isfinite(self.cost_scale) and self.cost_scale > 0, 'cost_scale', 'finite, > 0'
-        )
-        require(
-            math.isfinite(self.proximity_weight) and self.proximity_weight >= 0,
-            'proximity_weight',
-            'finite, >= 0',
-        )
-        require(
-            math.isfinite(self.proximity_scale) and self.proximity_scale > 0,
-            'proximity_scale',
-            'finite, > 0 m',
-        )
+        check_options(self)
 
     @classmethod
     def optimal(cls, **overrides: Any) -> CbsOptions:

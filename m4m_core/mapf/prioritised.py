@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -29,6 +29,7 @@ from m4m_core.mapf.low_level import plan_path
 from m4m_core.mapf.options import CbsOptions
 from m4m_core.mapf.ports import CollisionModel, GoalRegion
 from m4m_core.mapf.problem import AgentPath, Cell, MapfProblem
+from m4m_core.options import bound, check_options
 
 
 @dataclass(frozen=True, slots=True)
@@ -43,16 +44,11 @@ class PrioritisedOptions:
     """
 
     enabled: bool = True
-    orders: int = 8
-    seed: int = 0
+    orders: int = field(default=8, metadata=bound(min=1))
+    seed: int = field(default=0, metadata=bound(min=0))
 
     def __post_init__(self) -> None:
-        if self.orders < 1:
-            msg = f'PrioritisedOptions.orders must be >= 1, got {self.orders}'
-            raise ValueError(msg)
-        if self.seed < 0:
-            msg = f'PrioritisedOptions.seed must be >= 0, got {self.seed}'
-            raise ValueError(msg)
+        check_options(self)
 
 
 def _priority_orders(

@@ -21,6 +21,7 @@ from m4m_core.collision.arm import (
     ExactArmChecker,
 )
 from m4m_core.geometry import Pose
+from m4m_core.options import bound, check_options
 from m4m_core.planning.ports import ArmCollisionChecker, Attachment
 from m4m_core.robot.ik import IKSolver as NumericIKSolver
 from m4m_core.robot.pr2 import GRASP_FRAME
@@ -94,23 +95,15 @@ class ArmCollisionWorld:
     """
 
     kind: CheckerKind = 'exact'
-    padding: float = 0.005
+    padding: float = field(default=0.005, metadata=bound(unit='m', min=0.0, max=0.2))
     virtual_table: bool = True
-    finger_angle: float = 0.0
+    finger_angle: float = field(default=0.0, metadata=bound(unit='rad', min=0.0, max=0.548))
     _cache: dict[tuple[object, ...], ArmCollisionChecker] = field(
         default_factory=dict, init=False, repr=False, compare=False, hash=False
     )
 
     def __post_init__(self) -> None:
-        if self.kind not in ('exact', 'sphere'):
-            msg = f"kind must be 'exact' or 'sphere', got {self.kind!r}"
-            raise ValueError(msg)
-        if not 0.0 <= self.padding <= 0.2:
-            msg = f'padding must be in [0, 0.2] m, got {self.padding}'
-            raise ValueError(msg)
-        if not 0.0 <= self.finger_angle <= 0.548:
-            msg = f'finger_angle must be in [0, 0.548] rad, got {self.finger_angle}'
-            raise ValueError(msg)
+        check_options(self)
 
     def with_finger_angle(self, angle: float, padding: float) -> ArmCollisionWorld:
         """This world with the fingers opened to `angle` rad and `padding` m of clearance.

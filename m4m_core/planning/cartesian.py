@@ -11,13 +11,14 @@ flip) or does not converge ends the motion with a failure instead of jumping.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation, Slerp
 
+from m4m_core.options import bound, check_options
 from m4m_core.planning.joint_planner import JointSpace
 from m4m_core.planning.ports import ArmKinematics
 
@@ -56,28 +57,26 @@ class CartesianOptions:
             a larger one is treated as a kinematic branch flip and fails the motion.
     """
 
-    position_step: float = 0.01
-    angle_step: float = math.radians(2.0)
-    position_tolerance: float = 1e-3
-    angle_tolerance: float = 0.01
-    max_iterations: int = 30
-    damping: float = 0.02
-    max_joint_step: float = 0.25
+    position_step: float = field(
+        default=0.01, metadata=bound(unit='m', min=0.0, min_exclusive=True)
+    )
+    angle_step: float = field(
+        default=math.radians(2.0), metadata=bound(unit='rad', min=0.0, min_exclusive=True)
+    )
+    position_tolerance: float = field(
+        default=1e-3, metadata=bound(unit='m', min=0.0, min_exclusive=True)
+    )
+    angle_tolerance: float = field(
+        default=0.01, metadata=bound(unit='rad', min=0.0, min_exclusive=True)
+    )
+    max_iterations: int = field(default=30, metadata=bound(min=1))
+    damping: float = field(default=0.02, metadata=bound(min=0.0))
+    max_joint_step: float = field(
+        default=0.25, metadata=bound(unit='rad', min=0.0, min_exclusive=True)
+    )
 
     def __post_init__(self) -> None:
-        for name in ('position_step', 'angle_step', 'position_tolerance', 'angle_tolerance'):
-            if not getattr(self, name) > 0:
-                msg = f'{name} must be > 0, got {getattr(self, name)}'
-                raise ValueError(msg)
-        if self.max_iterations < 1:
-            msg = f'max_iterations must be >= 1, got {self.max_iterations}'
-            raise ValueError(msg)
-        if not self.damping >= 0:
-            msg = f'damping must be >= 0, got {self.damping}'
-            raise ValueError(msg)
-        if not self.max_joint_step > 0:
-            msg = f'max_joint_step must be > 0 rad, got {self.max_joint_step}'
-            raise ValueError(msg)
+        check_options(self)
 
 
 @dataclass(frozen=True, slots=True)

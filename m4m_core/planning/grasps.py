@@ -46,7 +46,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from m4m_core.deadline import Deadline
+from m4m_core.errors import OptionsError
 from m4m_core.geometry import Pose
+from m4m_core.options import bound, check_options
 from m4m_core.planning.cartesian import CartesianOptions, straight_line
 from m4m_core.planning.grasp_depth import GraspDepth
 from m4m_core.planning.gripper_gate import GripperGate, gripper_gate
@@ -94,47 +96,50 @@ class GraspOptions:
         cartesian: step sizes and tolerances of the straight moves.
     """
 
-    height_range: tuple[float, float] = (0.07, 0.10)
+    height_range: tuple[float, float] = field(default=(0.07, 0.10), metadata=bound(unit='m'))
     beyond_centre: float = 0.04
-    gripper_clearance: float = 0.005
-    max_standoff: float = 0.02
-    height_samples: int = 20
-    ik_solutions: int = 10
-    lift_height: float = 0.075
-    min_lift_height: float = 0.004
-    top_clearance: float = 0.008
-    yaw_range: tuple[float, float] = (math.radians(-70.0), math.radians(80.0))
-    pregrasp_distance_range: tuple[float, float] = (0.075, 0.125)
-    yaw_offsets: tuple[float, ...] = tuple(
-        math.radians(d) for d in (0.0, 10.0, -10.0, 20.0, -20.0, 30.0, -30.0)
+    gripper_clearance: float = field(default=0.005, metadata=bound(unit='m', min=0.0))
+    max_standoff: float = field(default=0.02, metadata=bound(unit='m', min=0.0))
+    height_samples: int = field(default=20, metadata=bound(min=1))
+    ik_solutions: int = field(default=10, metadata=bound(min=1))
+    lift_height: float = field(
+        default=0.075, metadata=bound(unit='m', min=0.0, min_exclusive=True)
     )
-    offset_height_samples: int = 10
+    min_lift_height: float = field(
+        default=0.004, metadata=bound(unit='m', min=0.0, min_exclusive=True)
+    )
+    top_clearance: float = field(default=0.008, metadata=bound(unit='m', min=0.0))
+    yaw_range: tuple[float, float] = field(
+        default=(math.radians(-70.0), math.radians(80.0)), metadata=bound(unit='rad')
+    )
+    pregrasp_distance_range: tuple[float, float] = field(
+        default=(0.075, 0.125), metadata=bound(unit='m', min=0.0, min_exclusive=True)
+    )
+    yaw_offsets: tuple[float, ...] = field(
+        default=tuple(math.radians(d) for d in (0.0, 10.0, -10.0, 20.0, -20.0, 30.0, -30.0)),
+        metadata=bound(unit='rad', min=-math.pi / 2, max=math.pi / 2, min_length=1),
+    )
+    offset_height_samples: int = field(default=10, metadata=bound(min=1))
     cartesian: CartesianOptions = field(default_factory=CartesianOptions)
 
     def __post_init__(self) -> None:
+        check_options(self)
+        # Relations between fields and elements, which per-field bounds cannot state.
         for name in ('height_range', 'yaw_range', 'pregrasp_distance_range'):
             low, high = getattr(self, name)
-            if not (math.isfinite(low) and math.isfinite(high) and low <= high):
-                msg = f'{name} must be finite (low, high) with low <= high'
-                raise ValueError(msg)
-        if min(self.height_samples, self.offset_height_samples, self.ik_solutions) < 1:
-            msg = 'height_samples, offset_height_samples and ik_solutions must be >= 1'
-            raise ValueError(msg)
-        if not 0 < self.min_lift_height <= self.lift_height:
-            msg = 'need 0 < min_lift_height <= lift_height (metres)'
-            raise ValueError(msg)
-        if not self.yaw_offsets or self.yaw_offsets[0] != 0.0:
-            msg = 'yaw_offsets must start with 0 (the published yaw)'
-            raise ValueError(msg)
-        if not all(abs(d) <= math.pi / 2 for d in self.yaw_offsets):
-            msg = f'yaw_offsets must be within ±π/2 rad, got {self.yaw_offsets}'
-            raise ValueError(msg)
-        if not min(self.gripper_clearance, self.max_standoff) >= 0:
-            msg = 'gripper_clearance and max_standoff must be >= 0 (metres)'
-            raise ValueError(msg)
-        if self.top_clearance < 0 or self.pregrasp_distance_range[0] <= 0:
-            msg = 'top_clearance must be >= 0 and pre-grasp distances > 0 (metres)'
-            raise ValueError(msg)
+            if not low <= high:
+                msg = f'GraspOptions.{name} must be (low, high) with low <= high, got {low, high}'
+                raise OptionsError(msg)
+        if not self.min_lift_height <= self.lift_height:
+            msg = (
+                f'GraspOptions.min_lift_height ({self.min_lift_height} m) must be <= lift_height '
+                f'({self.lift_height} m)'
+            )
+            raise OptionsError(msg)
+        if self.yaw_offsets[0] != 0.0:
+            offsets = self.yaw_offsets
+            msg = f'GraspOptions.yaw_offsets must start with 0 (the published yaw), got {offsets}'
+            raise OptionsError(msg)
 
 
 @runtime_checkable
@@ -228,12 +233,12 @@ class GripperOpening:
 
     closed_with_ooi: ArmCollisionChecker
     open_with_ooi: ArmCollisionChecker
-    collision_step: float = math.radians(1.0)
+    collision_step: float = field(
+        default=math.radians(1.0), metadata=bound(unit='rad', min=0.0, min_exclusive=True)
+    )
 
     def __post_init__(self) -> None:
-        if not self.collision_step > 0:
-            msg = f'collision_step must be > 0 rad, got {self.collision_step}'
-            raise ValueError(msg)
+        check_options(self)
 
     def grasp_clear(self, q_grasp: FloatArray) -> BoolArray:
         """(N,) True where the open gripper at a grasp state of the (N, 7) batch is free.

@@ -14,12 +14,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
 
 from m4m_core.deadline import Deadline
+from m4m_core.options import bound, check_options
 from m4m_core.planning.ports import ArmCollisionChecker
 from m4m_core.planning.status import PlanningStatus
 from m4m_core.robot.pr2 import ARM_LIMITS
@@ -139,25 +140,19 @@ class JointPlannerOptions:
         try_direct_first: check the straight segment start → goal before growing trees.
     """
 
-    max_extension: float = 0.6
-    collision_step: float = math.radians(1.0)
-    max_iterations: int = 4000
-    shortcut_attempts: int = 60
+    max_extension: float = field(
+        default=0.6, metadata=bound(unit='rad', min=0.0, min_exclusive=True)
+    )
+    collision_step: float = field(
+        default=math.radians(1.0),
+        metadata=bound(unit='rad', min=0.0, max=math.pi, min_exclusive=True),
+    )
+    max_iterations: int = field(default=4000, metadata=bound(min=1))
+    shortcut_attempts: int = field(default=60, metadata=bound(min=0))
     try_direct_first: bool = True
 
     def __post_init__(self) -> None:
-        if not self.max_extension > 0:
-            msg = f'max_extension must be > 0 rad, got {self.max_extension}'
-            raise ValueError(msg)
-        if not 0 < self.collision_step <= math.pi:
-            msg = f'collision_step must be in (0, π] rad, got {self.collision_step}'
-            raise ValueError(msg)
-        if self.max_iterations < 1:
-            msg = f'max_iterations must be >= 1, got {self.max_iterations}'
-            raise ValueError(msg)
-        if self.shortcut_attempts < 0:
-            msg = f'shortcut_attempts must be >= 0, got {self.shortcut_attempts}'
-            raise ValueError(msg)
+        check_options(self)
 
 
 @dataclass(frozen=True, slots=True)

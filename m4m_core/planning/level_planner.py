@@ -18,12 +18,13 @@ comes from the injected generator, so the same query and seed give the same path
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
 
 from m4m_core.deadline import Deadline
+from m4m_core.options import bound, check_options
 from m4m_core.planning.joint_planner import (
     JointPath,
     JointPlanner,
@@ -54,27 +55,18 @@ class LevelPlannerOptions:
         damping: damping factor of the projection, rad (>= 0).
     """
 
-    tolerance: float = math.radians(5.0)
-    step: float = 0.1
-    projection_iterations: int = 20
-    damping: float = 0.05
+    tolerance: float = field(
+        default=math.radians(5.0),
+        metadata=bound(
+            unit='rad', min=0.0, max=math.pi / 2, min_exclusive=True, max_exclusive=True
+        ),
+    )
+    step: float = field(default=0.1, metadata=bound(unit='rad', min=0.0, min_exclusive=True))
+    projection_iterations: int = field(default=20, metadata=bound(min=1))
+    damping: float = field(default=0.05, metadata=bound(min=0.0))
 
     def __post_init__(self) -> None:
-        if not 0 < self.tolerance < math.pi / 2:
-            msg = f'LevelPlannerOptions.tolerance must be in (0, π/2) rad, got {self.tolerance}'
-            raise ValueError(msg)
-        if not (math.isfinite(self.step) and self.step > 0):
-            msg = f'LevelPlannerOptions.step must be a finite number > 0 rad, got {self.step}'
-            raise ValueError(msg)
-        if self.projection_iterations < 1:
-            msg = (
-                'LevelPlannerOptions.projection_iterations must be >= 1, got '
-                f'{self.projection_iterations}'
-            )
-            raise ValueError(msg)
-        if not (math.isfinite(self.damping) and self.damping >= 0):
-            msg = f'LevelPlannerOptions.damping must be a finite number >= 0, got {self.damping}'
-            raise ValueError(msg)
+        check_options(self)
 
 
 def tilt(kinematics: ArmKinematics, q: FloatArray, frame: str) -> FloatArray:

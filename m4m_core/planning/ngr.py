@@ -27,14 +27,16 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.ndimage import distance_transform_edt
 
 from m4m_core.collision.primitives import box_signed_distance, cylinder_signed_distance
+from m4m_core.errors import OptionsError
 from m4m_core.geometry import Pose, Vector3
+from m4m_core.options import bound, check_options
 from m4m_core.planning.joint_planner import JointSpace
 from m4m_core.planning.ports import ArmKinematics, Attachment, SphereModel
 from m4m_core.scene.model import ObjectKind, Scene, SceneObject, Shape
@@ -60,23 +62,24 @@ class NGROptions:
             samples, metres (> 0).
     """
 
-    resolution: float = 0.01
+    resolution: float = field(default=0.01, metadata=bound(unit='m', min=0.0, min_exclusive=True))
     bounds_min: Vector3 = (0.25, -1.0, 0.70)
     bounds_max: Vector3 = (1.15, 0.0, 1.15)
-    robot_shrink: float = 0.0
-    max_joint_step: float = math.radians(1.0)
-    max_sweep_step: float = 0.01
+    robot_shrink: float = field(default=0.0, metadata=bound(unit='m', min=0.0))
+    max_joint_step: float = field(
+        default=math.radians(1.0), metadata=bound(unit='rad', min=0.0, min_exclusive=True)
+    )
+    max_sweep_step: float = field(
+        default=0.01, metadata=bound(unit='m', min=0.0, min_exclusive=True)
+    )
 
     def __post_init__(self) -> None:
-        if not self.resolution > 0:
-            msg = f'resolution must be > 0 m, got {self.resolution}'
-            raise ValueError(msg)
+        check_options(self)
+        # relates two fields, which per-field bounds cannot state
         if not all(lo < hi for lo, hi in zip(self.bounds_min, self.bounds_max, strict=True)):
-            msg = f'bounds_min {self.bounds_min} must be below bounds_max {self.bounds_max}'
-            raise ValueError(msg)
-        if self.robot_shrink < 0 or not self.max_joint_step > 0 or not self.max_sweep_step > 0:
-            msg = 'robot_shrink must be >= 0 m and the sweep steps > 0'
-            raise ValueError(msg)
+            low, high = self.bounds_min, self.bounds_max
+            msg = f'NGROptions.bounds_min {low} must be below bounds_max {high} in every axis'
+            raise OptionsError(msg)
 
 
 @dataclass(frozen=True, slots=True)

@@ -51,6 +51,7 @@ from m4m_core.collision.objects import ObjectCollisionChecker
 from m4m_core.collision.primitives import point_signed_distance
 from m4m_core.deadline import Deadline
 from m4m_core.geometry import Pose, quaternion_from_rpy, rotation_matrix
+from m4m_core.options import bound, check_options
 from m4m_core.plan.model import JointTrajectory
 from m4m_core.planning.cartesian import CartesianOptions, PoseJacobianKinematics, straight_line
 from m4m_core.planning.grasps import BatchIKSolver
@@ -208,92 +209,49 @@ class PushOptions:
             to move (`m4m_core.sim.validator.ExecutionOptions.min_push_displacement`).
     """
 
-    sigma: float = 0.025
-    push_height: float = 0.03
-    standoff: float = 0.05
-    overshoot: float = 0.0
+    sigma: float = field(default=0.025, metadata=bound(unit='m', min=0.0))
+    push_height: float = field(default=0.03, metadata=bound(unit='m', min=0.0, min_exclusive=True))
+    standoff: float = field(default=0.05, metadata=bound(unit='m', min=0.0))
+    overshoot: float = field(default=0.0, metadata=bound(unit='m', min=0.0))
     shortcut: bool = True
-    shortcut_resolution: float = 0.01
-    cartesian_step: float = 0.01
-    max_joint_step: float = 0.3
-    tool_pitches: tuple[float, ...] = (math.pi / 6, math.pi / 4, math.pi / 3)
-    ik_solutions: int = 4
-    max_tool_deviation: float = math.pi / 2
-    start_seeds: int = 64
-    start_iterations: int = 50
-    start_candidates: int = 3
-    approach_speed_fraction: float = field(default=0.3, metadata={'min': 0.01, 'max': 1.0})
-    retreat_speed_fraction: float = field(default=0.3, metadata={'min': 0.01, 'max': 1.0})
-    approach_iterations: int = 300
-    samples: int = 1
-    start_clearance: float = 0.01
-    start_draws: int = 20
+    shortcut_resolution: float = field(
+        default=0.01, metadata=bound(unit='m', min=0.0, min_exclusive=True)
+    )
+    cartesian_step: float = field(
+        default=0.01, metadata=bound(unit='m', min=0.0, min_exclusive=True)
+    )
+    max_joint_step: float = field(
+        default=0.3, metadata=bound(unit='rad', min=0.0, min_exclusive=True)
+    )
+    tool_pitches: tuple[float, ...] = field(
+        default=(math.pi / 6, math.pi / 4, math.pi / 3),
+        metadata=bound(unit='rad', min=0.0, max=math.pi / 2, min_length=1),
+    )
+    ik_solutions: int = field(default=4, metadata=bound(min=1))
+    max_tool_deviation: float = field(
+        default=math.pi / 2, metadata=bound(unit='rad', min=0.0, max=math.pi, min_exclusive=True)
+    )
+    start_seeds: int = field(default=64, metadata=bound(min=1))
+    start_iterations: int = field(default=50, metadata=bound(min=1))
+    start_candidates: int = field(default=3, metadata=bound(min=1))
+    approach_speed_fraction: float = field(
+        default=0.3, metadata=bound(min=0.0, max=1.0, min_exclusive=True)
+    )
+    retreat_speed_fraction: float = field(
+        default=0.3, metadata=bound(min=0.0, max=1.0, min_exclusive=True)
+    )
+    approach_iterations: int = field(default=300, metadata=bound(min=1))
+    samples: int = field(default=1, metadata=bound(min=1))
+    start_clearance: float = field(default=0.01, metadata=bound(unit='m', min=0.0))
+    start_draws: int = field(default=20, metadata=bound(min=1))
     require_contact: bool = True
     partial_pushes: bool = True
-    min_partial_advance: float = 0.03
+    min_partial_advance: float = field(
+        default=0.03, metadata=bound(unit='m', min=0.0, min_exclusive=True)
+    )
 
     def __post_init__(self) -> None:
-        non_negative = {
-            'sigma': self.sigma,
-            'standoff': self.standoff,
-            'overshoot': self.overshoot,
-        }
-        positive = {
-            'push_height': self.push_height,
-            'shortcut_resolution': self.shortcut_resolution,
-            'cartesian_step': self.cartesian_step,
-            'max_joint_step': self.max_joint_step,
-            'min_partial_advance': self.min_partial_advance,
-        }
-        for name, value in non_negative.items():
-            if not (math.isfinite(value) and value >= 0):
-                msg = f'PushOptions.{name} must be a finite number >= 0 m, got {value}'
-                raise ValueError(msg)
-        for name, value in positive.items():
-            if not (math.isfinite(value) and value > 0):
-                msg = f'PushOptions.{name} must be a finite number > 0, got {value}'
-                raise ValueError(msg)
-        if not self.tool_pitches or not all(0 <= p <= math.pi / 2 for p in self.tool_pitches):
-            msg = (
-                f'PushOptions.tool_pitches must be angles in [0, π/2] rad, got {self.tool_pitches}'
-            )
-            raise ValueError(msg)
-        if self.ik_solutions < 1:
-            msg = f'PushOptions.ik_solutions must be >= 1, got {self.ik_solutions}'
-            raise ValueError(msg)
-        if not 0 < self.max_tool_deviation <= math.pi:
-            msg = (
-                f'PushOptions.max_tool_deviation must be in (0, π] rad, got '
-                f'{self.max_tool_deviation}'
-            )
-            raise ValueError(msg)
-        counts = (
-            self.start_seeds,
-            self.start_iterations,
-            self.start_candidates,
-            self.approach_iterations,
-        )
-        if min(counts) < 1:
-            msg = (
-                'PushOptions.start_seeds, start_iterations, start_candidates and '
-                f'approach_iterations must be >= 1, got {counts}'
-            )
-            raise ValueError(msg)
-        if min(self.samples, self.start_draws) < 1:
-            msg = (
-                'PushOptions.samples and start_draws must be >= 1, got '
-                f'{self.samples} and {self.start_draws}'
-            )
-            raise ValueError(msg)
-        if not (math.isfinite(self.start_clearance) and self.start_clearance >= 0):
-            clearance = self.start_clearance
-            msg = f'PushOptions.start_clearance must be a finite number >= 0 m, got {clearance}'
-            raise ValueError(msg)
-        for name in ('approach_speed_fraction', 'retreat_speed_fraction'):
-            fraction = getattr(self, name)
-            if not 0 < fraction <= 1:
-                msg = f'PushOptions.{name} must be in (0, 1], got {fraction}'
-                raise ValueError(msg)
+        check_options(self)
 
 
 class PushFailure(enum.Enum):

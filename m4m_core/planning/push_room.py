@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 from m4m_core.collision.objects import ObjectCollisionChecker
 from m4m_core.geometry import Pose, quaternion_from_rpy, wrap_angle
 from m4m_core.mapf.ports import GoalRegion
+from m4m_core.options import bound, check_options
 from m4m_core.planning.push import aabb_exit_point
 from m4m_core.scene.model import ObjectKind, Scene, SceneObject, Shape
 from m4m_core.scene.shelf import FLOOR_TOP_Z
@@ -51,26 +52,20 @@ class PushRoomOptions:
     """
 
     enabled: bool = True
-    standoff: float = field(default=0.05, metadata={'min': 0.0, 'max': 0.5})
-    height: float = field(default=0.03, metadata={'min': 0.001, 'max': 0.3})
-    finger_length: float = field(default=0.04, metadata={'min': 0.0, 'max': 0.3})
-    width: float = field(default=0.03, metadata={'min': 0.001, 'max': 0.3})
-    thickness: float = field(default=0.02, metadata={'min': 0.001, 'max': 0.3})
+    standoff: float = field(default=0.05, metadata=bound(unit='m', min=0.0, max=0.5))
+    height: float = field(
+        default=0.03, metadata=bound(unit='m', min=0.0, max=0.3, min_exclusive=True)
+    )
+    finger_length: float = field(default=0.04, metadata=bound(unit='m', min=0.0, max=0.3))
+    width: float = field(
+        default=0.03, metadata=bound(unit='m', min=0.0, max=0.3, min_exclusive=True)
+    )
+    thickness: float = field(
+        default=0.02, metadata=bound(unit='m', min=0.0, max=0.3, min_exclusive=True)
+    )
 
     def __post_init__(self) -> None:
-        checks = {
-            'standoff': self.standoff >= 0,
-            'height': self.height > 0,
-            'finger_length': self.finger_length >= 0,
-            'width': self.width > 0,
-            'thickness': self.thickness > 0,
-        }
-        for name, ok in checks.items():
-            value = getattr(self, name)
-            if not (ok and math.isfinite(value)):
-                bound = '>= 0' if name in ('standoff', 'finger_length') else '> 0'
-                msg = f'PushRoomOptions.{name} must be a finite number {bound} m, got {value}'
-                raise ValueError(msg)
+        check_options(self)
 
 
 class PushRoomGoalRegion:

@@ -56,6 +56,7 @@ from numpy.typing import NDArray
 
 from m4m_core.deadline import Deadline
 from m4m_core.geometry import Pose
+from m4m_core.options import bound, check_options
 from m4m_core.plan.model import JointTrajectory
 from m4m_core.planning.cartesian import CartesianOptions, straight_line
 from m4m_core.planning.grasp_depth import GraspDepth, GripperGeometry
@@ -158,53 +159,32 @@ class RetrievalOptions:
     joint_planner: JointPlannerOptions = field(default_factory=JointPlannerOptions)
     cartesian: CartesianOptions = field(default_factory=CartesianOptions)
     timing: TimingOptions = field(default_factory=TimingOptions)
-    transit_speed_fraction: float = 0.3
-    max_grasps: int = 20
-    approach_iterations: int = 300
-    home_iterations: int = 1200
+    transit_speed_fraction: float = field(
+        default=0.3, metadata=bound(min=0.0, max=1.0, min_exclusive=True)
+    )
+    max_grasps: int = field(default=20, metadata=bound(min=1))
+    approach_iterations: int = field(default=300, metadata=bound(min=1))
+    home_iterations: int = field(default=1200, metadata=bound(min=1))
     reuse_grasps: bool = False
-    grasp_seed: int = 0
-    ooi_exempt_radius: float = 0.0
-    finger_opening: float = 0.5
-    open_finger_padding: float = 0.0
-    retreat_clearance: float = 0.03
-    extraction_clearance: float = 0.06
-    staging_clearance: float = 0.08
+    grasp_seed: int = field(default=0, metadata=bound(min=0))
+    ooi_exempt_radius: float = field(default=0.0, metadata=bound(unit='rad', min=0.0))
+    finger_opening: float = field(
+        default=0.5, metadata=bound(unit='rad', min=0.0, max=0.548, min_exclusive=True)
+    )
+    open_finger_padding: float = field(default=0.0, metadata=bound(unit='m', min=0.0, max=0.2))
+    retreat_clearance: float = field(default=0.03, metadata=bound(unit='m', min=0.0))
+    extraction_clearance: float = field(default=0.06, metadata=bound(unit='m', min=0.0))
+    staging_clearance: float = field(default=0.08, metadata=bound(unit='m', min=0.0))
     return_home: bool = True
     level_extraction: bool = True
     level: LevelPlannerOptions = field(default_factory=LevelPlannerOptions)
-    level_iterations: int = 300
-    home: tuple[float, ...] = HOME_ARM_POSITIONS
+    level_iterations: int = field(default=300, metadata=bound(min=1))
+    home: tuple[float, ...] = field(
+        default=HOME_ARM_POSITIONS, metadata=bound(unit='rad', length=7)
+    )
 
     def __post_init__(self) -> None:
-        if self.max_grasps < 1:
-            msg = f'max_grasps must be >= 1, got {self.max_grasps}'
-            raise ValueError(msg)
-        if min(self.approach_iterations, self.home_iterations, self.level_iterations) < 1:
-            msg = (
-                'approach_iterations, home_iterations and level_iterations must be >= 1, got '
-                f'{self.approach_iterations}, {self.home_iterations} and {self.level_iterations}'
-            )
-            raise ValueError(msg)
-        if not 0 < self.transit_speed_fraction <= 1:
-            msg = f'transit_speed_fraction must be in (0, 1], got {self.transit_speed_fraction}'
-            raise ValueError(msg)
-        if self.grasp_seed < 0:
-            msg = f'grasp_seed must be >= 0, got {self.grasp_seed}'
-            raise ValueError(msg)
-        clearances = (self.retreat_clearance, self.extraction_clearance, self.staging_clearance)
-        if min(self.ooi_exempt_radius, *clearances) < 0:
-            msg = 'ooi_exempt_radius (rad) and the clearances (m) must be >= 0'
-            raise ValueError(msg)
-        if not 0.0 <= self.open_finger_padding <= 0.2:
-            msg = f'open_finger_padding must be in [0, 0.2] m, got {self.open_finger_padding}'
-            raise ValueError(msg)
-        if not 0 < self.finger_opening <= 0.548:
-            msg = f'finger_opening must be in (0, 0.548] rad, got {self.finger_opening}'
-            raise ValueError(msg)
-        if len(self.home) != 7 or not all(math.isfinite(v) for v in self.home):
-            msg = f'home must be 7 finite joint positions, got {self.home}'
-            raise ValueError(msg)
+        check_options(self)
 
 
 @dataclass(frozen=True, slots=True)

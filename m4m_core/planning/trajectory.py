@@ -11,11 +11,12 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
 
+from m4m_core.options import bound, check_options
 from m4m_core.plan.model import JointTrajectory
 from m4m_core.planning.joint_planner import JointSpace
 from m4m_core.robot.pr2 import ARM_JOINTS, ARM_LIMITS
@@ -38,20 +39,18 @@ class TimingOptions:
             (`segment_durations`).
     """
 
-    speed_fraction: float = 0.1
-    max_waypoint_step: float = math.radians(2.0)
-    min_segment_duration: float = 0.05
+    speed_fraction: float = field(
+        default=0.1, metadata=bound(min=0.0, max=1.0, min_exclusive=True)
+    )
+    max_waypoint_step: float = field(
+        default=math.radians(2.0), metadata=bound(unit='rad', min=0.0, min_exclusive=True)
+    )
+    min_segment_duration: float = field(
+        default=0.05, metadata=bound(unit='s', min=0.0, min_exclusive=True)
+    )
 
     def __post_init__(self) -> None:
-        if not 0 < self.speed_fraction <= 1:
-            msg = f'speed_fraction must be in (0, 1], got {self.speed_fraction}'
-            raise ValueError(msg)
-        if not self.max_waypoint_step > 0:
-            msg = f'max_waypoint_step must be > 0 rad, got {self.max_waypoint_step}'
-            raise ValueError(msg)
-        if not self.min_segment_duration > 0:
-            msg = f'min_segment_duration must be > 0 s, got {self.min_segment_duration}'
-            raise ValueError(msg)
+        check_options(self)
 
 
 def densify(

@@ -32,12 +32,13 @@ import enum
 import itertools
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from m4m_core.geometry import Pose
+from m4m_core.options import bound, check_options
 from m4m_core.robot.kinematics import ArmKinematics, LimitKind, cross, default_arm
 from m4m_core.robot.pr2 import GRASP_FRAME, TOOL_FRAME, TORSO_POSITION
 
@@ -87,43 +88,27 @@ class IKOptions:
         torso: torso lift in m, within [0, 0.33].
     """
 
-    position_tolerance: float = 1e-4
-    orientation_tolerance: float = 1e-3
-    max_iterations: int = 60
-    restarts: int = 96
-    batch_size: int = 16
-    damping: float = 0.02
-    max_step: float = 1.0
+    position_tolerance: float = field(
+        default=1e-4, metadata=bound(unit='m', min=0.0, min_exclusive=True)
+    )
+    orientation_tolerance: float = field(
+        default=1e-3, metadata=bound(unit='rad', min=0.0, min_exclusive=True)
+    )
+    max_iterations: int = field(default=60, metadata=bound(min=1))
+    restarts: int = field(default=96, metadata=bound(min=1))
+    batch_size: int = field(default=16, metadata=bound(min=1))
+    damping: float = field(default=0.02, metadata=bound(unit='m', min=0.0, min_exclusive=True))
+    max_step: float = field(default=1.0, metadata=bound(unit='rad', min=0.0, min_exclusive=True))
     limits: LimitKind = 'soft'
-    distinct_tolerance: float = 0.05
-    torso: float = TORSO_POSITION
+    distinct_tolerance: float = field(
+        default=0.05, metadata=bound(unit='rad', min=0.0, min_exclusive=True)
+    )
+    torso: float = field(
+        default=TORSO_POSITION, metadata=bound(unit='m', min=TORSO_RANGE[0], max=TORSO_RANGE[1])
+    )
 
     def __post_init__(self) -> None:
-        positive = {
-            'position_tolerance': self.position_tolerance,
-            'orientation_tolerance': self.orientation_tolerance,
-            'damping': self.damping,
-            'max_step': self.max_step,
-            'distinct_tolerance': self.distinct_tolerance,
-        }
-        for name, value in positive.items():
-            if not (math.isfinite(value) and value > 0):
-                message = f'IKOptions.{name} must be a positive finite number, got {value}'
-                raise ValueError(message)
-        for name, count in (
-            ('max_iterations', self.max_iterations),
-            ('restarts', self.restarts),
-            ('batch_size', self.batch_size),
-        ):
-            if count < 1:
-                message = f'IKOptions.{name} must be at least 1, got {count}'
-                raise ValueError(message)
-        if self.limits not in ('soft', 'hard'):
-            message = f"IKOptions.limits must be 'soft' or 'hard', got {self.limits!r}"
-            raise ValueError(message)
-        if not TORSO_RANGE[0] <= self.torso <= TORSO_RANGE[1]:
-            message = f'IKOptions.torso must be within {TORSO_RANGE} m, got {self.torso}'
-            raise ValueError(message)
+        check_options(self)
 
 
 @dataclass(frozen=True, slots=True)

@@ -26,12 +26,14 @@ Every number comes from the injected generator: the same seed gives the same sce
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
 
+from m4m_core.errors import OptionsError
 from m4m_core.geometry import Pose
+from m4m_core.options import bound, check_options
 from m4m_core.robot.ik import IKOptions, IKSolver, IKStatus
 from m4m_core.scene.errors import SceneError
 from m4m_core.scene.model import ObjectKind, Scene, SceneObject, Shape
@@ -131,49 +133,44 @@ class GeneratorOptions:
         gripper_half_height: half height of the gripper box, in m (> 0).
     """
 
-    immovables: int = 5
-    min_half_size: float = 0.03
-    max_half_size: float = 0.08
-    box_min_half_height: float = 0.09
-    cylinder_min_height: float = 0.15
-    max_height: float = 0.2
-    max_mass: float = 0.5
-    min_mass: float = 0.01
-    friction_range: tuple[float, float] = (0.8, 1.2)
-    object_clearance: float = 0.001
-    placement_attempts: int = 500
-    scene_attempts: int = 50
-    pregrasp_distance: tuple[float, float] = (0.075, 0.125)
-    pregrasp_yaw: tuple[float, float] = (math.radians(-70.0), math.radians(80.0))
-    pregrasp_samples: int = 30
-    gripper_length: float = 0.17
-    gripper_half_width: float = 0.06
-    gripper_half_height: float = 0.03
+    immovables: int = field(default=5, metadata=bound(min=1))
+    min_half_size: float = field(
+        default=0.03, metadata=bound(unit='m', min=0.0, min_exclusive=True)
+    )
+    max_half_size: float = field(default=0.08, metadata=bound(unit='m'))
+    box_min_half_height: float = field(
+        default=0.09, metadata=bound(unit='m', min=0.0, min_exclusive=True)
+    )
+    cylinder_min_height: float = field(
+        default=0.15, metadata=bound(unit='m', min=0.0, min_exclusive=True)
+    )
+    max_height: float = field(default=0.2, metadata=bound(unit='m', min=0.0, min_exclusive=True))
+    max_mass: float = field(default=0.5, metadata=bound(unit='kg'))
+    min_mass: float = field(default=0.01, metadata=bound(unit='kg', min=0.0, min_exclusive=True))
+    friction_range: tuple[float, float] = field(default=(0.8, 1.2), metadata=bound(min=0.0))
+    object_clearance: float = field(default=0.001, metadata=bound(unit='m', min=0.0))
+    placement_attempts: int = field(default=500, metadata=bound(min=1))
+    scene_attempts: int = field(default=50, metadata=bound(min=1))
+    pregrasp_distance: tuple[float, float] = field(
+        default=(0.075, 0.125), metadata=bound(unit='m', min=0.0, min_exclusive=True)
+    )
+    pregrasp_yaw: tuple[float, float] = field(
+        default=(math.radians(-70.0), math.radians(80.0)), metadata=bound(unit='rad')
+    )
+    pregrasp_samples: int = field(default=30, metadata=bound(min=1))
+    gripper_length: float = field(
+        default=0.17, metadata=bound(unit='m', min=0.0, min_exclusive=True)
+    )
+    gripper_half_width: float = field(
+        default=0.06, metadata=bound(unit='m', min=0.0, min_exclusive=True)
+    )
+    gripper_half_height: float = field(
+        default=0.03, metadata=bound(unit='m', min=0.0, min_exclusive=True)
+    )
 
     def __post_init__(self) -> None:
-        positive = {
-            'min_half_size': self.min_half_size,
-            'box_min_half_height': self.box_min_half_height,
-            'cylinder_min_height': self.cylinder_min_height,
-            'max_height': self.max_height,
-            'min_mass': self.min_mass,
-            'gripper_length': self.gripper_length,
-            'gripper_half_width': self.gripper_half_width,
-            'gripper_half_height': self.gripper_half_height,
-        }
-        for name, value in positive.items():
-            if not (math.isfinite(value) and value > 0):
-                msg = f'GeneratorOptions.{name} must be a positive number, got {value}'
-                raise ValueError(msg)
-        for name, count in (
-            ('immovables', self.immovables),
-            ('placement_attempts', self.placement_attempts),
-            ('scene_attempts', self.scene_attempts),
-            ('pregrasp_samples', self.pregrasp_samples),
-        ):
-            if count < 1:
-                msg = f'GeneratorOptions.{name} must be at least 1, got {count}'
-                raise ValueError(msg)
+        check_options(self)
+        # (low, high) pairs, which per-field bounds cannot relate
         ranges = {
             'half sizes (min_half_size, max_half_size)': (self.min_half_size, self.max_half_size),
             'masses (min_mass, max_mass)': (self.min_mass, self.max_mass),
@@ -182,15 +179,9 @@ class GeneratorOptions:
             'pregrasp_yaw': self.pregrasp_yaw,
         }
         for name, (low, high) in ranges.items():
-            if not (math.isfinite(low) and math.isfinite(high) and low <= high):
-                msg = f'GeneratorOptions {name} must be finite with low <= high, got {low, high}'
-                raise ValueError(msg)
-        if self.friction_range[0] < 0 or self.pregrasp_distance[0] <= 0:
-            msg = 'GeneratorOptions friction must be >= 0 and pregrasp distances > 0'
-            raise ValueError(msg)
-        if not (math.isfinite(self.object_clearance) and self.object_clearance >= 0):
-            msg = f'GeneratorOptions.object_clearance must be >= 0, got {self.object_clearance}'
-            raise ValueError(msg)
+            if not low <= high:
+                msg = f'GeneratorOptions {name} must have low <= high, got {low, high}'
+                raise OptionsError(msg)
 
 
 def generate_scene(

@@ -20,11 +20,12 @@ from __future__ import annotations
 import enum
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import pybullet
 
 from m4m_core.geometry import Quaternion, rotation_matrix
+from m4m_core.options import bound, check_options
 from m4m_core.scene.model import ObjectKind
 from m4m_core.scene.shelf import FLOOR_TOP_Z
 from m4m_core.sim.world import TIME_STEP, SimWorld
@@ -113,29 +114,23 @@ class ConstraintOptions:
             this, metres, in [-0.01, 0.01]; default 1e-9 (reference ``CONTACT_THRESH``).
     """
 
-    max_tilt: float = math.radians(25.0)
+    max_tilt: float = field(
+        default=math.radians(25.0),
+        metadata=bound(unit='rad', min=0.0, max=math.pi, min_exclusive=True),
+    )
     check_linear_speed: bool = True
-    max_linear_speed: float = 1.0
+    max_linear_speed: float = field(
+        default=1.0, metadata=bound(unit='m/s', min=0.0, min_exclusive=True)
+    )
     check_angular_speed: bool = True
-    max_angular_speed: float = 2.0
-    fall_margin: float = 0.05
-    contact_distance: float = 1e-9
+    max_angular_speed: float = field(
+        default=2.0, metadata=bound(unit='rad/s', min=0.0, min_exclusive=True)
+    )
+    fall_margin: float = field(default=0.05, metadata=bound(unit='m', min=0.0))
+    contact_distance: float = field(default=1e-9, metadata=bound(unit='m', min=-0.01, max=0.01))
 
     def __post_init__(self) -> None:
-        if not 0.0 < self.max_tilt <= math.pi:
-            msg = f'max_tilt must be in (0, pi] rad, got {self.max_tilt}'
-            raise ValueError(msg)
-        for name in ('max_linear_speed', 'max_angular_speed'):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                msg = f'{name} must be a finite positive speed, got {value}'
-                raise ValueError(msg)
-        if not (math.isfinite(self.fall_margin) and self.fall_margin >= 0):
-            msg = f'fall_margin must be a finite length >= 0 m, got {self.fall_margin}'
-            raise ValueError(msg)
-        if not -0.01 <= self.contact_distance <= 0.01:
-            msg = f'contact_distance must be in [-0.01, 0.01] m, got {self.contact_distance}'
-            raise ValueError(msg)
+        check_options(self)
 
     @property
     def fall_height(self) -> float:

@@ -22,13 +22,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import pybullet
 
 from m4m_core.geometry import Pose
+from m4m_core.options import bound, check_options
 from m4m_core.plan.model import JointTrajectory
 from m4m_core.robot.pr2 import (
     ARM_JOINTS,
@@ -79,16 +80,14 @@ class LiveSimOptions:
             settle does. A stopped or replaced trajectory always holds where the arm is.
     """
 
-    grasp_min_opening: float = 0.3
+    grasp_min_opening: float = field(
+        default=0.3,
+        metadata=bound(unit='rad', min=0.0, max=MAX_FINGER_POSITION, min_exclusive=True),
+    )
     hold_final_point: bool = True
 
     def __post_init__(self) -> None:
-        if not 0.0 < self.grasp_min_opening <= MAX_FINGER_POSITION:
-            msg = (
-                f'grasp_min_opening must be in (0, {MAX_FINGER_POSITION}] rad, '
-                f'got {self.grasp_min_opening}'
-            )
-            raise ValueError(msg)
+        check_options(self)
 
 
 @dataclass(frozen=True, slots=True)

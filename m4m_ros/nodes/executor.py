@@ -42,6 +42,7 @@ from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 from trajectory_msgs.msg import JointTrajectoryPoint
 
+from m4m_core.options import bound, check_options
 from m4m_core.plan.model import JointTrajectory, Plan, StepKind, TrajectoryPoint
 from m4m_core.robot.pr2 import ARM_JOINTS, GRIPPER_JOINTS
 from m4m_core.sim.live import MAX_FINGER_POSITION, wrapped_joint_gap
@@ -55,7 +56,7 @@ POLL = 0.005
 FEEDBACK_PERIOD = 0.1
 """Wall-clock period of feedback while a trajectory runs, seconds."""
 READ_ONLY = {'read_only': True}
-FINGER_RANGE = {'min': 0.0, 'max': MAX_FINGER_POSITION, 'read_only': True}
+FINGER_RANGE = {**bound(unit='rad', min=0.0, max=MAX_FINGER_POSITION), **READ_ONLY}
 
 
 @dataclass(frozen=True, slots=True)
@@ -86,42 +87,30 @@ class ExecutorOptions:
     controller_name: str = field(default='r_arm_controller', metadata=READ_ONLY)
     gripper_controller_name: str = field(default='r_gripper_controller', metadata=READ_ONLY)
     joint_states_topic: str = field(default='/joint_states', metadata=READ_ONLY)
-    goal_tolerance: float = field(default=0.02, metadata={'min': 0.0, **READ_ONLY})
-    goal_time_tolerance: float = field(default=0.6, metadata={'min': 0.0, **READ_ONLY})
-    joint_states_timeout: float = field(default=2.0, metadata={'min': 0.0, **READ_ONLY})
-    settle_duration: float = field(default=2.0, metadata={'min': 0.0, **READ_ONLY})
+    goal_tolerance: float = field(
+        default=0.02, metadata={**bound(unit='rad', min=0.0), **READ_ONLY}
+    )
+    goal_time_tolerance: float = field(
+        default=0.6, metadata={**bound(unit='s', min=0.0), **READ_ONLY}
+    )
+    joint_states_timeout: float = field(
+        default=2.0, metadata={**bound(unit='s', min=0.0, min_exclusive=True), **READ_ONLY}
+    )
+    settle_duration: float = field(default=2.0, metadata={**bound(unit='s', min=0.0), **READ_ONLY})
     push_gripper_position: float = field(default=0.2, metadata=FINGER_RANGE)
     gripper_open_position: float = field(default=0.5, metadata=FINGER_RANGE)
-    gripper_motion_duration: float = field(default=1.0, metadata={'min': 0.0, **READ_ONLY})
-    gripper_speed: float = field(default=0.5, metadata={'min': 0.0, **READ_ONLY})
+    gripper_motion_duration: float = field(
+        default=1.0, metadata={**bound(unit='s', min=0.0), **READ_ONLY}
+    )
+    gripper_speed: float = field(
+        default=0.5, metadata={**bound(unit='rad/s', min=0.0, min_exclusive=True), **READ_ONLY}
+    )
     collect_violations: bool = field(default=True, metadata=READ_ONLY)
     violations_topic: str = field(default='/sim_pr2/violations', metadata=READ_ONLY)
     status_topic: str = field(default='/sim_pr2/status', metadata=READ_ONLY)
 
     def __post_init__(self) -> None:
-        for name in ('joint_states_timeout', 'gripper_speed'):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                msg = f'ExecutorOptions.{name} must be a finite number > 0, got {value}'
-                raise ValueError(msg)
-        for name in (
-            'goal_tolerance',
-            'goal_time_tolerance',
-            'settle_duration',
-            'gripper_motion_duration',
-        ):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0):
-                msg = f'ExecutorOptions.{name} must be a finite number >= 0, got {value}'
-                raise ValueError(msg)
-        for name in ('push_gripper_position', 'gripper_open_position'):
-            value = getattr(self, name)
-            if not 0.0 <= value <= MAX_FINGER_POSITION:
-                msg = (
-                    f'ExecutorOptions.{name} must be in [0, {MAX_FINGER_POSITION}] rad, '
-                    f'got {value}'
-                )
-                raise ValueError(msg)
+        check_options(self)
 
 
 class ExecutionError(Exception):

@@ -68,6 +68,7 @@ from m4m_core.geometry import Pose
 from m4m_core.mapf.cbs import MapfResult, MapfStatus
 from m4m_core.mapf.ports import GoalRegion
 from m4m_core.mapf.problem import cell_of
+from m4m_core.options import bound, check_options
 from m4m_core.plan.model import JointTrajectory, Plan, PlanStep, StepKind
 from m4m_core.planning.m4m import (
     M4MOptions,
@@ -687,23 +688,20 @@ class PlannerNodeOptions:
         default='/scene_ingestion/get_scene', metadata={'read_only': True}
     )
     execute_action: str = field(default='/execute_plan', metadata={'read_only': True})
-    discovery_timeout: float = field(default=5.0, metadata={'min': 0.0})
-    call_margin: float = field(default=10.0, metadata={'min': 0.0})
-    validation_timeout: float = field(default=60.0, metadata={'min': 0.0})
-    execution_timeout: float = field(default=600.0, metadata={'min': 0.0})
-    min_push_displacement: float = field(default=0.01, metadata={'min': 0.0})
+    discovery_timeout: float = field(
+        default=5.0, metadata=bound(unit='s', min=0.0, min_exclusive=True)
+    )
+    call_margin: float = field(default=10.0, metadata=bound(unit='s', min=0.0))
+    validation_timeout: float = field(
+        default=60.0, metadata=bound(unit='s', min=0.0, min_exclusive=True)
+    )
+    execution_timeout: float = field(
+        default=600.0, metadata=bound(unit='s', min=0.0, min_exclusive=True)
+    )
+    min_push_displacement: float = field(default=0.01, metadata=bound(unit='m', min=0.0))
 
     def __post_init__(self) -> None:
-        for name in ('discovery_timeout', 'validation_timeout', 'execution_timeout'):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                msg = f'PlannerNodeOptions.{name} must be a finite number > 0 s, got {value}'
-                raise ValueError(msg)
-        for name in ('call_margin', 'min_push_displacement'):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0):
-                msg = f'PlannerNodeOptions.{name} must be a finite number >= 0, got {value}'
-                raise ValueError(msg)
+        check_options(self)
 
 
 class PlannerNode(Node):

@@ -27,6 +27,8 @@ from rclpy.node import Node
 from std_msgs.msg import ColorRGBA, String
 from visualization_msgs.msg import Marker, MarkerArray
 
+from m4m_core.errors import OptionsError
+from m4m_core.options import bound, check_options
 from m4m_core.scene.errors import SceneError
 from m4m_core.scene.model import ObjectKind, Scene, SceneObject, Shape
 from m4m_core.scene.shelf import FLOOR_TOP_Z
@@ -85,23 +87,22 @@ class SceneIngestionOptions:
     """
 
     object_database: str = field(default=DEFAULT_DATABASE, metadata={'read_only': True})
-    ooi_id: int = field(default=-1, metadata={'min': -1, 'read_only': True})
+    ooi_id: int = field(default=-1, metadata={**bound(min=-1), 'read_only': True})
     ooi_class: str = field(default='', metadata={'read_only': True})
     frame_id: str = field(default=PLANNING_FRAME, metadata={'read_only': True})
-    shelf: str = field(default='reference', metadata={'read_only': True})
+    shelf: str = field(default='reference', metadata={**bound(choices=SHELVES), 'read_only': True})
     scene_name: str = field(default='', metadata={'read_only': True})
     check_geometry: bool = field(default=True, metadata={'read_only': True})
 
     def __post_init__(self) -> None:
-        if self.shelf not in SHELVES:
-            msg = f'shelf must be one of {list(SHELVES)}, got {self.shelf!r}'
-            raise ValueError(msg)
+        check_options(self)
+        # relates two fields, or asks for a non-empty string: not per-field bounds
         if self.ooi_id < 0 and not self.ooi_class:
             msg = 'set ooi_id (>= 0) or ooi_class to name the object of interest'
-            raise ValueError(msg)
+            raise OptionsError(msg)
         if not self.frame_id:
-            msg = 'frame_id must not be empty'
-            raise ValueError(msg)
+            msg = 'SceneIngestionOptions.frame_id must not be empty'
+            raise OptionsError(msg)
 
 
 class IngestionError(ValueError):

@@ -18,6 +18,7 @@ from geometry_msgs.msg import Vector3
 from m4m_msgs.msg import ObjectDetection, ObjectDetectionArray
 from rclpy.node import Node
 
+from m4m_core.options import bound, check_options
 from m4m_core.scene.library import load_scene
 from m4m_core.scene.model import ObjectKind, Scene
 from m4m_ros.conversions import PLANNING_FRAME, pose_to_msg
@@ -45,18 +46,15 @@ class ScenePublisherOptions:
     """
 
     scene: str = field(default='200001', metadata={'read_only': True})
-    rate: float = field(default=5.0, metadata={'min': 0.1, 'max': 100.0, 'read_only': True})
+    rate: float = field(
+        default=5.0, metadata={**bound(unit='Hz', min=0.1, max=100.0), 'read_only': True}
+    )
     frame_id: str = field(default=PLANNING_FRAME, metadata={'read_only': True})
     object_database: str = field(default=DEFAULT_DATABASE, metadata={'read_only': True})
-    score: float = field(default=1.0, metadata={'min': 0.0, 'max': 1.0, 'read_only': True})
+    score: float = field(default=1.0, metadata={**bound(min=0.0, max=1.0), 'read_only': True})
 
     def __post_init__(self) -> None:
-        if not 0.1 <= self.rate <= 100.0:
-            msg = f'rate must be in [0.1, 100] Hz, got {self.rate}'
-            raise ValueError(msg)
-        if not 0.0 <= self.score <= 1.0:
-            msg = f'score must be in [0, 1], got {self.score}'
-            raise ValueError(msg)
+        check_options(self)
 
 
 def class_of(scene: Scene, object_id: int, database: ObjectDatabase) -> str:

@@ -9,6 +9,7 @@ import pytest
 from mapf_toys import CorridorNgr, DiscWorld, Rect, column_world, problem_of, toy_shelf
 
 from m4m_core.deadline import Deadline
+from m4m_core.errors import OptionsError
 from m4m_core.geometry import Pose
 from m4m_core.mapf import (
     CbsOptions,
@@ -177,15 +178,15 @@ def test_a_start_off_the_floor_is_invalid_input() -> None:
 
 
 def test_options_are_validated() -> None:
-    with pytest.raises(InvalidProblemError, match='focal_weight'):
+    with pytest.raises(OptionsError, match=r'^CbsOptions.focal_weight must be >= 1, got 0.5'):
         CbsOptions(focal_weight=0.5)
-    with pytest.raises(InvalidProblemError, match='proximity_scale'):
+    with pytest.raises(OptionsError, match=r'^CbsOptions.proximity_scale must be > 0 m, got 0.0'):
         CbsOptions(proximity_scale=0.0)
-    with pytest.raises(InvalidProblemError, match='max_expansions'):
+    with pytest.raises(OptionsError, match=r'^CbsOptions.max_expansions must be >= 1, got 0'):
         CbsOptions(max_expansions=0)
-    with pytest.raises(InvalidProblemError, match='max_low_level_expansions'):
+    with pytest.raises(OptionsError, match=r'^CbsOptions.max_low_level_expansions must be >= 1'):
         CbsOptions(max_low_level_expansions=0)
-    with pytest.raises(InvalidProblemError, match='goal_heuristic_after'):
+    with pytest.raises(OptionsError, match=r'^CbsOptions.goal_heuristic_after must be >= 0'):
         CbsOptions(goal_heuristic_after=-1)
     with pytest.raises(InvalidProblemError, match='duplicate agent id 2'):
         MapfProblem.of([(2, Pose()), (2, Pose())])

@@ -11,6 +11,8 @@ import pytest
 from m4m_core.errors import M4MError, OptionsError
 from m4m_core.options import Bound, bound, check_options, option_fields
 
+_Shape = Literal['box', 'cylinder']
+
 
 @dataclass(frozen=True, slots=True)
 class _Options:
@@ -22,6 +24,7 @@ class _Options:
         count: at least 1.
         limit: metres, unbounded above (inf allowed).
         kind: how to check.
+        shape: a choice through a type alias.
         home: three joint positions, rad.
         pitches: at least one angle in [0, π/2] rad.
     """
@@ -31,6 +34,7 @@ class _Options:
     count: int = field(default=3, metadata=bound(min=1))
     limit: float = field(default=math.inf, metadata=bound(unit='m', min=0.0, finite=False))
     kind: Literal['exact', 'sphere'] = 'exact'
+    shape: _Shape = 'box'
     home: tuple[float, ...] = field(default=(0.0, 0.0, 0.0), metadata=bound(unit='rad', length=3))
     pitches: tuple[float, ...] = field(
         default=(0.5,),
@@ -63,6 +67,7 @@ class _Plain:
         ({'limit': -0.5}, '_Options.limit must be >= 0 m, got -0.5'),
         ({'limit': math.nan}, '_Options.limit must be a number and >= 0 m, got nan'),
         ({'kind': 'box'}, r"_Options.kind must be one of \['exact', 'sphere'\], got 'box'"),
+        ({'shape': 'disc'}, r"_Options.shape must be one of \['box', 'cylinder'\], got 'disc'"),
         ({'home': (0.0, 0.0)}, r'_Options.home must have 3 elements, got \(0.0, 0.0\)'),
         ({'home': (0.0, math.nan, 0.0)}, r'_Options.home\[1\] must be a number, got nan'),
         ({'pitches': ()}, r'_Options.pitches must have at least 1 elements, got \(\)'),
