@@ -5,8 +5,10 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
+from m4m_core.errors import M4MError
 
-class DeadlineExpired(Exception):  # noqa: N818 - reads as a state, like TimeoutError's cousins
+
+class DeadlineExpired(M4MError):  # noqa: N818 - reads as a state, like TimeoutError's cousins
     """Raised by `Deadline.check` once the budget is spent."""
 
 

@@ -46,6 +46,7 @@ from typing import IO
 
 import yaml
 
+from m4m_core.errors import M4MError
 from m4m_ros.object_database import config_directories
 
 DEFAULT_SUITE = (
@@ -66,7 +67,7 @@ KILL_TIMEOUT = 3.0
 """Seconds to wait after SIGTERM before SIGKILL."""
 
 
-class SuiteError(ValueError):
+class SuiteError(M4MError, ValueError):
     """A bad ``--nodes`` list or suite file (the text names the entry and field)."""
 
 

@@ -36,6 +36,7 @@ from m4m_msgs.msg import VoxelGrid as VoxelGridMsg
 from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 from trajectory_msgs.msg import JointTrajectoryPoint
 
+from m4m_core.errors import M4MError
 from m4m_core.geometry import UNIT_QUATERNION_TOLERANCE, Pose
 from m4m_core.mapf.problem import GRID_RESOLUTION, AgentPath
 from m4m_core.plan.model import JointTrajectory, Plan, PlanError, PlanStep, StepKind
@@ -71,7 +72,7 @@ _KIND_FROM_MSG = _inverse(_KIND_TO_MSG)
 _STEP_FROM_MSG = _inverse(_STEP_TO_MSG)
 
 
-class MessageError(ValueError):
+class MessageError(M4MError, ValueError):
     """A message that cannot be converted to a core value.
 
     The text reads ``<field>: <reason>``.

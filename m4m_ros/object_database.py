@@ -26,6 +26,7 @@ from typing import Any
 
 import yaml
 
+from m4m_core.errors import M4MError
 from m4m_core.geometry import Vector3
 from m4m_core.scene.model import ObjectKind, Shape
 
@@ -36,7 +37,7 @@ DEFAULT_DATABASE = 'object_database.yaml'
 _FIELDS = ('shape', 'size', 'mass', 'friction', 'movable')
 
 
-class ObjectDatabaseError(ValueError):
+class ObjectDatabaseError(M4MError, ValueError):
     """A malformed object database, or a lookup of an unknown class.
 
     The text reads ``<source>: class <name> field <field>: <reason>``.

@@ -19,6 +19,7 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
 
+from m4m_core.bench.errors import UnknownAlgorithmError
 from m4m_core.options import bound, check_options
 from m4m_core.plan.model import Plan
 from m4m_core.scene.model import Scene
@@ -122,10 +123,6 @@ class ImportedFactory:
         module, _, attribute = self.target.partition(':')
         factory: AlgorithmFactory = getattr(importlib.import_module(module), attribute)
         return factory()
-
-
-class UnknownAlgorithmError(ValueError):
-    """An algorithm name that is not registered."""
 
 
 ALGORITHMS: dict[str, AlgorithmFactory] = {}

@@ -19,6 +19,8 @@ from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any, NamedTuple
 
+from m4m_core.bench.errors import RecordError, ResultsFileError
+
 
 class RunKey(NamedTuple):
     """What identifies one benchmark run."""
@@ -116,20 +118,6 @@ class RunRecord:
         return json.dumps(asdict(self), sort_keys=True, allow_nan=False)
 
 
-class RecordError(ValueError):
-    """A record field with a wrong value.
-
-    Attributes:
-        field: the field name.
-        reason: what is wrong.
-    """
-
-    def __init__(self, reason: str, field: str) -> None:
-        self.field = field
-        self.reason = reason
-        super().__init__(f'field {field}: {reason}')
-
-
 _INT_FIELDS = ('level', 'seed', 'pushes', 'cbs_calls')
 _FLOAT_FIELDS = ('budget', 'planning_time', 'simulation_time')
 _STR_FIELDS = (
@@ -215,17 +203,6 @@ class ResultsProblem:
 
     def __str__(self) -> str:
         return f'{self.path}:{self.line}: {self.reason}'
-
-
-class ResultsFileError(ValueError):
-    """A results file with unusable lines (`problems` lists every one)."""
-
-    def __init__(self, problems: Sequence[ResultsProblem]) -> None:
-        self.problems = tuple(problems)
-        shown = '\n'.join(f'  {p}' for p in self.problems[:20])
-        more = len(self.problems) - 20
-        tail = f'\n  ... and {more} more' if more > 0 else ''
-        super().__init__(f'{len(self.problems)} unusable results line(s):\n{shown}{tail}')
 
 
 @dataclass(frozen=True, slots=True)

@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Protocol, TextIO
 
 from m4m_core.bench.algorithms import AlgorithmFactory, AlgorithmRun
+from m4m_core.bench.errors import BenchmarkError
 from m4m_core.bench.records import ResultsWriter, RunKey, RunRecord, read_results
 from m4m_core.plan.io import write_plan
 from m4m_core.plan.model import Plan
@@ -33,10 +34,6 @@ from m4m_core.scene.model import Scene
 
 SceneSource = Callable[[str], Scene]
 """Gives the scene of a benchmark id (default `load_reference_scene`)."""
-
-
-class BenchmarkError(ValueError):
-    """A benchmark that cannot run as asked (bad shard, conflicting results file...)."""
 
 
 @dataclass(frozen=True, slots=True)

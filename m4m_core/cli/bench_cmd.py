@@ -16,10 +16,11 @@ import shlex
 import sys
 from pathlib import Path
 
-from m4m_core.bench.algorithms import UnknownAlgorithmError, resolve_algorithms
+from m4m_core.bench.algorithms import resolve_algorithms
+from m4m_core.bench.errors import BenchmarkError, ResultsFileError, UnknownAlgorithmError
 from m4m_core.bench.presets import PRESETS, BenchmarkPreset
-from m4m_core.bench.records import ResultsFileError, merge_results, read_results
-from m4m_core.bench.runner import BenchmarkError, Shard, build_jobs, run_benchmark
+from m4m_core.bench.records import merge_results, read_results
+from m4m_core.bench.runner import Shard, build_jobs, run_benchmark
 from m4m_core.bench.summary import render_markdown, summarize, write_plots
 from m4m_core.scene.errors import SceneError
 from m4m_core.scene.library import (

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+from m4m_core.errors import M4MError
 
-class MapfError(Exception):
+
+class MapfError(M4MError):
     """Base class of the MAPF errors."""
 
 

@@ -12,10 +12,11 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from m4m_core.errors import M4MError
 from m4m_core.robot.pr2 import ARM_JOINTS
 
 
-class PlanError(ValueError):
+class PlanError(M4MError, ValueError):
     """A plan (or plan file) that is malformed.
 
     The message reads ``<source>:<location>: <reason>``; the parts are kept as attributes.

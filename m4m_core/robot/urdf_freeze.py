@@ -28,7 +28,7 @@ from m4m_core.geometry import (
     rotation_matrix,
     rpy_from_quaternion,
 )
-from m4m_core.robot.urdf_model import UrdfError
+from m4m_core.robot.errors import UrdfError
 
 _MOVING_KINDS = frozenset({'revolute', 'continuous', 'prismatic'})
 _DOF_ELEMENTS = ('axis', 'limit', 'dynamics', 'mimic', 'safety_controller', 'calibration')

@@ -15,20 +15,12 @@ from pathlib import Path
 from typing import Literal, cast
 
 from m4m_core.geometry import Pose, Vector3
+from m4m_core.robot.errors import UrdfError
 
 JointKind = Literal['fixed', 'revolute', 'continuous', 'prismatic']
 ShapeKind = Literal['box', 'cylinder', 'sphere']
 
 _JOINT_KINDS: tuple[JointKind, ...] = ('fixed', 'revolute', 'continuous', 'prismatic')
-
-
-class UrdfError(ValueError):
-    """A robot description that cannot be used, with the file and element at fault."""
-
-    def __init__(self, reason: str, source: str) -> None:
-        super().__init__(f'{source}: {reason}')
-        self.reason = reason
-        self.source = source
 
 
 def project_urdf_path(name: str = 'pr2.urdf') -> Path:

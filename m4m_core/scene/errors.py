@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+from m4m_core.errors import M4MError
 
-class SceneError(ValueError):
+
+class SceneError(M4MError, ValueError):
     """A scene (or scene file) that is malformed or physically invalid.
 
     The message always names where the problem is and why, as

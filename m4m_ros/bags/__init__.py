@@ -29,11 +29,13 @@ from rosbags.interfaces import (
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
+from m4m_core.errors import M4MError
+
 SOURCE_MSG_DIRS = {'m4m_msgs': Path(__file__).resolve().parents[2] / 'm4m_msgs_py' / 'msg'}
 """Message folders of interface packages in the source checkout (used if not installed)."""
 
 
-class BagError(RuntimeError):
+class BagError(M4MError, RuntimeError):
     """A bag that cannot be recorded or replayed (the text names the bag, topic or type)."""
 
 

@@ -31,6 +31,7 @@ from rclpy.node import Node
 from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 
 from m4m_core.deadline import Deadline
+from m4m_core.errors import M4MError
 from m4m_core.planning.adapters import ArmCollisionWorld, NumericIK
 from m4m_core.planning.m4m import (
     PUSH_IK_RESTARTS,
@@ -64,7 +65,7 @@ _RETRIEVAL_CODES = {
 }
 
 
-class RequestError(Exception):
+class RequestError(M4MError):
     """A request that cannot be served: an error code of the service and a message."""
 
     def __init__(self, code: int, message: str) -> None:

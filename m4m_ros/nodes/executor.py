@@ -42,6 +42,7 @@ from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 from trajectory_msgs.msg import JointTrajectoryPoint
 
+from m4m_core.errors import M4MError
 from m4m_core.options import bound, check_options
 from m4m_core.plan.model import JointTrajectory, Plan, StepKind, TrajectoryPoint
 from m4m_core.robot.pr2 import ARM_JOINTS, GRIPPER_JOINTS
@@ -113,7 +114,7 @@ class ExecutorOptions:
         check_options(self)
 
 
-class ExecutionError(Exception):
+class ExecutionError(M4MError):
     """Execution stopped; carries the ExecutePlan result code and a message."""
 
     def __init__(self, code: int, message: str) -> None:

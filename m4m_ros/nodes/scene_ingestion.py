@@ -27,7 +27,7 @@ from rclpy.node import Node
 from std_msgs.msg import ColorRGBA, String
 from visualization_msgs.msg import Marker, MarkerArray
 
-from m4m_core.errors import OptionsError
+from m4m_core.errors import M4MError, OptionsError
 from m4m_core.options import bound, check_options
 from m4m_core.scene.errors import SceneError
 from m4m_core.scene.model import ObjectKind, Scene, SceneObject, Shape
@@ -105,7 +105,7 @@ class SceneIngestionOptions:
             raise OptionsError(msg)
 
 
-class IngestionError(ValueError):
+class IngestionError(M4MError, ValueError):
     """Why a detection message was rejected (the text names the detection and field)."""
 
 

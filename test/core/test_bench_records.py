@@ -8,10 +8,9 @@ from pathlib import Path
 
 import pytest
 
+from m4m_core.bench.errors import RecordError, ResultsFileError
 from m4m_core.bench.records import (
     RECORD_FIELDS,
-    RecordError,
-    ResultsFileError,
     ResultsWriter,
     RunRecord,
     merge_results,

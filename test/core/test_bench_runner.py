@@ -21,13 +21,12 @@ from m4m_core.bench.algorithms import (
     AlgorithmRun,
     BenchmarkAlgorithm,
     ImportedFactory,
-    UnknownAlgorithmError,
     resolve_algorithms,
 )
+from m4m_core.bench.errors import BenchmarkError, UnknownAlgorithmError
 from m4m_core.bench.presets import PRESETS
 from m4m_core.bench.records import RunRecord, merge_results, read_results, read_results_strict
 from m4m_core.bench.runner import (
-    BenchmarkError,
     Job,
     ReplayVerdict,
     Shard,

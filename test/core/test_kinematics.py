@@ -10,6 +10,7 @@ import pytest
 from numpy.typing import NDArray
 
 from m4m_core.geometry import Pose
+from m4m_core.robot.errors import UrdfError
 from m4m_core.robot.kinematics import ArmKinematics, default_arm
 from m4m_core.robot.pr2 import (
     ARM_JOINTS,
@@ -22,7 +23,7 @@ from m4m_core.robot.pr2 import (
     TORSO_JOINT,
 )
 from m4m_core.robot.reference_fk import reference_fk_path
-from m4m_core.robot.urdf_model import UrdfError, load_urdf, project_urdf_path
+from m4m_core.robot.urdf_model import load_urdf, project_urdf_path
 
 FloatArray = NDArray[np.float64]
 

@@ -13,10 +13,11 @@ from conftest_sim import lane_scene
 from pybullet_utils.bullet_client import BulletClient
 
 from m4m_core.geometry import quaternion_from_rpy, rotation_matrix
+from m4m_core.robot.errors import UrdfError
 from m4m_core.robot.kinematics import default_arm
 from m4m_core.robot.pr2 import LEFT_ARM_JOINTS
 from m4m_core.robot.urdf_freeze import absolute_mesh_paths, fold_fixed_subtree, freeze_joints
-from m4m_core.robot.urdf_model import UrdfError, project_urdf_path
+from m4m_core.robot.urdf_model import project_urdf_path
 from m4m_core.sim.world import RIGID_JOINTS, SimWorld, quiet_stdout
 
 PR2 = project_urdf_path()
