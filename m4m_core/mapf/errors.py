@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+from m4m_core.errors import M4MError
 
-class MapfError(Exception):
+
+class MapfError(M4MError):
     """Base class of the MAPF errors."""
 
 
 class InvalidProblemError(MapfError, ValueError):
-    """A MAPF problem or its options are malformed (duplicate agent ids, bad numbers, ...)."""
+    """A MAPF problem is malformed (duplicate agent ids, bad numbers, ...)."""
 
 
 class InvalidSolutionError(MapfError):
