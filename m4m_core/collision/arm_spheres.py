@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -33,6 +33,7 @@ from m4m_core.collision.primitives import (
     cover_box,
     cover_cylinder,
 )
+from m4m_core.options import bound, check_options
 from m4m_core.robot.kinematics import ArmKinematics, default_arm
 from m4m_core.robot.urdf_model import UrdfModel
 from m4m_core.scene.model import Scene, Shape
@@ -94,23 +95,17 @@ class SphereModelOptions:
         max_spheres_per_primitive: cap on the spheres covering one primitive, in [1, 512].
     """
 
-    fine_tolerance: float = 0.012
-    coarse_tolerance: float = 0.03
+    fine_tolerance: float = field(
+        default=0.012, metadata=bound(unit='m', min=0.0, max=0.1, min_exclusive=True)
+    )
+    coarse_tolerance: float = field(
+        default=0.03, metadata=bound(unit='m', min=0.0, max=0.1, min_exclusive=True)
+    )
     fine_from: str = 'r_wrist_flex_link'
-    max_spheres_per_primitive: int = 64
+    max_spheres_per_primitive: int = field(default=64, metadata=bound(min=1, max=512))
 
     def __post_init__(self) -> None:
-        for name in ('fine_tolerance', 'coarse_tolerance'):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and 0.0 < value <= 0.1):
-                msg = f'SphereModelOptions.{name} must be in (0, 0.1] m, got {value}'
-                raise ValueError(msg)
-        if not 1 <= self.max_spheres_per_primitive <= 512:
-            msg = (
-                'SphereModelOptions.max_spheres_per_primitive must be in [1, 512], '
-                f'got {self.max_spheres_per_primitive}'
-            )
-            raise ValueError(msg)
+        check_options(self)
 
 
 @functools.lru_cache(maxsize=64)

@@ -11,9 +11,8 @@ arm links from the elbow on. Lengths in metres, angles in radians.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -23,6 +22,7 @@ from m4m_core.collision.primitives import (
     PrimitiveSet,
 )
 from m4m_core.geometry import Pose
+from m4m_core.options import bound, check_options
 from m4m_core.robot.kinematics import ArmKinematics, LinkPrimitive
 from m4m_core.robot.pr2 import GRASP_FRAME, TORSO_JOINT, TORSO_POSITION
 from m4m_core.scene.model import ObjectKind, Scene, SceneObject, Shape
@@ -103,27 +103,16 @@ class ArmCollisionOptions:
     """
 
     object_ids: frozenset[int] | None = None
-    padding: float = 0.0
+    padding: float = field(default=0.0, metadata=bound(unit='m', min=0.0, max=0.2))
     virtual_table: bool = True
     self_collision: bool = True
     self_collision_from: str = 'r_elbow_flex_link'
     attached: Attachment | None = None
-    torso: float = TORSO_POSITION
-    finger_angle: float = 0.0
+    torso: float = field(default=TORSO_POSITION, metadata=bound(unit='m', min=0.0, max=0.33))
+    finger_angle: float = field(default=0.0, metadata=bound(unit='rad', min=0.0, max=0.548))
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.padding) and 0.0 <= self.padding <= 0.2):
-            msg = f'ArmCollisionOptions.padding must be in [0, 0.2] m, got {self.padding}'
-            raise ValueError(msg)
-        if not (math.isfinite(self.torso) and 0.0 <= self.torso <= 0.33):
-            msg = f'ArmCollisionOptions.torso must be in [0, 0.33] m, got {self.torso}'
-            raise ValueError(msg)
-        if not (math.isfinite(self.finger_angle) and 0.0 <= self.finger_angle <= 0.548):
-            msg = (
-                f'ArmCollisionOptions.finger_angle must be in [0, 0.548] rad, '
-                f'got {self.finger_angle}'
-            )
-            raise ValueError(msg)
+        check_options(self)
 
 
 @dataclass(frozen=True, slots=True)

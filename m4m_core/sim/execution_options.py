@@ -6,8 +6,9 @@ Arm and finger motors, settling, the success tests and the physics settings.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
+from m4m_core.options import bound, check_options
 from m4m_core.sim.world import (
     DEFAULT_SOLVER_ITERATIONS,
     DEFAULT_SOLVER_RESIDUAL_THRESHOLD,
@@ -71,67 +72,53 @@ class ExecutionOptions:
             [1/240, 60] (at least one physics step); default 0.25.
     """
 
-    settle_duration: float = 2.0
-    arm_max_force: float = 1e5
-    push_finger_position: float = 0.2
-    finger_speed: float = 0.5
-    finger_motion_duration: float = 1.0
-    finger_max_force: float = 10.0
-    grasp_tolerance: float = 0.03
-    continuity_tolerance: float = math.radians(2.0)
-    retrieval_clearance: float = 0.05
-    min_push_displacement: float = 0.01
-    solver_iterations: int = DEFAULT_SOLVER_ITERATIONS
+    settle_duration: float = field(default=2.0, metadata=bound(unit='s', min=0.0, max=60.0))
+    arm_max_force: float = field(
+        default=1e5, metadata=bound(unit='N m', min=0.0, min_exclusive=True)
+    )
+    push_finger_position: float = field(
+        default=0.2, metadata=bound(unit='rad', min=0.0, max=0.548)
+    )
+    finger_speed: float = field(
+        default=0.5, metadata=bound(unit='rad/s', min=0.0, min_exclusive=True)
+    )
+    finger_motion_duration: float = field(
+        default=1.0, metadata=bound(unit='s', min=0.0, min_exclusive=True)
+    )
+    finger_max_force: float = field(
+        default=10.0, metadata=bound(unit='N m', min=0.0, min_exclusive=True)
+    )
+    grasp_tolerance: float = field(default=0.03, metadata=bound(unit='m', min=0.0))
+    continuity_tolerance: float = field(
+        default=math.radians(2.0), metadata=bound(unit='rad', min=0.0)
+    )
+    retrieval_clearance: float = field(default=0.05, metadata=bound(unit='m', min=0.0))
+    min_push_displacement: float = field(default=0.01, metadata=bound(unit='m', min=0.0))
+    solver_iterations: int = field(
+        default=DEFAULT_SOLVER_ITERATIONS, metadata=bound(min=1, max=MAX_SOLVER_ITERATIONS)
+    )
     sleeping: bool = False
-    solver_residual_threshold: float = DEFAULT_SOLVER_RESIDUAL_THRESHOLD
+    solver_residual_threshold: float = field(
+        default=DEFAULT_SOLVER_RESIDUAL_THRESHOLD,
+        metadata=bound(min=0.0, max=MAX_SOLVER_RESIDUAL_THRESHOLD, min_exclusive=True),
+    )
     maximal_coordinates: bool = True
     fast_forward: bool = True
-    fast_forward_clearance: float = 0.02
-    rest_linear_speed: float = 1e-3
-    rest_angular_speed: float = 1e-2
-    rest_duration: float = 0.25
+    fast_forward_clearance: float = field(
+        default=0.02, metadata=bound(unit='m', min=0.0, min_exclusive=True)
+    )
+    rest_linear_speed: float = field(
+        default=1e-3, metadata=bound(unit='m/s', min=0.0, min_exclusive=True)
+    )
+    rest_angular_speed: float = field(
+        default=1e-2, metadata=bound(unit='rad/s', min=0.0, min_exclusive=True)
+    )
+    rest_duration: float = field(
+        default=0.25, metadata=bound(unit='s', min=1.0 / STEPS_PER_SECOND, max=60.0)
+    )
 
     def __post_init__(self) -> None:
-        bounds = {
-            'settle_duration': (0.0, 60.0),
-            'rest_duration': (1.0 / STEPS_PER_SECOND, 60.0),
-            'push_finger_position': (0.0, 0.548),
-            'grasp_tolerance': (0.0, math.inf),
-            'continuity_tolerance': (0.0, math.inf),
-            'retrieval_clearance': (0.0, math.inf),
-            'min_push_displacement': (0.0, math.inf),
-        }
-        for name, (low, high) in bounds.items():
-            value = getattr(self, name)
-            if not (math.isfinite(value) and low <= value <= high):
-                msg = f'{name} must be finite and in [{low}, {high}], got {value}'
-                raise ValueError(msg)
-        for name in (
-            'arm_max_force',
-            'finger_speed',
-            'finger_motion_duration',
-            'finger_max_force',
-            'fast_forward_clearance',
-            'rest_linear_speed',
-            'rest_angular_speed',
-        ):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                msg = f'{name} must be finite and > 0, got {value}'
-                raise ValueError(msg)
-        if not 1 <= self.solver_iterations <= MAX_SOLVER_ITERATIONS:
-            msg = (
-                f'solver_iterations must be in [1, {MAX_SOLVER_ITERATIONS}], '
-                f'got {self.solver_iterations}'
-            )
-            raise ValueError(msg)
-        threshold = self.solver_residual_threshold
-        if not (math.isfinite(threshold) and 0.0 < threshold <= MAX_SOLVER_RESIDUAL_THRESHOLD):
-            msg = (
-                f'solver_residual_threshold must be in (0, {MAX_SOLVER_RESIDUAL_THRESHOLD}], '
-                f'got {threshold}'
-            )
-            raise ValueError(msg)
+        check_options(self)
 
     @property
     def settle_steps(self) -> int:

@@ -490,5 +490,5 @@ def test_speed_settings_default_to_the_reference_and_are_validated() -> None:
     assert options.maximal_coordinates is True  # ours; False: the reference's multibodies
     assert options.solver_residual_threshold == 1e-7  # PyBullet's default
     for bad in (0.0, -1e-7, 2.0, math.nan):
-        with pytest.raises(ValueError, match='solver_residual_threshold must be in'):
+        with pytest.raises(ValueError, match='solver_residual_threshold must be'):
             ExecutionOptions(solver_residual_threshold=bad)

@@ -6,6 +6,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Literal
 
+from m4m_core.options import bound, check_options
 from m4m_core.planning.push import PushOptions
 from m4m_core.planning.push_validation import Selection
 from m4m_core.robot.pr2 import HOME_ARM_POSITIONS
@@ -76,77 +77,31 @@ class M4MOptions:
         start_q: the arm's start configuration, radians (default the home configuration).
     """
 
-    budget: float = 120.0
-    seed: int = 0
+    budget: float = field(default=120.0, metadata=bound(unit='s', min=0.0, min_exclusive=True))
+    seed: int = field(default=0, metadata=bound(min=0))
     algorithm: Algorithm = 'm4m'
     object_order: ObjectOrder = 'paper'
-    candidates_per_push: int = 1
-    workers: int = 1
+    candidates_per_push: int = field(default=1, metadata=bound(min=1))
+    workers: int = field(default=1, metadata=bound(min=1))
     selection: Selection = 'first'
     simulate_final: bool = True
-    retrieval_attempts: int = 2
+    retrieval_attempts: int = field(default=2, metadata=bound(min=1))
     reuse_simple_retrieval: bool = True
-    clear_retrieval_rounds: int = 2
-    replan_after: int = 20
-    forbidden_half_angle: float = math.radians(45.0)
-    probe_directions: int = 8
-    probe_distance: float = 0.05
-    max_undone_pushes: int = 8
+    clear_retrieval_rounds: int = field(default=2, metadata=bound(min=0))
+    replan_after: int = field(default=20, metadata=bound(min=0))
+    forbidden_half_angle: float = field(
+        default=math.radians(45.0),
+        metadata=bound(unit='rad', min=0.0, max=math.pi, min_exclusive=True),
+    )
+    probe_directions: int = field(default=8, metadata=bound(min=0))
+    probe_distance: float = field(
+        default=0.05, metadata=bound(unit='m', min=0.0, min_exclusive=True)
+    )
+    max_undone_pushes: int = field(default=8, metadata=bound(min=0))
     push: PushOptions = field(default_factory=PushOptions)
-    start_q: tuple[float, ...] = HOME_ARM_POSITIONS
+    start_q: tuple[float, ...] = field(
+        default=HOME_ARM_POSITIONS, metadata=bound(unit='rad', length=len(HOME_ARM_POSITIONS))
+    )
 
     def __post_init__(self) -> None:
-        if not (self.budget > 0 and math.isfinite(self.budget)):
-            msg = f'M4MOptions.budget must be a finite number of seconds > 0, got {self.budget}'
-            raise ValueError(msg)
-        if self.seed < 0:
-            msg = f'M4MOptions.seed must be >= 0, got {self.seed}'
-            raise ValueError(msg)
-        if self.algorithm not in ('m4m', 'm4m_hat'):
-            msg = f"M4MOptions.algorithm must be 'm4m' or 'm4m_hat', got {self.algorithm!r}"
-            raise ValueError(msg)
-        if self.object_order not in ('paper', 'random'):
-            msg = f"M4MOptions.object_order must be 'paper' or 'random', got {self.object_order!r}"
-            raise ValueError(msg)
-        if self.candidates_per_push < 1:
-            msg = f'M4MOptions.candidates_per_push must be >= 1, got {self.candidates_per_push}'
-            raise ValueError(msg)
-        if self.workers < 1:
-            msg = f'M4MOptions.workers must be >= 1, got {self.workers}'
-            raise ValueError(msg)
-        if self.selection not in ('first', 'closest'):
-            msg = f"M4MOptions.selection must be 'first' or 'closest', got {self.selection!r}"
-            raise ValueError(msg)
-        if self.retrieval_attempts < 1:
-            msg = f'M4MOptions.retrieval_attempts must be >= 1, got {self.retrieval_attempts}'
-            raise ValueError(msg)
-        if self.clear_retrieval_rounds < 0:
-            msg = (
-                'M4MOptions.clear_retrieval_rounds must be >= 0, got '
-                f'{self.clear_retrieval_rounds}'
-            )
-            raise ValueError(msg)
-        if self.replan_after < 0:
-            msg = f'M4MOptions.replan_after must be >= 0, got {self.replan_after}'
-            raise ValueError(msg)
-        if not 0 < self.forbidden_half_angle <= math.pi:
-            msg = (
-                'M4MOptions.forbidden_half_angle must be in (0, π] rad, got '
-                f'{self.forbidden_half_angle}'
-            )
-            raise ValueError(msg)
-        if self.probe_directions < 0:
-            msg = f'M4MOptions.probe_directions must be >= 0, got {self.probe_directions}'
-            raise ValueError(msg)
-        if not (math.isfinite(self.probe_distance) and self.probe_distance > 0):
-            distance = self.probe_distance
-            msg = f'M4MOptions.probe_distance must be a finite number > 0 m, got {distance}'
-            raise ValueError(msg)
-        if self.max_undone_pushes < 0:
-            msg = f'M4MOptions.max_undone_pushes must be >= 0, got {self.max_undone_pushes}'
-            raise ValueError(msg)
-        if len(self.start_q) != len(HOME_ARM_POSITIONS) or not all(
-            math.isfinite(v) for v in self.start_q
-        ):
-            msg = f'M4MOptions.start_q must be 7 finite joint positions (rad), got {self.start_q}'
-            raise ValueError(msg)
+        check_options(self)

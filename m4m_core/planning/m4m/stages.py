@@ -18,6 +18,7 @@ from m4m_core.mapf.ports import GoalRegion
 from m4m_core.mapf.prioritised import PrioritisedOptions, solve_prioritised
 from m4m_core.mapf.problem import MapfProblem
 from m4m_core.mapf.scene_adapter import SceneCollisionModel
+from m4m_core.options import bound, check_options
 from m4m_core.planning.m4m.ports import (
     XY,
     JointArray,
@@ -72,15 +73,10 @@ class NgrFromRetrieval:
     kinematics: ForwardKinematics
     options: NGROptions = field(default_factory=NGROptions)
     open_gripper: bool = False
-    finger_opening: float = 0.5
+    finger_opening: float = field(default=0.5, metadata=bound(unit='rad', min=0.0, max=0.548))
 
     def __post_init__(self) -> None:
-        if not 0.0 <= self.finger_opening <= 0.548:
-            msg = (
-                'NgrFromRetrieval.finger_opening must be in [0, 0.548] rad, got '
-                f'{self.finger_opening}'
-            )
-            raise ValueError(msg)
+        check_options(self)
 
     def goal_region(self, scene: Scene, retrieval: RetrievalAttempt) -> GoalRegion:
         """`build_ngr` over π̂, the OoI held from the grasp state (the point after ``grasp_index``).
