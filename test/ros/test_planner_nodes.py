@@ -356,7 +356,8 @@ def test_planner_parameters_are_the_option_fields_and_bad_values_are_refused(
     assert "object_order: 'bogus' is not one of ['paper', 'random']" in bogus.reason
     negative = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=-1.0)
     rejected = _set_planner_parameter(client, 'probe_distance', negative)
-    assert not rejected.successful and 'M4MOptions.probe_distance' in rejected.reason
+    # Refused by the parameter's range, which M4MOptions.probe_distance's bound declares (> 0 m).
+    assert not rejected.successful and 'probe_distance out of range' in rejected.reason
     short = ParameterValue(
         type=ParameterType.PARAMETER_DOUBLE_ARRAY, double_array_value=[0.0, 0.0]
     )
@@ -365,7 +366,7 @@ def test_planner_parameters_are_the_option_fields_and_bad_values_are_refused(
     zero = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=0.0)
     rejected = _set_planner_parameter(client, 'discovery_timeout', zero)
     assert not rejected.successful
-    assert 'PlannerNodeOptions.discovery_timeout must be a finite number > 0' in rejected.reason
+    assert 'discovery_timeout out of range' in rejected.reason  # the declared bound, > 0 s
     read_only = _set_planner_parameter(client, 'scene_topic', string('/elsewhere'))
     assert not read_only.successful  # read at start: changing it later would do nothing
     assert _set_planner_parameter(client, 'object_order', string('paper')).successful
