@@ -39,6 +39,7 @@ from m4m_msgs.msg import VoxelGrid as VoxelGridMsg
 from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 from trajectory_msgs.msg import JointTrajectoryPoint
 
+from m4m_core.errors import M4MError
 from m4m_core.geometry import UNIT_QUATERNION_TOLERANCE, Pose
 from m4m_core.mapf.problem import GRID_RESOLUTION, AgentPath
 from m4m_core.plan.model import JointTrajectory, Plan, PlanError, PlanStep, StepKind
@@ -48,7 +49,7 @@ from m4m_core.scene.errors import SceneError
 from m4m_core.scene.model import ObjectKind, Scene, SceneObject, Shape
 
 if TYPE_CHECKING:  # these modules load PyBullet: imported where needed, not at start-up
-    from m4m_core.planning.m4m import M4MStats
+    from m4m_core.planning.m4m.results import M4MStats
     from m4m_core.sim.constraints import Violation
 
 PLANNING_FRAME = 'base_footprint'
@@ -74,7 +75,7 @@ _KIND_FROM_MSG = _inverse(_KIND_TO_MSG)
 _STEP_FROM_MSG = _inverse(_STEP_TO_MSG)
 
 
-class MessageError(ValueError):
+class MessageError(M4MError, ValueError):
     """A message that cannot be converted to a core value.
 
     The text reads ``<field>: <reason>``.
@@ -601,6 +602,6 @@ def statistics_from_msg(msg: PlanningStatistics) -> M4MStats:
 
     Those are ``retrieval_calls``, ``pushes_planned``, ``pushes_probed`` and ``pushes_undone``.
     """
-    from m4m_core.planning.m4m import M4MStats
+    from m4m_core.planning.m4m.results import M4MStats
 
     return M4MStats(**{name: getattr(msg, name) for name in _STATISTICS_FIELDS})

@@ -29,7 +29,7 @@ from rclpy.client import Client
 from m4m_core.plan.model import PlanStep, StepKind
 from m4m_core.planning.simulator_pool import PushTask
 from m4m_core.scene.model import Scene
-from m4m_core.sim.validator import PushOutcome, PushStatus, SimulationReport
+from m4m_core.sim.report import PushOutcome, PushStatus, SimulationReport
 from m4m_ros.conversions import (
     plan_step_to_msg,
     pose_from_msg,

@@ -42,20 +42,17 @@ import numpy as np
 from numpy.typing import NDArray
 
 from m4m_core.baselines.status import RETRIEVAL_FAILURES, BaselineStatus
-from m4m_core.bench.algorithms import AlgorithmRun
-from m4m_core.collision.arm import ArmCollisionOptions, ArmSphereModel
+from m4m_core.bench.algorithms import AlgorithmRun, baseline_run
+from m4m_core.collision.arm_spheres import ArmSphereModel
+from m4m_core.collision.arm_world import ArmCollisionOptions
 from m4m_core.deadline import Deadline
 from m4m_core.geometry import Pose
+from m4m_core.options import bound, check_options
 from m4m_core.plan.model import Plan, PlanStep, StepKind
-from m4m_core.planning.m4m import (
-    NgrFromRetrieval,
-    PushPlannerPort,
-    RetrievalAttempt,
-    RetrievalPort,
-    SceneGoalRegion,
-)
+from m4m_core.planning.m4m.ports import PushPlannerPort, RetrievalAttempt, RetrievalPort
+from m4m_core.planning.m4m.stages import NgrFromRetrieval, SceneGoalRegion
 from m4m_core.planning.ngr import NGR, NGROptions, build_ngr
-from m4m_core.planning.ports import ArmKinematics
+from m4m_core.planning.ports import ForwardKinematics
 from m4m_core.planning.push import ObjectCollision, PushCandidate, PushOptions
 from m4m_core.planning.push_validation import INITIAL_SLOWNESS, allowed_simulated_time
 from m4m_core.planning.simulator_pool import PlanSimulator
@@ -64,7 +61,7 @@ from m4m_core.planning.trajectory import TimingOptions, profile
 from m4m_core.robot.pr2 import HOME_ARM_POSITIONS
 from m4m_core.scene.model import ObjectKind, Scene
 from m4m_core.scene.shelf import INTERIOR_MAX, INTERIOR_MIN
-from m4m_core.sim.validator import SimulationReport
+from m4m_core.sim.report import SimulationReport
 
 JointArray = NDArray[np.float64]
 XY = tuple[float, float]
@@ -89,38 +86,24 @@ class DogarOptions:
         start_q: the arm's start state, radians (default the home state).
     """
 
-    goal_sigma: float = 0.025
-    pushes_per_object: int = 1
-    cell_resolution: float = 0.01
-    search_radius: float = 0.6
-    retrieval_attempts: int = 1
+    goal_sigma: float = field(default=0.025, metadata=bound(unit='m', min=0.0))
+    pushes_per_object: int = field(default=1, metadata=bound(min=1))
+    cell_resolution: float = field(
+        default=0.01, metadata=bound(unit='m', min=0.0, min_exclusive=True)
+    )
+    search_radius: float = field(
+        default=0.6, metadata=bound(unit='m', min=0.0, min_exclusive=True)
+    )
+    retrieval_attempts: int = field(default=1, metadata=bound(min=0))
     push: PushOptions = field(default_factory=PushOptions)
     timing: TimingOptions = field(default_factory=TimingOptions)
     ngr: NGROptions = field(default_factory=NGROptions)
-    start_q: tuple[float, ...] = HOME_ARM_POSITIONS
+    start_q: tuple[float, ...] = field(
+        default=HOME_ARM_POSITIONS, metadata=bound(unit='rad', length=len(HOME_ARM_POSITIONS))
+    )
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.goal_sigma) and self.goal_sigma >= 0):
-            msg = f'DogarOptions.goal_sigma must be a finite number >= 0 m, got {self.goal_sigma}'
-            raise ValueError(msg)
-        for name in ('cell_resolution', 'search_radius'):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                msg = f'DogarOptions.{name} must be a finite number > 0 m, got {value}'
-                raise ValueError(msg)
-        if self.pushes_per_object < 1:
-            msg = f'DogarOptions.pushes_per_object must be >= 1, got {self.pushes_per_object}'
-            raise ValueError(msg)
-        if self.retrieval_attempts < 0:
-            msg = f'DogarOptions.retrieval_attempts must be >= 0, got {self.retrieval_attempts}'
-            raise ValueError(msg)
-        if len(self.start_q) != len(HOME_ARM_POSITIONS) or not all(
-            math.isfinite(v) for v in self.start_q
-        ):
-            msg = (
-                f'DogarOptions.start_q must be 7 finite joint positions (rad), got {self.start_q}'
-            )
-            raise ValueError(msg)
+        check_options(self)
 
 
 class SweptVolumes(Protocol):
@@ -503,7 +486,7 @@ def plan_dogar(
         budget: planning time budget, seconds (> 0), simulation included.
         seed: seed of the run's only random generator (>= 0).
         options: search options.
-        ports: the stages (default: the project's planners and a PyBullet validator).
+        ports: the stages (default: `m4m_core.wiring.dogar_ports`).
 
     Raises:
         ValueError: a budget that is not a finite number > 0 or a negative seed.
@@ -516,8 +499,9 @@ def plan_dogar(
         raise ValueError(msg)
     options = options or DogarOptions()
     if ports is None:
-        built, closer = default_dogar_ports(scene, options)
-        with closer:
+        from m4m_core.wiring import dogar_ports
+
+        with dogar_ports(scene, options) as built:
             return _plan(scene, budget, seed, options, built)
     return _plan(scene, budget, seed, options, ports)
 
@@ -575,7 +559,7 @@ class RobotSweep:
         options: NGR grid and sweep options (the same grid for π̂ and the pushes).
     """
 
-    kinematics: ArmKinematics
+    kinematics: ForwardKinematics
     options: NGROptions = field(default_factory=NGROptions)
 
     def retrieval_region(self, scene: Scene, retrieval: RetrievalAttempt) -> NGR:
@@ -588,43 +572,6 @@ class RobotSweep:
         """The arm spheres swept along the states."""
         spheres = ArmSphereModel(scene, ArmCollisionOptions(object_ids=frozenset()))
         return build_ngr(states, spheres, self.kinematics, options=self.options)
-
-
-class _Closer:
-    def __init__(self, simulator: object) -> None:
-        self.simulator = simulator
-
-    def __enter__(self) -> _Closer:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        close = getattr(self.simulator, 'close', None)
-        if callable(close):
-            close()
-
-
-def default_dogar_ports(scene: Scene, options: DogarOptions) -> tuple[DogarPorts, _Closer]:
-    """The project's planners bound to Dogar's ports, with a PyBullet validator of ``scene``.
-
-    Returns:
-        The ports and a context manager that closes the validator.
-    """
-    from m4m_core.planning.m4m import M4MOptions, default_ports
-    from m4m_core.planning.push import FclObjectCollision
-    from m4m_core.robot.kinematics import default_arm
-    from m4m_core.sim.validator import Validator
-
-    m4m_ports, validation = default_ports(scene, M4MOptions(push=options.push))
-    validation.close()
-    simulator = Validator(scene)
-    ports = DogarPorts(
-        retrieval=m4m_ports.retrieval,
-        regions=RobotSweep(default_arm(), options.ngr),
-        push_planner=m4m_ports.push_planner,
-        simulator=simulator,
-        object_collision=FclObjectCollision(),
-    )
-    return ports, _Closer(simulator)
 
 
 # Benchmark adapter ----------------------------------------------------------------------------
@@ -648,15 +595,7 @@ class DogarAlgorithm:
     def solve(self, scene: Scene, budget: float, seed: int) -> AlgorithmRun:
         """Run `plan_dogar` with the project's planners."""
         result = plan_dogar(scene, budget, seed, self.options)
-        return AlgorithmRun(
-            status=result.status.name,
-            planning_time=result.planning_time,
-            simulation_time=result.simulation_time,
-            pushes=result.pushes,
-            cbs_calls=0,
-            failure_reason='' if result.succeeded else result.message,
-            plan=result.plan,
-        )
+        return baseline_run(result, result.pushes)
 
 
 def dogar_algorithm() -> DogarAlgorithm:
@@ -672,7 +611,6 @@ __all__ = [
     'RobotSweep',
     'SweptVolumes',
     'closest_outside_cell',
-    'default_dogar_ports',
     'dogar_algorithm',
     'merge_regions',
     'objects_to_rearrange',

@@ -56,20 +56,19 @@ from ompl import base as ob
 from ompl import geometric as og
 from ompl import util as ou
 
-from m4m_core.bench.algorithms import AlgorithmRun
+from m4m_core.bench.algorithms import AlgorithmRun, baseline_run
 from m4m_core.deadline import Deadline
+from m4m_core.errors import OptionsError
 from m4m_core.geometry import Pose
+from m4m_core.options import bound, check_options
 from m4m_core.plan.model import JointTrajectory, Plan, PlanStep, StepKind
-from m4m_core.planning.adapters import ArmCollisionWorld, NumericIK
 from m4m_core.planning.joint_planner import JointSpace
-from m4m_core.planning.ports import ArmCollisionChecker, ArmKinematics, CollisionWorld
-from m4m_core.planning.retrieval import RetrievalOptions, RetrievalPlannerImpl
+from m4m_core.planning.ports import ArmCollisionChecker, CollisionWorld, ForwardKinematics
 from m4m_core.planning.status import PlanningStatus
 from m4m_core.planning.trajectory import TimingOptions, segment_durations, whole_steps
-from m4m_core.robot.kinematics import default_arm
 from m4m_core.robot.pr2 import ARM_JOINTS, ARM_LIMITS, GRASP_FRAME, HOME_ARM_POSITIONS, TOOL_FRAME
 from m4m_core.scene.model import Scene
-from m4m_core.sim.validator import ExecutionOptions, SimulationReport, Validator
+from m4m_core.sim.report import SimulationReport
 from m4m_core.sim.world import STEPS_PER_SECOND
 
 FloatArray = NDArray[np.float64]
@@ -108,41 +107,36 @@ class OmplMamoOptions:
             names: 'LOG_NONE', 'LOG_ERROR', 'LOG_WARN', 'LOG_INFO', 'LOG_DEBUG').
     """
 
-    goal_bias: float = 0.05
-    range_fraction: float = 0.2
-    interpolation_step: float = math.radians(1.0)
-    goal_position_tolerance: float = 0.015
-    goal_orientation_tolerance: float = 0.05
-    goal_joint_snap: float = math.radians(10.0)
-    grasp_tails: int = 3
-    grasp_time: float = 5.0
-    grasp_time_fraction: float = 0.25
+    goal_bias: float = field(default=0.05, metadata=bound(min=0.0, max=1.0))
+    range_fraction: float = field(
+        default=0.2, metadata=bound(min=0.0, max=1.0, min_exclusive=True)
+    )
+    interpolation_step: float = field(
+        default=math.radians(1.0), metadata=bound(unit='rad', min=0.0, max=0.2, min_exclusive=True)
+    )
+    goal_position_tolerance: float = field(
+        default=0.015, metadata=bound(unit='m', min=0.0, min_exclusive=True)
+    )
+    goal_orientation_tolerance: float = field(
+        default=0.05, metadata=bound(unit='rad', min=0.0, max=math.pi, min_exclusive=True)
+    )
+    goal_joint_snap: float = field(
+        default=math.radians(10.0), metadata=bound(unit='rad', min=0.0, max=math.pi)
+    )
+    grasp_tails: int = field(default=3, metadata=bound(min=1))
+    grasp_time: float = field(default=5.0, metadata=bound(unit='s', min=0.0, min_exclusive=True))
+    grasp_time_fraction: float = field(
+        default=0.25, metadata=bound(min=0.0, max=1.0, min_exclusive=True)
+    )
     timing: TimingOptions = field(default_factory=TimingOptions)
     ompl_log_level: str = 'LOG_ERROR'
 
     def __post_init__(self) -> None:
-        checks: list[tuple[str, float, float, float, bool]] = [
-            ('goal_bias', self.goal_bias, 0.0, 1.0, True),
-            ('range_fraction', self.range_fraction, 0.0, 1.0, False),
-            ('interpolation_step', self.interpolation_step, 0.0, 0.2, False),
-            ('goal_position_tolerance', self.goal_position_tolerance, 0.0, math.inf, False),
-            ('goal_orientation_tolerance', self.goal_orientation_tolerance, 0.0, math.pi, False),
-            ('goal_joint_snap', self.goal_joint_snap, 0.0, math.pi, True),
-            ('grasp_time', self.grasp_time, 0.0, math.inf, False),
-            ('grasp_time_fraction', self.grasp_time_fraction, 0.0, 1.0, False),
-        ]
-        for name, value, low, high, low_included in checks:
-            above = value >= low if low_included else value > low
-            if not (math.isfinite(value) and above and value <= high):
-                bracket = '[' if low_included else '('
-                msg = f'OmplMamoOptions.{name} must be in {bracket}{low}, {high}], got {value}'
-                raise ValueError(msg)
-        if self.grasp_tails < 1:
-            msg = f'OmplMamoOptions.grasp_tails must be >= 1, got {self.grasp_tails}'
-            raise ValueError(msg)
+        check_options(self)
+        # OMPL's own names, which a choices list here would repeat
         if not self.ompl_log_level.startswith('LOG_') or not hasattr(ou, self.ompl_log_level):
             msg = f'OmplMamoOptions.ompl_log_level: unknown OMPL log level {self.ompl_log_level!r}'
-            raise ValueError(msg)
+            raise OptionsError(msg)
 
 
 class OmplMamoStatus(enum.Enum):
@@ -236,39 +230,12 @@ class OmplMamoPorts:
             the one a plan is later judged by.
     """
 
-    kinematics: ArmKinematics
+    kinematics: ForwardKinematics
     collision: CollisionWorld
     contact: CollisionWorld
     tails: GraspTailPlanner
     motion_simulator: StepSimulator
     plan_simulator: StepSimulator
-
-
-@contextlib.contextmanager
-def default_ports(
-    scene: Scene, *, immovable_padding: float = 0.01, movable_padding: float = 0.005
-) -> Iterator[OmplMamoPorts]:
-    """The project's kinematics, exact FCL checkers, retrieval planner and two validators.
-
-    Args:
-        scene: the scene the validators simulate.
-        immovable_padding: clearance kept from the shelf and immovables, metres, in [0, 0.2]
-            (larger than the retrieval planner's 5 mm: the velocity-controlled arm strays
-            from the 1° straight segments of long sampled motions).
-        movable_padding: distance below which a movable counts as touched (the motion is
-            then simulated), metres, in [0, 0.2].
-
-    The validators' PyBullet clients are closed on exit.
-    """
-    kinematics = default_arm()
-    immovables = ArmCollisionWorld(kind='exact', padding=immovable_padding)
-    movables = ArmCollisionWorld(kind='exact', padding=movable_padding)
-    tails = RetrievalPlannerImpl(
-        kinematics, NumericIK(), ArmCollisionWorld(), RetrievalOptions(return_home=False)
-    )
-    closed_fingers = ExecutionOptions(push_finger_position=0.0)
-    with Validator(scene, execution=closed_fingers) as motions, Validator(scene) as plans:
-        yield OmplMamoPorts(kinematics, immovables, movables, tails, motions, plans)
 
 
 def joint_space() -> JointSpace:
@@ -631,7 +598,7 @@ class _Goal(ob.GoalSampleableRegion):  # type: ignore[misc]
 class _EndEffectorProjection(ob.ProjectionEvaluator):  # type: ignore[misc]
     """KPIECE1's projection: the tool frame's xyz (reference notes §8.1)."""
 
-    def __init__(self, space: Any, kinematics: ArmKinematics) -> None:
+    def __init__(self, space: Any, kinematics: ForwardKinematics) -> None:
         super().__init__(space)
         self.kinematics = kinematics
 
@@ -718,7 +685,8 @@ def plan_ompl_mamo(
         budget: time limit of the whole call (grasp tails, sampling, simulation), seconds.
         seed: seeds OMPL's generator and the numpy generator of everything else (>= 0).
         options: tuning (default `OmplMamoOptions()`).
-        ports: what to plan with (default `default_ports`, built and closed here).
+        ports: what to plan with (default `m4m_core.wiring.ompl_mamo_ports`, built and closed
+            here).
     """
     began = time.perf_counter()
     deadline = Deadline(budget) if budget >= 0 and math.isfinite(budget) else None
@@ -734,7 +702,9 @@ def plan_ompl_mamo(
     options = options if options is not None else OmplMamoOptions()
     if ports is not None:
         return _plan(scene, planner_name, deadline, seed, options, ports, began)
-    with default_ports(scene) as built:
+    from m4m_core.wiring import ompl_mamo_ports
+
+    with ompl_mamo_ports(scene) as built:
         return _plan(scene, planner_name, deadline, seed, options, built, began)
 
 
@@ -831,26 +801,15 @@ class OmplAlgorithm:
         options: tuning of the planner.
     """
 
-    name: str = 'kpiece'
+    name: str = field(default='kpiece', metadata=bound(choices=PLANNER_NAMES))
     options: OmplMamoOptions = field(default_factory=OmplMamoOptions)
 
     def __post_init__(self) -> None:
-        if self.name not in PLANNER_NAMES:
-            msg = f'OmplAlgorithm.name must be one of {list(PLANNER_NAMES)}, got {self.name!r}'
-            raise ValueError(msg)
+        check_options(self)
 
     def solve(self, scene: Scene, budget: float, seed: int) -> AlgorithmRun:
         """Run `plan_ompl_mamo` with the project's ports."""
-        result = plan_ompl_mamo(scene, self.name, budget, seed, options=self.options)
-        return AlgorithmRun(
-            status=result.status.name,
-            planning_time=result.planning_time,
-            simulation_time=result.simulation_time,
-            pushes=0,
-            cbs_calls=0,
-            failure_reason='' if result.succeeded else result.message,
-            plan=result.plan,
-        )
+        return baseline_run(plan_ompl_mamo(scene, self.name, budget, seed, options=self.options))
 
 
 def kpiece_algorithm() -> OmplAlgorithm:

@@ -12,6 +12,7 @@ they exist, e.g. ``register_algorithm('dogar', ImportedFactory('m4m_core.x.dogar
 
 from __future__ import annotations
 
+import enum
 import functools
 import importlib
 import math
@@ -19,6 +20,8 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
 
+from m4m_core.bench.errors import UnknownAlgorithmError
+from m4m_core.options import bound, check_options
 from m4m_core.plan.model import Plan
 from m4m_core.scene.model import Scene
 
@@ -75,6 +78,58 @@ class AlgorithmRun:
         return self.status == SUCCESS
 
 
+class BaselineResult(Protocol):
+    """What `baseline_run` reads from the result of a baseline (Dogar, SelSim, OMPL)."""
+
+    @property
+    def status(self) -> enum.Enum:
+        """SUCCESS or why not (the member's name is the run's status)."""
+        ...
+
+    @property
+    def message(self) -> str:
+        """What happened, in words."""
+        ...
+
+    @property
+    def plan(self) -> Plan | None:
+        """The plan found, or the partial one, or None."""
+        ...
+
+    @property
+    def planning_time(self) -> float:
+        """Wall time of the call, seconds."""
+        ...
+
+    @property
+    def simulation_time(self) -> float:
+        """Wall time spent simulating, seconds."""
+        ...
+
+    @property
+    def succeeded(self) -> bool:
+        """True if the plan retrieves the object of interest."""
+        ...
+
+
+def baseline_run(result: BaselineResult, pushes: int = 0) -> AlgorithmRun:
+    """The `AlgorithmRun` of a baseline's result (no CBS calls).
+
+    Args:
+        result: the baseline's result.
+        pushes: pushes in its plan (>= 0).
+    """
+    return AlgorithmRun(
+        status=result.status.name,
+        planning_time=result.planning_time,
+        simulation_time=result.simulation_time,
+        pushes=pushes,
+        cbs_calls=0,
+        failure_reason='' if result.succeeded else result.message,
+        plan=result.plan,
+    )
+
+
 class BenchmarkAlgorithm(Protocol):
     """A planner under benchmark."""
 
@@ -123,10 +178,6 @@ class ImportedFactory:
         return factory()
 
 
-class UnknownAlgorithmError(ValueError):
-    """An algorithm name that is not registered."""
-
-
 ALGORITHMS: dict[str, AlgorithmFactory] = {}
 """Registered factories by algorithm name (use `register_algorithm`)."""
 
@@ -171,7 +222,7 @@ def resolve_algorithms(
 
 @dataclass(frozen=True, slots=True)
 class M4MAlgorithm:
-    """M4M or M4M-hat (`m4m_core.planning.m4m.plan_scene`) as a `BenchmarkAlgorithm`.
+    """M4M or M4M-hat (`m4m_core.wiring.plan_scene`) as a `BenchmarkAlgorithm`.
 
     The benchmark's budget and seed replace those of ``options``; the algorithm follows
     ``name``.
@@ -182,25 +233,25 @@ class M4MAlgorithm:
             accepting a retrieval).
     """
 
-    name: str = 'm4m'
+    name: str = field(default='m4m', metadata=bound(choices=('m4m', 'm4m_hat')))
     simulate_final: bool = True
 
     def __post_init__(self) -> None:
-        if self.name not in ('m4m', 'm4m_hat'):
-            msg = f"M4MAlgorithm.name must be 'm4m' or 'm4m_hat', got {self.name!r}"
-            raise ValueError(msg)
+        check_options(self)
 
     def solve(self, scene: Scene, budget: float, seed: int) -> AlgorithmRun:
         """Run `plan_scene` with the project's planners."""
-        from m4m_core.planning import m4m  # heavy: imported in the worker that runs it
+        # heavy: imported in the worker that runs it
+        from m4m_core.planning.m4m.options import M4MOptions
+        from m4m_core.wiring import plan_scene
 
-        options = m4m.M4MOptions(
+        options = M4MOptions(
             budget=budget,
             seed=seed,
             algorithm='m4m' if self.name == 'm4m' else 'm4m_hat',
             simulate_final=self.simulate_final,
         )
-        result = m4m.plan_scene(scene, options)
+        result = plan_scene(scene, options)
         stats = result.stats
         return AlgorithmRun(
             status=result.status.name,

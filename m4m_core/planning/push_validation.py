@@ -35,7 +35,7 @@ from m4m_core.geometry import Pose
 from m4m_core.plan.model import PlanStep
 from m4m_core.planning.push import PushCandidate
 from m4m_core.planning.simulator_pool import PushTask, SimulatorPool
-from m4m_core.sim.validator import PushOutcome, SimulationReport
+from m4m_core.sim.report import PushOutcome, SimulationReport
 
 Selection = Literal['first', 'closest']
 

@@ -25,7 +25,7 @@ from typing import Protocol
 
 from m4m_core.geometry import Pose
 from m4m_core.plan.model import JointTrajectory, PlanStep, StepKind
-from m4m_core.sim.validator import PushOutcome, SimulationReport
+from m4m_core.sim.report import PushOutcome, SimulationReport
 
 
 class PlanSimulator(Protocol):

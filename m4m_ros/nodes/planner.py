@@ -1,6 +1,6 @@
 """planner: the M4M loop (paper Algorithm 1) over the planning nodes, as the Retrieve action.
 
-`m4m_core.planning.m4m.plan_m4m` runs here unchanged, with remote ports:
+`m4m_core.planning.m4m.loop.plan_m4m` runs here unchanged, with remote ports:
 
 - retrieval (π̂ with the NGR, and the final retrievals): ``/arm_planner/plan_retrieval``;
 - CBS: ``/mapf_planner/plan_mapf``;
@@ -14,8 +14,9 @@
   timed out) goes to another.
 
 Randomness: each retrieval and push planning call gets its own seed, drawn from the loop's one
-generator (`m4m_core.planning.m4m.stage_seed`), and the node plans with ``default_rng(seed)``:
-the in-process ports of `m4m plan` (`default_ports`) seed every call the same way, so this node
+generator (`m4m_core.planning.m4m.stages.stage_seed`), and the node plans with
+``default_rng(seed)``: the in-process ports of `m4m plan` (`m4m_core.wiring.default_ports`) seed
+every call the same way, so this node
 gives the plan `m4m plan` gives for the same scene, options and seed.
 
 Interfaces: the ``retrieve`` action (``m4m_msgs/action/Retrieve``) and the ``~/retrieve_object``
@@ -69,22 +70,19 @@ from m4m_core.geometry import Pose
 from m4m_core.mapf.cbs import MapfResult, MapfStatus
 from m4m_core.mapf.ports import GoalRegion
 from m4m_core.mapf.problem import cell_of
+from m4m_core.options import bound, check_options
 from m4m_core.plan.model import JointTrajectory, Plan, PlanStep
-from m4m_core.planning.m4m import (
-    M4MOptions,
-    M4MPorts,
-    M4MResult,
-    RetrievalAttempt,
-    SceneGoalRegion,
-    plan_m4m,
-    stage_seed,
-)
+from m4m_core.planning.m4m.loop import plan_m4m
+from m4m_core.planning.m4m.options import M4MOptions
+from m4m_core.planning.m4m.ports import M4MPorts, RetrievalAttempt
+from m4m_core.planning.m4m.results import M4MResult
+from m4m_core.planning.m4m.stages import SceneGoalRegion, stage_seed
 from m4m_core.planning.push import PushCandidate, PushFailure, PushPlanResult
 from m4m_core.planning.push_room import ForbiddenDirections
 from m4m_core.planning.push_validation import PushValidation, ValidationResult
 from m4m_core.planning.status import PlanningStatus
 from m4m_core.scene.model import ObjectKind, Scene
-from m4m_core.sim.validator import SimulationReport
+from m4m_core.sim.report import SimulationReport
 from m4m_ros.action_client import LockedActionClient
 from m4m_ros.conversions import (
     MessageError,
@@ -378,23 +376,20 @@ class PlannerNodeOptions:
         default='/scene_ingestion/get_scene', metadata={'read_only': True}
     )
     execute_action: str = field(default='/execute_plan', metadata={'read_only': True})
-    discovery_timeout: float = field(default=5.0, metadata={'min': 0.0})
-    call_margin: float = field(default=10.0, metadata={'min': 0.0})
-    validation_timeout: float = field(default=60.0, metadata={'min': 0.0})
-    execution_timeout: float = field(default=600.0, metadata={'min': 0.0})
-    min_push_displacement: float = field(default=0.01, metadata={'min': 0.0})
+    discovery_timeout: float = field(
+        default=5.0, metadata=bound(unit='s', min=0.0, min_exclusive=True)
+    )
+    call_margin: float = field(default=10.0, metadata=bound(unit='s', min=0.0))
+    validation_timeout: float = field(
+        default=60.0, metadata=bound(unit='s', min=0.0, min_exclusive=True)
+    )
+    execution_timeout: float = field(
+        default=600.0, metadata=bound(unit='s', min=0.0, min_exclusive=True)
+    )
+    min_push_displacement: float = field(default=0.01, metadata=bound(unit='m', min=0.0))
 
     def __post_init__(self) -> None:
-        for name in ('discovery_timeout', 'validation_timeout', 'execution_timeout'):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                msg = f'PlannerNodeOptions.{name} must be a finite number > 0 s, got {value}'
-                raise ValueError(msg)
-        for name in ('call_margin', 'min_push_displacement'):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0):
-                msg = f'PlannerNodeOptions.{name} must be a finite number >= 0, got {value}'
-                raise ValueError(msg)
+        check_options(self)
 
 
 class PlannerNode(Node):

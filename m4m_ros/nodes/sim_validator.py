@@ -38,7 +38,8 @@ from m4m_core.plan.model import PlanError, PlanStep, StepKind
 from m4m_core.planning.simulator_pool import PushTask, evaluate
 from m4m_core.scene.model import ObjectKind, Scene
 from m4m_core.sim.constraints import ConstraintOptions
-from m4m_core.sim.validator import ExecutionOptions, Validator
+from m4m_core.sim.execution_options import ExecutionOptions
+from m4m_core.sim.validator import Validator
 from m4m_ros.conversions import (
     MessageError,
     plan_step_from_msg,

@@ -8,18 +8,18 @@ import math
 import numpy as np
 import pytest
 
-from m4m_core.collision.arm import ArmCollisionOptions, ArmSphereModel
+from m4m_core.collision.arm_spheres import ArmSphereModel
+from m4m_core.collision.arm_world import ArmCollisionOptions, Attachment
 from m4m_core.deadline import Deadline
 from m4m_core.geometry import Pose
-from m4m_core.planning.adapters import ArmCollisionWorld, NumericIK
 from m4m_core.planning.joint_planner import JointSpace
 from m4m_core.planning.ngr import NGR, NGROptions, build_ngr
-from m4m_core.planning.ports import Attachment
 from m4m_core.planning.retrieval import RetrievalPlannerImpl, RetrievalResult
 from m4m_core.robot.kinematics import default_arm
 from m4m_core.robot.pr2 import GRASP_FRAME, HOME_ARM_POSITIONS
 from m4m_core.scene.library import load_reference_scene
 from m4m_core.scene.model import ObjectKind, Scene, SceneObject, Shape
+from m4m_core.wiring import ArmCollisionWorld, NumericIK
 
 OPTIONS = NGROptions()
 
@@ -162,7 +162,7 @@ def test_the_goal_region_of_the_loop_also_covers_the_open_gripper(swept) -> None
     # NgrFromRetrieval (the M4M loop's NGR) with open_gripper also sweeps the fingers open on
     # the segment from the opening state to the grasp state: it contains the closed-finger
     # sweep (the default), and more.
-    from m4m_core.planning.m4m import NgrFromRetrieval
+    from m4m_core.planning.m4m.stages import NgrFromRetrieval
 
     scene, result, _, _, _ = swept
     kin = default_arm()

@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from m4m_core.collision.arm import ArmCollisionOptions, AttachedObject, ExactArmChecker
+from m4m_core.collision.arm_exact import ExactArmChecker
+from m4m_core.collision.arm_world import ArmCollisionOptions, Attachment
 from m4m_core.deadline import Deadline
 from m4m_core.geometry import Pose
 from m4m_core.plan.model import Plan, PlanStep, StepKind
-from m4m_core.planning.adapters import ArmCollisionWorld, NumericIK
 from m4m_core.planning.cartesian import PoseJacobianKinematics, rotation_vector, straight_line
 from m4m_core.planning.joint_planner import JointSpace
 from m4m_core.planning.retrieval import (
@@ -28,7 +28,9 @@ from m4m_core.robot.kinematics import default_arm
 from m4m_core.robot.pr2 import ARM_JOINTS, ARM_LIMITS, GRASP_FRAME, HOME_ARM_POSITIONS
 from m4m_core.scene.library import load_reference_scene
 from m4m_core.scene.model import Scene
-from m4m_core.sim.validator import Validator, distance_to_object
+from m4m_core.sim.execution import distance_to_object
+from m4m_core.sim.validator import Validator
+from m4m_core.wiring import ArmCollisionWorld, NumericIK
 
 HOME = np.array(HOME_ARM_POSITIONS)
 VELOCITY_LIMITS = np.array([lim.velocity for lim in ARM_LIMITS])
@@ -155,7 +157,9 @@ def test_trajectory_is_free_under_the_exact_checker(results, scene_id: str) -> N
     )
     carrying = ExactArmChecker(
         scene,
-        ArmCollisionOptions(object_ids=others, attached=AttachedObject(scene.ooi, held_at)),
+        ArmCollisionOptions(
+            object_ids=others, attached=Attachment(scene.ooi, GRASP_FRAME, held_at)
+        ),
     )
     # From the end of the lift on, the held OoI (and arm) are free too.
     lift_end = (
@@ -354,7 +358,10 @@ def test_a_blocked_straight_retreat_gives_way_to_a_level_path_home() -> None:
     )
     others = frozenset(o.id for o in scene.obstacles) | frozenset(o.id for o in scene.shelf_parts)
     carrying = ExactArmChecker(
-        scene, ArmCollisionOptions(object_ids=others, attached=AttachedObject(scene.ooi, held_at))
+        scene,
+        ArmCollisionOptions(
+            object_ids=others, attached=Attachment(scene.ooi, GRASP_FRAME, held_at)
+        ),
     )
     assert not carrying.in_collision(carried).any()
     step = PlanStep(StepKind.RETRIEVE, result.trajectory, grasp_index=g)

@@ -1,6 +1,6 @@
 """The PyBullet validator with the real PR2 URDF: violations, pushes, retrieval, determinism.
 
-Trajectories move the tool along a straight lane into the shelf (see `conftest_sim`); each
+Trajectories move the tool along a straight lane into the shelf (see `sim_scenes`); each
 scenario is checked against a control (the same motion without the object involved) or against
 a quantity computed independently of the constraint checker (final poses).
 """
@@ -13,7 +13,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from conftest_sim import (
+from sim_scenes import (
     LANE_Y,
     OOI_ID,
     PUSH_Z,
@@ -28,7 +28,6 @@ from conftest_sim import (
     still,
 )
 
-from m4m_core.cli.bench_sim_cmd import timed_trajectory, tool_line
 from m4m_core.geometry import Pose, tilt_angle
 from m4m_core.plan.model import JointTrajectory, PlanError, PlanStep, StepKind
 from m4m_core.robot.pr2 import ARM_LIMITS, HOME_ARM_POSITIONS
@@ -41,7 +40,10 @@ from m4m_core.sim.constraints import (
     Violation,
     ViolationKind,
 )
-from m4m_core.sim.validator import ExecutionOptions, PushStatus, SimulationStatus, Validator
+from m4m_core.sim.execution_options import ExecutionOptions
+from m4m_core.sim.report import PushStatus, SimulationStatus
+from m4m_core.sim.scripted import timed_trajectory, tool_line
+from m4m_core.sim.validator import Validator
 from m4m_core.sim.world import TIME_STEP, SimWorld
 
 FAR = 8
@@ -488,5 +490,5 @@ def test_speed_settings_default_to_the_reference_and_are_validated() -> None:
     assert options.maximal_coordinates is True  # ours; False: the reference's multibodies
     assert options.solver_residual_threshold == 1e-7  # PyBullet's default
     for bad in (0.0, -1e-7, 2.0, math.nan):
-        with pytest.raises(ValueError, match='solver_residual_threshold must be in'):
+        with pytest.raises(ValueError, match='solver_residual_threshold must be'):
             ExecutionOptions(solver_residual_threshold=bad)

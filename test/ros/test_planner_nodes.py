@@ -40,7 +40,7 @@ from rcl_interfaces.msg import ParameterType, ParameterValue  # noqa: E402
 from rcl_interfaces.srv import DescribeParameters, ListParameters, SetParameters  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
 
-from m4m_core.planning.m4m import M4MOptions  # noqa: E402
+from m4m_core.planning.m4m.options import M4MOptions  # noqa: E402
 from m4m_core.robot.pr2 import ARM_JOINTS, HOME_ARM_POSITIONS  # noqa: E402
 from m4m_core.scene.library import load_reference_scene  # noqa: E402
 from m4m_ros.action_client import LockedActionClient  # noqa: E402
@@ -329,7 +329,8 @@ def test_planner_parameters_are_the_option_fields_and_bad_values_are_refused(
     assert "object_order: 'bogus' is not one of ['paper', 'random']" in bogus.reason
     negative = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=-1.0)
     rejected = _set_planner_parameter(client, 'probe_distance', negative)
-    assert not rejected.successful and 'M4MOptions.probe_distance' in rejected.reason
+    # Refused by the parameter's range, which M4MOptions.probe_distance's bound declares (> 0 m).
+    assert not rejected.successful and 'probe_distance out of range' in rejected.reason
     short = ParameterValue(
         type=ParameterType.PARAMETER_DOUBLE_ARRAY, double_array_value=[0.0, 0.0]
     )
@@ -338,7 +339,7 @@ def test_planner_parameters_are_the_option_fields_and_bad_values_are_refused(
     zero = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=0.0)
     rejected = _set_planner_parameter(client, 'discovery_timeout', zero)
     assert not rejected.successful
-    assert 'PlannerNodeOptions.discovery_timeout must be a finite number > 0' in rejected.reason
+    assert 'discovery_timeout out of range' in rejected.reason  # the declared bound, > 0 s
     read_only = _set_planner_parameter(client, 'scene_topic', string('/elsewhere'))
     assert not read_only.successful  # read at start: changing it later would do nothing
     assert _set_planner_parameter(client, 'object_order', string('paper')).successful

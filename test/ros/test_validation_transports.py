@@ -27,7 +27,8 @@ from node_processes import SpinningNode, start_node, stop_node
 from m4m_core.deadline import Deadline
 from m4m_core.plan.io import plan_to_json
 from m4m_core.plan.model import PlanStep, StepKind
-from m4m_core.planning.m4m import M4MOptions, default_ports, plan_m4m
+from m4m_core.planning.m4m.loop import plan_m4m
+from m4m_core.planning.m4m.options import M4MOptions
 from m4m_core.planning.push import PushCandidate
 from m4m_core.planning.push_validation import PushValidation
 from m4m_core.planning.simulator_pool import ProcessSimulatorPool
@@ -35,6 +36,7 @@ from m4m_core.robot.pr2 import HOME_ARM_POSITIONS
 from m4m_core.scene.library import load_reference_scene
 from m4m_core.scene.model import ObjectKind, Scene
 from m4m_core.sim.validator import Validator
+from m4m_core.wiring import default_ports
 from m4m_ros.remote import Progress, Remote
 from m4m_ros.validator_pool import ValidatorNodePool
 
