@@ -178,6 +178,13 @@ class NGR:
         x, y, z = (float(v) for v in self.origin)
         return VoxelGrid((x, y, z), self.resolution, self.shape, tuple(int(i) for i in flat))
 
+    @classmethod
+    def from_voxel_grid(cls, grid: VoxelGrid) -> NGR:
+        """The NGR holding the occupied cells of a `VoxelGrid` (inverse of `to_voxel_grid`)."""
+        occupancy = np.zeros(grid.shape, dtype=bool)
+        occupancy.ravel()[np.asarray(grid.occupied, dtype=np.int64)] = True
+        return cls(occupancy, np.asarray(grid.origin, dtype=np.float64), grid.resolution)
+
 
 def _object_distance(obj: SceneObject, points: FloatArray) -> FloatArray:
     """Exact signed distance of world points to a box or cylinder object, metres."""

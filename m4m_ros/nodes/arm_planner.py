@@ -19,10 +19,6 @@ Parameters: ``push.*`` = `PushOptions`, ``ngr.*`` = `NGROptions`, ``ik_restarts`
 
 from __future__ import annotations
 
-import math
-import time
-from collections.abc import Sequence
-
 import numpy as np
 from m4m_msgs.srv import PlanPush, PlanRetrieval
 from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
@@ -31,74 +27,23 @@ from rclpy.node import Node
 from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 
 from m4m_core.deadline import Deadline
-from m4m_core.errors import M4MError
 from m4m_core.planning.m4m.stages import NgrFromRetrieval, SceneGoalRegion
 from m4m_core.planning.ngr import NGROptions
 from m4m_core.planning.push import PushOptions, PushPlanner
 from m4m_core.planning.retrieval import RetrievalPlannerImpl, RetrievalResult
 from m4m_core.robot.kinematics import default_arm
-from m4m_core.robot.pr2 import HOME_ARM_POSITIONS
-from m4m_core.scene.model import ObjectKind, Scene
+from m4m_core.scene.model import ObjectKind
 from m4m_core.wiring import PUSH_IK_RESTARTS, ArmCollisionWorld, NumericIK, default_push_ports
 from m4m_ros.conversions import (
     MessageError,
     mapf_path_from_msg,
-    scene_from_msg,
     trajectory_to_msg,
     voxel_grid_to_msg,
 )
 from m4m_ros.nodes import run_node
 from m4m_ros.params import declare_options
+from m4m_ros.requests import RequestError, answer, request_scene, start_positions, time_budget
 from m4m_ros.status_codes import planning_code
-
-
-class RequestError(M4MError):
-    """A request that cannot be served: an error code of the service and a message."""
-
-    def __init__(self, code: int, message: str) -> None:
-        super().__init__(message)
-        self.code = code
-        self.message = message
-
-
-def start_positions(values: Sequence[float], field: str = 'start_positions') -> np.ndarray:
-    """The arm start (7 finite joint angles, rad) of a request; empty means home.
-
-    Raises:
-        MessageError: for another length or a non-finite value.
-    """
-    if len(values) == 0:
-        return np.asarray(HOME_ARM_POSITIONS, dtype=np.float64)
-    if len(values) != len(HOME_ARM_POSITIONS):
-        reason = f'needs {len(HOME_ARM_POSITIONS)} joint positions (ARM_JOINTS order) or none'
-        raise MessageError(field=field, reason=f'{reason}, got {len(values)}')
-    q = np.asarray([float(v) for v in values], dtype=np.float64)
-    if not np.all(np.isfinite(q)):
-        raise MessageError(field=field, reason=f'must be finite numbers, got {q.tolist()}')
-    return q
-
-
-def time_budget(value: float, field: str = 'time_budget') -> float:
-    """A request's budget, seconds (finite, > 0).
-
-    Raises:
-        MessageError: otherwise.
-    """
-    budget = float(value)
-    if not (math.isfinite(budget) and budget > 0):
-        raise MessageError(
-            field=field, reason=f'must be a finite number of seconds > 0, got {value}'
-        )
-    return budget
-
-
-def request_scene(msg: object) -> Scene:
-    """The core scene of a request's ``scene`` field (`MessageError` naming the field)."""
-    try:
-        return scene_from_msg(msg)
-    except MessageError as err:
-        within = err.within('scene')
-        raise within from err
 
 
 class ArmPlannerNode(Node):
@@ -129,20 +74,11 @@ class ArmPlannerNode(Node):
     def _on_retrieval(
         self, request: PlanRetrieval.Request, response: PlanRetrieval.Response
     ) -> PlanRetrieval.Response:
-        started = time.perf_counter()
         response.seed = request.seed
         response.grasp_index = -1
-        try:
-            self._plan_retrieval(request, response)
-        except MessageError as err:
-            response.error_code = PlanRetrieval.Response.INVALID_INPUT
-            response.error_message = f'plan_retrieval: {err}'
-        except Exception as err:  # answered, logged, the node keeps serving
-            response.error_code = PlanRetrieval.Response.INTERNAL_ERROR
-            response.error_message = f'plan_retrieval: internal error: {err!r}'
-        if response.error_code != PlanRetrieval.Response.SUCCESS:
-            self._log.warning(response.error_message)
-        response.planning_time = time.perf_counter() - started
+        response.planning_time = answer(
+            'plan_retrieval', self._plan_retrieval, request, response, self._log
+        )
         return response
 
     def _plan_retrieval(
@@ -177,21 +113,8 @@ class ArmPlannerNode(Node):
     def _on_push(
         self, request: PlanPush.Request, response: PlanPush.Response
     ) -> PlanPush.Response:
-        started = time.perf_counter()
         response.seed = request.seed
-        try:
-            self._plan_push(request, response)
-        except RequestError as err:
-            response.error_code, response.error_message = err.code, f'plan_push: {err.message}'
-        except MessageError as err:
-            response.error_code = PlanPush.Response.INVALID_INPUT
-            response.error_message = f'plan_push: {err}'
-        except Exception as err:  # answered, logged, the node keeps serving
-            response.error_code = PlanPush.Response.INTERNAL_ERROR
-            response.error_message = f'plan_push: internal error: {err!r}'
-        if response.error_code != PlanPush.Response.SUCCESS:
-            self._log.warning(response.error_message)
-        response.planning_time = time.perf_counter() - started
+        response.planning_time = answer('plan_push', self._plan_push, request, response, self._log)
         return response
 
     def _plan_push(self, request: PlanPush.Request, response: PlanPush.Response) -> None:

@@ -16,9 +16,7 @@ Malformed requests get INVALID_INPUT naming the field; the node keeps serving.
 from __future__ import annotations
 
 import math
-import time
 
-import numpy as np
 from m4m_msgs.srv import PlanMapf
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
@@ -29,21 +27,14 @@ from m4m_core.mapf.ports import GoalRegion
 from m4m_core.mapf.prioritised import PrioritisedOptions
 from m4m_core.mapf.problem import AgentPath
 from m4m_core.planning.m4m.stages import CbsRearrangement, SceneGoalRegion
-from m4m_core.planning.ngr import NGR, VoxelGrid
+from m4m_core.planning.ngr import NGR
 from m4m_core.planning.push_room import ForbiddenDirections, PushRoomOptions
 from m4m_core.scene.model import Scene
 from m4m_ros.conversions import MessageError, mapf_path_to_msg, voxel_grid_from_msg
 from m4m_ros.nodes import run_node
-from m4m_ros.nodes.arm_planner import request_scene, time_budget
 from m4m_ros.params import declare_options
+from m4m_ros.requests import answer, request_scene, time_budget
 from m4m_ros.status_codes import mapf_code
-
-
-def ngr_from_grid(grid: VoxelGrid) -> NGR:
-    """The core `NGR` holding the occupied cells of a `VoxelGrid` (inverse of `to_voxel_grid`)."""
-    occupancy = np.zeros(grid.shape, dtype=bool)
-    occupancy.ravel()[np.asarray(grid.occupied, dtype=np.int64)] = True
-    return NGR(occupancy, np.asarray(grid.origin, dtype=np.float64), grid.resolution)
 
 
 class MapfPlannerNode(Node):
@@ -65,42 +56,30 @@ class MapfPlannerNode(Node):
     def _on_mapf(
         self, request: PlanMapf.Request, response: PlanMapf.Response
     ) -> PlanMapf.Response:
-        started = time.perf_counter()
         response.seed = request.seed
-        try:
-            scene = request_scene(request.scene)
-            grid = voxel_grid_from_msg(request.ngr)
-            if not grid.occupied:
-                raise MessageError(field='ngr.occupied_indices', reason='the NGR has no cell')
-            deadline = Deadline(time_budget(request.time_budget))
-            region: GoalRegion = SceneGoalRegion(scene, ngr_from_grid(grid))
-            forbidden = forbidden_directions(request, scene)
-            if forbidden:
-                region = ForbiddenDirections(
-                    region, scene, forbidden, float(request.forbidden_half_angle)
-                )
-            result = self._cbs.solve(scene, region, deadline)
-            response.error_code = mapf_code(result.status)
-            response.expansions = result.low_level_expansions
-            if result:
-                response.paths = [mapf_path_to_msg(p) for p in sorted(result.paths, key=_id)]
-            else:
-                which = (
-                    f', object {result.failed_agent}' if result.failed_agent is not None else ''
-                )
-                response.error_message = (
-                    f'plan_mapf{which}: {result.status.value}: {result.message}'
-                )
-        except MessageError as err:
-            response.error_code = PlanMapf.Response.INVALID_INPUT
-            response.error_message = f'plan_mapf: {err}'
-        except Exception as err:  # answered, logged, the node keeps serving
-            response.error_code = PlanMapf.Response.INTERNAL_ERROR
-            response.error_message = f'plan_mapf: internal error: {err!r}'
-        if response.error_code != PlanMapf.Response.SUCCESS:
-            self._log.warning(response.error_message)
-        response.planning_time = time.perf_counter() - started
+        response.planning_time = answer('plan_mapf', self._plan_mapf, request, response, self._log)
         return response
+
+    def _plan_mapf(self, request: PlanMapf.Request, response: PlanMapf.Response) -> None:
+        scene = request_scene(request.scene)
+        grid = voxel_grid_from_msg(request.ngr)
+        if not grid.occupied:
+            raise MessageError(field='ngr.occupied_indices', reason='the NGR has no cell')
+        deadline = Deadline(time_budget(request.time_budget))
+        region: GoalRegion = SceneGoalRegion(scene, NGR.from_voxel_grid(grid))
+        forbidden = forbidden_directions(request, scene)
+        if forbidden:
+            region = ForbiddenDirections(
+                region, scene, forbidden, float(request.forbidden_half_angle)
+            )
+        result = self._cbs.solve(scene, region, deadline)
+        response.error_code = mapf_code(result.status)
+        response.expansions = result.low_level_expansions
+        if result:
+            response.paths = [mapf_path_to_msg(p) for p in sorted(result.paths, key=_id)]
+        else:
+            which = f', object {result.failed_agent}' if result.failed_agent is not None else ''
+            response.error_message = f'plan_mapf{which}: {result.status.value}: {result.message}'
 
 
 def forbidden_directions(request: PlanMapf.Request, scene: Scene) -> dict[int, list[float]]:

@@ -77,6 +77,7 @@ from m4m_core.planning.m4m.options import M4MOptions
 from m4m_core.planning.m4m.ports import M4MPorts, RetrievalAttempt
 from m4m_core.planning.m4m.results import M4MResult
 from m4m_core.planning.m4m.stages import SceneGoalRegion, stage_seed
+from m4m_core.planning.ngr import NGR
 from m4m_core.planning.push import PushCandidate, PushFailure, PushPlanResult
 from m4m_core.planning.push_room import ForbiddenDirections
 from m4m_core.planning.push_validation import PushValidation, ValidationResult
@@ -97,7 +98,6 @@ from m4m_ros.conversions import (
 )
 from m4m_ros.markers import plan_markers
 from m4m_ros.nodes import run_node
-from m4m_ros.nodes.mapf_planner import ngr_from_grid
 from m4m_ros.params import declare_options, options_from_params
 from m4m_ros.qos import LATCHED
 from m4m_ros.remote import POLL, GoalCancelledError, NodeUnavailableError, Progress, Remote
@@ -191,7 +191,7 @@ class RemoteRetrieval:
         if grid is None:
             msg = 'the NGR needs π̂ planned with compute_ngr'
             raise ValueError(msg)
-        return SceneGoalRegion(scene, ngr_from_grid(voxel_grid_from_msg(grid)))
+        return SceneGoalRegion(scene, NGR.from_voxel_grid(voxel_grid_from_msg(grid)))
 
 
 class RemoteMapf:

@@ -49,8 +49,8 @@ from m4m_ros.conversions import (
     violation_to_msg,
 )
 from m4m_ros.nodes import run_node
-from m4m_ros.nodes.arm_planner import RequestError, request_scene, start_positions, time_budget
 from m4m_ros.params import declare_options
+from m4m_ros.requests import RequestError, answer, request_scene, start_positions, time_budget
 
 CACHED_SCENES = 4
 """Validators (one PyBullet world each) kept for reuse, most recently used first."""
@@ -97,23 +97,14 @@ class SimValidatorNode(Node):
     def _on_validate(
         self, request: ValidateTrajectories.Request, response: ValidateTrajectories.Response
     ) -> ValidateTrajectories.Response:
-        started = time.perf_counter()
         response.seed = request.seed
         response.first_valid_index = -1
-        try:
-            self._validate(request, response)
-        except RequestError as err:
-            response.error_code, response.error_message = err.code, f'validate: {err.message}'
-        except MessageError as err:
-            response.error_code = Response.INVALID_INPUT
-            response.error_message = f'validate: {err}'
-        except Exception as err:  # answered, logged, the node keeps serving
-            response.error_code = Response.INTERNAL_ERROR
-            response.error_message = f'validate: internal error: {err!r}'
-        if response.error_code not in (Response.SUCCESS, Response.TIMEOUT):
+        quiet = (Response.SUCCESS, Response.TIMEOUT)
+        response.simulation_time = answer(
+            'validate', self._validate, request, response, self._log, quiet=quiet
+        )
+        if response.error_code not in quiet:
             response.outcomes = []
-            self._log.warning(response.error_message)
-        response.simulation_time = time.perf_counter() - started
         return response
 
     def _steps(self, request: ValidateTrajectories.Request, scene: Scene) -> list[PlanStep]:
