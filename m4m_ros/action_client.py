@@ -15,7 +15,7 @@ from __future__ import annotations
 import threading
 from typing import Any
 
-from rclpy.action import ActionClient  # type: ignore[attr-defined]
+from rclpy.action import ActionClient  # type: ignore[attr-defined]  # rclpy.action re-exports these implicitly (no __all__)
 
 
 class LockedActionClient(ActionClient):
@@ -25,21 +25,21 @@ class LockedActionClient(ActionClient):
     """
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
-        super().__init__(*args, **kwargs)  # type: ignore[no-untyped-call]
+        super().__init__(*args, **kwargs)  # type: ignore[no-untyped-call]  # rclpy's ActionClient has no annotations
         self._requests_lock = threading.Lock()
 
     def send_goal_async(self, *args: Any, **kwargs: Any) -> Any:
         """`ActionClient.send_goal_async`, recorded before any answer is processed."""
         with self._requests_lock:
-            return super().send_goal_async(*args, **kwargs)  # type: ignore[no-untyped-call]
+            return super().send_goal_async(*args, **kwargs)  # type: ignore[no-untyped-call]  # rclpy's ActionClient has no annotations
 
     def _get_result_async(self, goal_handle: Any) -> Any:
         with self._requests_lock:
-            return super()._get_result_async(goal_handle)  # type: ignore[no-untyped-call]
+            return super()._get_result_async(goal_handle)  # type: ignore[no-untyped-call]  # rclpy's ActionClient has no annotations
 
     def _cancel_goal_async(self, goal_handle: Any) -> Any:
         with self._requests_lock:
-            return super()._cancel_goal_async(goal_handle)  # type: ignore[no-untyped-call]
+            return super()._cancel_goal_async(goal_handle)  # type: ignore[no-untyped-call]  # rclpy's ActionClient has no annotations
 
     async def execute(self, taken_data: Any) -> None:
         """Process answers once every request sent before them has been recorded."""
@@ -47,4 +47,4 @@ class LockedActionClient(ActionClient):
         # recorded while the lock is held, so passing the lock means it is recorded.
         with self._requests_lock:
             pass
-        await super().execute(taken_data)  # type: ignore[no-untyped-call]
+        await super().execute(taken_data)  # type: ignore[no-untyped-call]  # rclpy's ActionClient has no annotations

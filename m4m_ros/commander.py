@@ -72,7 +72,7 @@ class M4MCommander:
 
     def wait_until_ready(self, timeout: float = 30.0) -> bool:
         """Wait up to ``timeout`` seconds for the planner's action server."""
-        return bool(self._client.wait_for_server(timeout_sec=timeout))  # type: ignore[no-untyped-call]
+        return bool(self._client.wait_for_server(timeout_sec=timeout))  # type: ignore[no-untyped-call]  # rclpy's ActionClient.wait_for_server has no annotations
 
     def retrieve(
         self,
@@ -179,7 +179,7 @@ class M4MCommander:
         """Stop the executor thread and destroy the node (the context stays up)."""
         self._executor.shutdown()
         self._thread.join(timeout=5.0)
-        self._node.destroy_node()  # type: ignore[no-untyped-call]
+        self._node.destroy_node()  # type: ignore[no-untyped-call]  # rclpy's Node.destroy_node has no annotations
 
 
 def _wait(future: Any, timeout: float) -> bool:

@@ -49,7 +49,7 @@ def _colour(rgba: tuple[float, float, float, float]) -> ColorRGBA:
 def _marker(namespace: str, marker_id: int, kind: int, rgba: tuple[float, ...]) -> Marker:
     marker = Marker(ns=namespace, id=marker_id, type=kind, action=Marker.ADD)
     marker.header.frame_id = PLANNING_FRAME
-    marker.color = _colour(rgba)  # type: ignore[arg-type]
+    marker.color = _colour(rgba)  # type: ignore[arg-type]  # the palette holds four values per colour; tuple[float, ...] cannot say so
     marker.pose.orientation.w = 1.0
     return marker
 

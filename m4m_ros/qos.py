@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-LATCHED = QoSProfile(  # type: ignore[no-untyped-call]
+LATCHED = QoSProfile(  # type: ignore[no-untyped-call]  # rclpy's QoSProfile.__init__ has no annotations
     history=HistoryPolicy.KEEP_LAST,
     depth=1,
     reliability=ReliabilityPolicy.RELIABLE,
@@ -12,7 +12,7 @@ LATCHED = QoSProfile(  # type: ignore[no-untyped-call]
 )
 """State topics (``~/scene``, markers): a late subscriber still gets the last message."""
 
-RELIABLE_STREAM = QoSProfile(  # type: ignore[no-untyped-call]
+RELIABLE_STREAM = QoSProfile(  # type: ignore[no-untyped-call]  # rclpy's QoSProfile.__init__ has no annotations
     history=HistoryPolicy.KEEP_LAST,
     depth=10,
     reliability=ReliabilityPolicy.RELIABLE,

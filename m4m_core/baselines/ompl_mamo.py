@@ -584,7 +584,7 @@ def _write(state: Any, q: FloatArray, row: int) -> None:
     state[_DOF] = row * _ID_SCALE
 
 
-class _MotionValidator(ob.MotionValidator):  # type: ignore[misc]
+class _MotionValidator(ob.MotionValidator):  # type: ignore[misc]  # OMPL's bindings are untyped, so the base class is Any
     """OMPL motion validator over `MamoSteering`: writes the steered state into `s2`."""
 
     def __init__(self, si: Any, steering: MamoSteering) -> None:
@@ -599,7 +599,7 @@ class _MotionValidator(ob.MotionValidator):  # type: ignore[misc]
         return True
 
 
-class _Goal(ob.GoalSampleableRegion):  # type: ignore[misc]
+class _Goal(ob.GoalSampleableRegion):  # type: ignore[misc]  # OMPL's bindings are untyped, so the base class is Any
     """OMPL goal over `MamoGoal` (threshold 0: distance 0 means goal)."""
 
     def __init__(self, si: Any, goal: MamoGoal) -> None:
@@ -625,7 +625,7 @@ class _Goal(ob.GoalSampleableRegion):  # type: ignore[misc]
         return len(self.goal.tails)
 
 
-class _EndEffectorProjection(ob.ProjectionEvaluator):  # type: ignore[misc]
+class _EndEffectorProjection(ob.ProjectionEvaluator):  # type: ignore[misc]  # OMPL's bindings are untyped, so the base class is Any
     """KPIECE1's projection: the tool frame's xyz (reference notes §8.1)."""
 
     def __init__(self, space: Any, kinematics: ArmKinematics) -> None:

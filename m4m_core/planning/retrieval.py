@@ -415,7 +415,7 @@ class RetrievalPlannerImpl:
                 message,
                 planning_time=time.perf_counter() - began,
                 obstacle_ids=obstacles,
-                **kw,  # type: ignore[arg-type]
+                **kw,  # type: ignore[arg-type]  # the keyword values' types are RetrievalResult's own
             )
 
         unknown = sorted(i for i in obstacles if i not in scene)

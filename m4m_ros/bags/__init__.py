@@ -145,7 +145,7 @@ def playback_qos(offered: Iterable[Qos], depth: int = 10) -> QoSProfile:
     latched = bool(profiles) and all(
         q.durability == QosDurability.TRANSIENT_LOCAL for q in profiles
     )
-    return QoSProfile(  # type: ignore[no-untyped-call]
+    return QoSProfile(  # type: ignore[no-untyped-call]  # rclpy's QoSProfile.__init__ has no annotations
         history=HistoryPolicy.KEEP_LAST,
         depth=depth,
         reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,

@@ -93,7 +93,7 @@ class BagRecorder(Node):
         latched = bool(offered) and all(
             p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in offered
         )
-        profile = QoSProfile(  # type: ignore[no-untyped-call]
+        profile = QoSProfile(  # type: ignore[no-untyped-call]  # rclpy's QoSProfile.__init__ has no annotations
             history=HistoryPolicy.KEEP_LAST,
             depth=100,
             reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
@@ -136,7 +136,7 @@ def record(
     node = BagRecorder()
     executor = SingleThreadedExecutor()
     executor.add_node(node)
-    log = node.get_logger()  # type: ignore[no-untyped-call]
+    log = node.get_logger()  # type: ignore[no-untyped-call]  # rclpy's Node.get_logger has no annotations
     try:
         wanted = [_absolute(t) for t in topics]
         types = node.discover(wanted, timeout, executor)
@@ -154,7 +154,7 @@ def record(
         return dict(node.counts)
     finally:
         executor.shutdown()
-        node.destroy_node()  # type: ignore[no-untyped-call]
+        node.destroy_node()  # type: ignore[no-untyped-call]  # rclpy's Node.destroy_node has no annotations
 
 
 def main(args: Sequence[str] | None = None) -> int:
@@ -171,7 +171,7 @@ def main(args: Sequence[str] | None = None) -> int:
             options.discovery_timeout,
         )
     except BagError as err:
-        rclpy.logging.get_logger('m4m_bag_record').error(str(err))  # type: ignore[no-untyped-call]
+        rclpy.logging.get_logger('m4m_bag_record').error(str(err))  # type: ignore[no-untyped-call]  # rclpy.logging has no annotations
         return 1
     finally:
         try_shutdown()

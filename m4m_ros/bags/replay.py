@@ -71,7 +71,7 @@ class BagPlayer(Node):
 
     def __init__(self, reader: AnyReader, topics: Sequence[str] | None) -> None:
         super().__init__('m4m_bag_play')
-        self._log = self.get_logger()  # type: ignore[no-untyped-call]
+        self._log = self.get_logger()  # type: ignore[no-untyped-call]  # rclpy's Node.get_logger has no annotations
         self.reader = reader
         self.publishers_by_id: dict[int, Any] = {}
         self.connections: list[Any] = []
@@ -160,7 +160,7 @@ def play(
     try:
         with AnyReader([bag], default_typestore=default_typestore()) as reader:
             node = BagPlayer(reader, topics)
-            log = node.get_logger()  # type: ignore[no-untyped-call]
+            log = node.get_logger()  # type: ignore[no-untyped-call]  # rclpy's Node.get_logger has no annotations
             try:
                 if wait_for_subscribers > 0:
                     node.wait_for_subscribers(wait_for_subscribers)
@@ -172,7 +172,7 @@ def play(
                 log.info(f'played {played} messages from {bag}')
                 return played
             finally:
-                node.destroy_node()  # type: ignore[no-untyped-call]
+                node.destroy_node()  # type: ignore[no-untyped-call]  # rclpy's Node.destroy_node has no annotations
     except (AnyReaderError, FileNotFoundError) as err:
         msg = f'cannot read bag {bag}: {err}'
         raise BagError(msg) from err
@@ -198,7 +198,7 @@ def main(args: Sequence[str] | None = None) -> int:
             wait_for_subscribers=options.wait_for_subscribers,
         )
     except BagError as err:
-        rclpy.logging.get_logger('m4m_bag_play').error(str(err))  # type: ignore[no-untyped-call]
+        rclpy.logging.get_logger('m4m_bag_play').error(str(err))  # type: ignore[no-untyped-call]  # rclpy.logging has no annotations
         return 1
     except KeyboardInterrupt:
         pass

@@ -52,7 +52,7 @@ def run_node(
     try:
         node = factory()
     except (ValueError, OSError, ParameterException) as err:
-        get_logger(name).fatal(f'cannot start: {err}')  # type: ignore[no-untyped-call]
+        get_logger(name).fatal(f'cannot start: {err}')  # type: ignore[no-untyped-call]  # rclpy.logging has no annotations
         try_shutdown()
         return 1
     executor: Executor = (
@@ -66,6 +66,6 @@ def run_node(
         pass
     finally:
         executor.shutdown()
-        node.destroy_node()  # type: ignore[no-untyped-call]
+        node.destroy_node()  # type: ignore[no-untyped-call]  # rclpy's Node.destroy_node has no annotations
         try_shutdown()
     return 0

@@ -119,7 +119,7 @@ class ArmPlannerNode(Node):
 
     def __init__(self) -> None:
         super().__init__('arm_planner')
-        self._log = self.get_logger()  # type: ignore[no-untyped-call]
+        self._log = self.get_logger()  # type: ignore[no-untyped-call]  # rclpy's Node.get_logger has no annotations
         push_options = declare_options(self, PushOptions, 'push.')
         ngr_options = declare_options(self, NGROptions, 'ngr.')
         descriptor = ParameterDescriptor(

@@ -33,7 +33,7 @@ import numpy as np
 from m4m_msgs.action import ExecutePlan
 from m4m_msgs.msg import Plan as PlanMsg
 from m4m_msgs.msg import Violation as ViolationMsg
-from rclpy.action import ActionServer, CancelResponse, GoalResponse  # type: ignore[attr-defined]
+from rclpy.action import ActionServer, CancelResponse, GoalResponse  # type: ignore[attr-defined]  # rclpy.action re-exports these implicitly (no __all__)
 from rclpy.action.server import ServerGoalHandle
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
@@ -192,7 +192,7 @@ class ExecutorNode(Node):
 
     def __init__(self) -> None:
         super().__init__('executor')
-        self._log = self.get_logger()  # type: ignore[no-untyped-call]
+        self._log = self.get_logger()  # type: ignore[no-untyped-call]  # rclpy's Node.get_logger has no annotations
         options = declare_options(self, ExecutorOptions)
         self._options = options
 
@@ -235,7 +235,7 @@ class ExecutorNode(Node):
                 LATCHED,
                 callback_group=group,
             )
-        self._server = ActionServer(  # type: ignore[no-untyped-call]
+        self._server = ActionServer(  # type: ignore[no-untyped-call]  # rclpy's ActionServer.__init__ has no annotations
             self,
             ExecutePlan,
             'execute_plan',
@@ -313,11 +313,11 @@ class ExecutorNode(Node):
         if result.error_code != result.CANCELED:
             result.retrieved = self._retrieved()
         if result.error_code == result.CANCELED:
-            goal_handle.canceled()  # type: ignore[no-untyped-call]
+            goal_handle.canceled()  # type: ignore[no-untyped-call]  # rclpy's ServerGoalHandle has no annotations
         elif result.error_code in (result.SUCCESS, result.CONSTRAINT_VIOLATED):
-            goal_handle.succeed()  # type: ignore[no-untyped-call]
+            goal_handle.succeed()  # type: ignore[no-untyped-call]  # rclpy's ServerGoalHandle has no annotations
         else:
-            goal_handle.abort()  # type: ignore[no-untyped-call]
+            goal_handle.abort()  # type: ignore[no-untyped-call]  # rclpy's ServerGoalHandle has no annotations
         if result.error_code != result.SUCCESS:
             self._log.warning(f'ExecutePlan: {result.error_message}')
         with self._lock:
@@ -383,7 +383,7 @@ class ExecutorNode(Node):
         feedback = ExecutePlan.Feedback(
             step_index=index, steps_total=total, progress=min(max(progress, 0.0), 1.0)
         )
-        goal_handle.publish_feedback(feedback)  # type: ignore[no-untyped-call]
+        goal_handle.publish_feedback(feedback)  # type: ignore[no-untyped-call]  # rclpy's ServerGoalHandle has no annotations
 
     def _wait_for_joint_states(self) -> None:
         deadline = time.monotonic() + self._options.joint_states_timeout

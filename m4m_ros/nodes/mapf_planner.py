@@ -58,7 +58,7 @@ class MapfPlannerNode(Node):
 
     def __init__(self) -> None:
         super().__init__('mapf_planner')
-        self._log = self.get_logger()  # type: ignore[no-untyped-call]
+        self._log = self.get_logger()  # type: ignore[no-untyped-call]  # rclpy's Node.get_logger has no annotations
         self._cbs = CbsRearrangement(
             declare_options(self, CbsOptions, 'cbs.'),
             declare_options(self, PushRoomOptions, 'push_room.'),

@@ -261,7 +261,7 @@ class SceneIngestion(Node):
 
     def __init__(self) -> None:
         super().__init__('scene_ingestion')
-        self._log = self.get_logger()  # type: ignore[no-untyped-call]
+        self._log = self.get_logger()  # type: ignore[no-untyped-call]  # rclpy's Node.get_logger has no annotations
         self.options = declare_options(self, SceneIngestionOptions)
         path = resolve_config_path(self.options.object_database)
         self.database = load_object_database(path)

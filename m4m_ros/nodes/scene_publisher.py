@@ -95,7 +95,7 @@ class ScenePublisher(Node):
 
     def __init__(self) -> None:
         super().__init__('scene_publisher')
-        log = self.get_logger()  # type: ignore[no-untyped-call]
+        log = self.get_logger()  # type: ignore[no-untyped-call]  # rclpy's Node.get_logger has no annotations
         self.options = declare_options(self, ScenePublisherOptions)
         database = load_object_database(resolve_config_path(self.options.object_database))
         scene = load_scene(self.options.scene)

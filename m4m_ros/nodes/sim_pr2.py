@@ -104,7 +104,7 @@ class SimPr2Node(Node):
 
     def __init__(self) -> None:
         super().__init__('sim_pr2')
-        self._log = self.get_logger()  # type: ignore[no-untyped-call]
+        self._log = self.get_logger()  # type: ignore[no-untyped-call]  # rclpy's Node.get_logger has no annotations
         self._declare_parameters()
         self._constraints = declare_options(self, ConstraintOptions, 'constraints.')
         self._execution = declare_options(self, ExecutionOptions, 'execution.')
@@ -287,7 +287,7 @@ class SimPr2Node(Node):
         """Stop the physics thread and wait for it, then the node."""
         self._stop.set()
         self._thread.join(timeout=5.0)
-        super().destroy_node()  # type: ignore[no-untyped-call]
+        super().destroy_node()  # type: ignore[no-untyped-call]  # rclpy's Node.destroy_node has no annotations
 
     def _run(self) -> None:
         while not self._scene_ready.wait(0.1):

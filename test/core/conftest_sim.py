@@ -101,7 +101,7 @@ def lane_grasp_lines(
     def line(
         a: tuple[float, ...], b: tuple[float, ...], seed: tuple[float, ...]
     ) -> Configurations:
-        return tool_line(a, b, seed_q=seed, rng=rng)  # type: ignore[arg-type]
+        return tool_line(a, b, seed_q=seed, rng=rng)  # type: ignore[arg-type]  # a and b are 3-vectors; tuple[float, ...] cannot say so
 
     tool_x = ooi_x - 0.02  # the grasp frame is 2 cm ahead of the tool frame
     pre = line((ooi_x - 0.13, LANE_Y, PUSH_Z), (ooi_x - 0.13, LANE_Y, PUSH_Z), HOME_ARM_POSITIONS)

@@ -105,7 +105,7 @@ def _run(
         results,
         replay=ToyReplay(),
         scene_source=_scene,
-        **options,  # type: ignore[arg-type]
+        **options,  # type: ignore[arg-type]  # the test passes the keyword options through untyped
     )
 
 

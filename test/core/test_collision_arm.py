@@ -193,7 +193,7 @@ def test_attached_object_is_checked_but_not_against_itself() -> None:
 )
 def test_bad_options_are_rejected(field: str, value: float, message: str) -> None:
     with pytest.raises(ValueError, match=message):
-        ArmCollisionOptions(**{field: value})  # type: ignore[arg-type]
+        ArmCollisionOptions(**{field: value})  # type: ignore[arg-type]  # a deliberately invalid value, of any type
 
 
 def test_bad_sphere_options_and_ids_are_rejected() -> None:

@@ -187,7 +187,7 @@ def test_a_returning_push_ends_where_its_approach_started() -> None:
 )
 def test_bad_options_name_the_field(name: str, value: object) -> None:
     with pytest.raises(ValueError, match=name):
-        DogarOptions(**{name: value})  # type: ignore[arg-type]
+        DogarOptions(**{name: value})  # type: ignore[arg-type]  # a deliberately invalid value, of any type
 
 
 # The backward search on toy ports --------------------------------------------------------------

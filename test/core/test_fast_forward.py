@@ -47,7 +47,7 @@ FAR = 8
 
 def _scene(*extra: object) -> Scene:
     far = box(FAR, ObjectKind.MOVABLE, 0.9, -0.2, (0.03, 0.03, 0.09))
-    return lane_scene(far, *extra)  # type: ignore[arg-type]
+    return lane_scene(far, *extra)  # type: ignore[arg-type]  # the extra objects are SceneObjects passed as object
 
 
 def _front_of_shelf() -> tuple[float, ...]:

@@ -218,7 +218,7 @@ def test_giving_up_is_a_scene_error() -> None:
 )
 def test_bad_options_are_rejected(changes: dict[str, object]) -> None:
     with pytest.raises(ValueError, match='GeneratorOptions'):
-        GeneratorOptions(**changes)  # type: ignore[arg-type]
+        GeneratorOptions(**changes)  # type: ignore[arg-type]  # deliberately invalid values, of any type
 
 
 def test_a_negative_level_is_rejected() -> None:

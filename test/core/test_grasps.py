@@ -33,7 +33,7 @@ from m4m_core.scene.shelf import FLOOR_TOP_Z, INTERIOR_MAX
 WORLD = ArmCollisionWorld()
 
 
-def first_grasps(scene_id: str, count: int = 2, seed: int = 0):  # type: ignore[no-untyped-def]
+def first_grasps(scene_id: str, count: int = 2, seed: int = 0):  # type: ignore[no-untyped-def]  # the return type is sample_grasps' own
     scene = load_reference_scene(scene_id)
     checker = WORLD.checker(scene, frozenset(o.id for o in scene.obstacles), None)
     grasps = sample_grasps(
@@ -218,10 +218,10 @@ def test_a_grasp_memo_changes_the_speed_not_the_grasps() -> None:
     free = WORLD.checker(scene, frozenset(o.id for o in scene.obstacles), None)
 
     class Everything:
-        def in_collision(self, q_batch):  # type: ignore[no-untyped-def]
+        def in_collision(self, q_batch):  # type: ignore[no-untyped-def]  # a test double; the port's Protocol gives the types
             return np.ones(len(np.atleast_2d(q_batch)), dtype=bool)
 
-        def colliding_objects(self, q):  # type: ignore[no-untyped-def]
+        def colliding_objects(self, q):  # type: ignore[no-untyped-def]  # a test double; the port's Protocol gives the types
             return frozenset()
 
     memo = GraspMemo(7)
@@ -255,7 +255,7 @@ class _MoveLog(GraspMemo):
         super().__init__(7)
         self.lifts: list[bool] = []
 
-    def move(self, key, index, to_lift, *args):  # type: ignore[no-untyped-def]
+    def move(self, key, index, to_lift, *args):  # type: ignore[no-untyped-def]  # a test double; the port's Protocol gives the types
         self.lifts.append(to_lift)
         return super().move(key, index, to_lift, *args)
 

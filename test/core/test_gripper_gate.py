@@ -164,11 +164,11 @@ class CountingIK(NumericIK):
         super().__init__(solver)
         self.targets = 0
 
-    def solutions(self, target, frame, rng, seed_q, max_solutions):  # type: ignore[no-untyped-def]
+    def solutions(self, target, frame, rng, seed_q, max_solutions):  # type: ignore[no-untyped-def]  # a test double; the port's Protocol gives the types
         self.targets += 1
         return super().solutions(target, frame, rng, seed_q, max_solutions)
 
-    def solutions_many(  # type: ignore[no-untyped-def]
+    def solutions_many(  # type: ignore[no-untyped-def]  # a test double; the port's Protocol gives the types
         self, targets: Sequence[Pose], frame, rngs, max_solutions, seed_q=None
     ):
         self.targets += len(targets)

@@ -117,7 +117,7 @@ def test_same_seed_gives_the_same_solutions() -> None:
 )
 def test_invalid_options_are_rejected(field: str, value: object, message: str) -> None:
     with pytest.raises(ValueError, match=message):
-        IKOptions(**{field: value})  # type: ignore[arg-type]
+        IKOptions(**{field: value})  # type: ignore[arg-type]  # a deliberately invalid value, of any type
 
 
 def test_invalid_queries_are_rejected() -> None:

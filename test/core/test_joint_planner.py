@@ -36,7 +36,7 @@ START = np.array([-1.5, -1.5])
 GOAL = np.array([1.5, -1.5])
 
 
-def plan(seed: int, options: JointPlannerOptions | None = None, budget: float = 5.0):  # type: ignore[no-untyped-def]
+def plan(seed: int, options: JointPlannerOptions | None = None, budget: float = 5.0):  # type: ignore[no-untyped-def]  # the return type is JointPlanner.plan's own
     planner = JointPlanner(SPACE_2D, options or JointPlannerOptions(max_extension=0.3))
     return planner.plan(START, GOAL, WallChecker(), Deadline(budget), np.random.default_rng(seed))
 

@@ -68,7 +68,7 @@ def test_projection_levels_the_grasp_frame_within_the_limits() -> None:
     assert all(SPACE.within_limits(q) for q in found)
 
 
-def test_the_path_crosses_the_wall_keeping_the_frame_level(query) -> None:  # type: ignore[no-untyped-def]
+def test_the_path_crosses_the_wall_keeping_the_frame_level(query) -> None:  # type: ignore[no-untyped-def]  # the fixture argument is typed where the fixture is built
     planner, start, goal = query
     wall = GraspFrameWall()
     result = planner.plan(start, goal, wall, Deadline(60.0), np.random.default_rng(3), 400)
@@ -86,7 +86,7 @@ def test_the_path_crosses_the_wall_keeping_the_frame_level(query) -> None:  # ty
     assert ARM.fk(fine, GRASP_FRAME)[:, 2, 3].max() >= WALL_TOP
 
 
-def test_an_unconstrained_path_of_the_same_query_tilts_the_frame(query) -> None:  # type: ignore[no-untyped-def]
+def test_an_unconstrained_path_of_the_same_query_tilts_the_frame(query) -> None:  # type: ignore[no-untyped-def]  # the fixture argument is typed where the fixture is built
     # So the level path's bound comes from the planner, not from the query.
     _planner, start, goal = query
     free = JointPlanner(SPACE).plan(
@@ -100,7 +100,7 @@ def test_an_unconstrained_path_of_the_same_query_tilts_the_frame(query) -> None:
     assert tilt(ARM, fine, GRASP_FRAME).max() > TOLERANCE
 
 
-def test_same_seed_same_path(query) -> None:  # type: ignore[no-untyped-def]
+def test_same_seed_same_path(query) -> None:  # type: ignore[no-untyped-def]  # the fixture argument is typed where the fixture is built
     planner, start, goal = query
     paths = [
         planner.plan(start, goal, GraspFrameWall(), Deadline(60.0), np.random.default_rng(7), 400)
@@ -110,7 +110,7 @@ def test_same_seed_same_path(query) -> None:  # type: ignore[no-untyped-def]
     assert paths[0].states == paths[1].states
 
 
-def test_a_tilted_start_or_a_spent_budget_is_refused(query) -> None:  # type: ignore[no-untyped-def]
+def test_a_tilted_start_or_a_spent_budget_is_refused(query) -> None:  # type: ignore[no-untyped-def]  # the fixture argument is typed where the fixture is built
     planner, start, goal = query
     tilted = start.copy()
     tilted[4] += 0.6  # forearm roll: about 34° of tilt here
@@ -138,4 +138,4 @@ def test_a_tilted_start_or_a_spent_budget_is_refused(query) -> None:  # type: ig
 )
 def test_options_are_validated(field: str, value: float) -> None:
     with pytest.raises(ValueError, match=field):
-        LevelPlannerOptions(**{field: value})  # type: ignore[arg-type]
+        LevelPlannerOptions(**{field: value})  # type: ignore[arg-type]  # a deliberately invalid value, of any type

@@ -246,7 +246,7 @@ def toy_ports(**kw: object) -> tuple[M4MPorts, dict[str, object]]:
         'push_validation': ToyValidation(),
     }
     parts.update(kw)
-    return M4MPorts(**parts), parts  # type: ignore[arg-type]
+    return M4MPorts(**parts), parts  # type: ignore[arg-type]  # the parts are test doubles of the ports
 
 
 TWO_BLOCKERS = ((11, 0.75, -0.5), (12, 0.68, -0.45), (13, 0.7, -0.2))
@@ -261,10 +261,10 @@ def test_the_loop_commits_valid_pushes_replans_and_retrieves() -> None:
     assert kinds == [StepKind.PUSH, StepKind.PUSH, StepKind.RETRIEVE]
     # Paper order: object 11 first; after its push CBS is called again on the new poses.
     assert [s.object_id for s in result.plan.steps[:2]] == [11, 12]
-    assert result.stats.cbs_calls == 2 == parts['mapf'].calls  # type: ignore[attr-defined]
+    assert result.stats.cbs_calls == 2 == parts['mapf'].calls  # type: ignore[attr-defined]  # the part is a test double that records its calls
     assert result.stats.pushes_committed == 2
     # π̂ with the immovables only, then the final retrieval with every object, three times.
-    calls = parts['retrieval'].calls  # type: ignore[attr-defined]
+    calls = parts['retrieval'].calls  # type: ignore[attr-defined]  # the part is a test double that records its calls
     assert calls[0] == frozenset({OOI})
     assert calls[1:] == [frozenset({OOI, 11, 12, 13})] * 3
     # Every step starts where the previous one ended; objects end outside the NGR.
@@ -595,7 +595,7 @@ def test_a_failed_simple_retrieval_keeps_its_status_and_names_the_ooi(
     result = plan_m4m(toy_scene(*TWO_BLOCKERS), ports, M4MOptions(budget=5))
     assert result.status is status
     assert 'π̂' in result.message and f'object {OOI}' in result.message
-    assert parts['retrieval'].calls == [frozenset({OOI})]  # type: ignore[attr-defined]
+    assert parts['retrieval'].calls == [frozenset({OOI})]  # type: ignore[attr-defined]  # the part is a test double that records its calls
 
 
 def test_a_budget_spent_in_the_first_retrieval_is_a_timeout() -> None:
@@ -608,7 +608,7 @@ def test_a_budget_spent_in_the_first_retrieval_is_a_timeout() -> None:
 def test_same_seed_same_plan_and_another_seed_another_plan(order: str) -> None:
     def run(seed: int) -> str:
         ports, _ = toy_ports()
-        options = M4MOptions(budget=10, seed=seed, object_order=order)  # type: ignore[arg-type]
+        options = M4MOptions(budget=10, seed=seed, object_order=order)  # type: ignore[arg-type]  # the order is parametrised as a plain str
         result = plan_m4m(toy_scene(*TWO_BLOCKERS), ports, options)
         assert result.succeeded
         return plan_to_json(result.plan)
@@ -624,7 +624,7 @@ def test_m4m_hat_calls_cbs_once_and_retrieves_after_each_push() -> None:
     assert result.succeeded, result.message
     assert result.stats.cbs_calls == 1
     assert [s.object_id for s in result.plan.steps[:-1]] == [11, 12]
-    calls = parts['retrieval'].calls  # type: ignore[attr-defined]
+    calls = parts['retrieval'].calls  # type: ignore[attr-defined]  # the part is a test double that records its calls
     assert len(calls) == 1 + 1 + 2  # π̂, before CBS, after each committed push
     assert result.plan.algorithm == 'm4m_hat'
 
@@ -657,7 +657,7 @@ def test_m4m_hat_times_out_when_pushes_keep_failing() -> None:
 )
 def test_bad_options_name_the_field(field: str, value: object) -> None:
     with pytest.raises(ValueError, match=f'M4MOptions.{field}'):
-        M4MOptions(**{field: value})  # type: ignore[arg-type]
+        M4MOptions(**{field: value})  # type: ignore[arg-type]  # a deliberately invalid value, of any type
 
 
 @pytest.mark.parametrize('reuse', [False, True])
@@ -669,7 +669,7 @@ def test_a_retrieval_that_does_not_replay_is_replanned(reuse: bool) -> None:
     result = plan_m4m(toy_scene((13, 0.7, -0.2)), ports, options)
     assert result.succeeded
     assert validation.replayed == [1, 1]  # the plan is just the retrieval, simulated twice
-    assert parts['retrieval'].calls == [  # type: ignore[attr-defined]
+    assert parts['retrieval'].calls == [  # type: ignore[attr-defined]  # the part is a test double that records its calls
         frozenset({OOI}),
         *[frozenset({OOI, 13})] * (1 if reuse else 2),
     ]
@@ -706,7 +706,7 @@ def test_a_final_simulation_skipped_for_lack_of_time_is_a_timeout(algorithm: str
     # ends as a timeout at once (not as 'no retrieval path', nor by pushing on).
     validation = ToyValidation(no_time_to_simulate=True)
     ports, _ = toy_ports(push_validation=validation)
-    options = M4MOptions(budget=5, algorithm=algorithm)  # type: ignore[arg-type]
+    options = M4MOptions(budget=5, algorithm=algorithm)  # type: ignore[arg-type]  # the algorithm is parametrised as a plain str
     result = plan_m4m(toy_scene((13, 0.7, -0.2)), ports, options)
     assert result.status is PlanningStatus.TIMEOUT
     assert 'final simulation' in result.message

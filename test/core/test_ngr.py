@@ -73,7 +73,7 @@ def in_bounds(point: np.ndarray) -> bool:
     )
 
 
-def test_objects_anywhere_on_the_swept_arm_are_inside(swept) -> None:  # type: ignore[no-untyped-def]
+def test_objects_anywhere_on_the_swept_arm_are_inside(swept) -> None:  # type: ignore[no-untyped-def]  # the fixture argument is typed where the fixture is built
     _scene, result, spheres, _, ngr = swept
     q = np.array([p.positions for p in result.trajectory.points])
     rng = np.random.default_rng(0)
@@ -95,7 +95,7 @@ def test_objects_anywhere_on_the_swept_arm_are_inside(swept) -> None:  # type: i
     assert checked > 50
 
 
-def test_objects_on_the_carried_ooi_path_are_inside(swept) -> None:  # type: ignore[no-untyped-def]
+def test_objects_on_the_carried_ooi_path_are_inside(swept) -> None:  # type: ignore[no-untyped-def]  # the fixture argument is typed where the fixture is built
     _scene, result, _, held, ngr = swept
     q = np.array([p.positions for p in result.trajectory.points])
     kin, rng = default_arm(), np.random.default_rng(1)
@@ -113,7 +113,7 @@ def test_objects_on_the_carried_ooi_path_are_inside(swept) -> None:  # type: ign
             assert not ngr.is_outside(probe(point, half=0.001))
 
 
-def test_far_objects_are_outside_and_footprint_and_export_agree(swept) -> None:  # type: ignore[no-untyped-def]
+def test_far_objects_are_outside_and_footprint_and_export_agree(swept) -> None:  # type: ignore[no-untyped-def]  # the fixture argument is typed where the fixture is built
     scene, result, spheres, _, ngr = swept
     q = np.array([p.positions for p in result.trajectory.points])
     space = JointSpace.pr2_right_arm()
@@ -139,7 +139,7 @@ def test_far_objects_are_outside_and_footprint_and_export_agree(swept) -> None: 
     assert len(cells) == int(ngr.occupancy.any(axis=2).sum())
 
 
-def test_overlapping_objects_match_individual_tests(swept) -> None:  # type: ignore[no-untyped-def]
+def test_overlapping_objects_match_individual_tests(swept) -> None:  # type: ignore[no-untyped-def]  # the fixture argument is typed where the fixture is built
     scene, _, _, _, ngr = swept
     expected = {o.id for o in scene.movables if not ngr.is_outside(o)}
     assert ngr.overlapping_objects(scene) == expected
@@ -148,7 +148,7 @@ def test_overlapping_objects_match_individual_tests(swept) -> None:  # type: ign
     assert not ngr.is_outside(scene.ooi)
 
 
-def test_shrinking_the_robot_spheres_gives_a_smaller_region(swept) -> None:  # type: ignore[no-untyped-def]
+def test_shrinking_the_robot_spheres_gives_a_smaller_region(swept) -> None:  # type: ignore[no-untyped-def]  # the fixture argument is typed where the fixture is built
     _scene, result, spheres, held, ngr = swept
     q = np.array([p.positions for p in result.trajectory.points])
     shrunk = build_ngr(
@@ -158,7 +158,7 @@ def test_shrinking_the_robot_spheres_gives_a_smaller_region(swept) -> None:  # t
     assert not (shrunk.occupancy & ~ngr.occupancy).any()
 
 
-def test_the_goal_region_of_the_loop_also_covers_the_open_gripper(swept) -> None:  # type: ignore[no-untyped-def]
+def test_the_goal_region_of_the_loop_also_covers_the_open_gripper(swept) -> None:  # type: ignore[no-untyped-def]  # the fixture argument is typed where the fixture is built
     # NgrFromRetrieval (the M4M loop's NGR) with open_gripper also sweeps the fingers open on
     # the segment from the opening state to the grasp state: it contains the closed-finger
     # sweep (the default), and more.
@@ -168,8 +168,8 @@ def test_the_goal_region_of_the_loop_also_covers_the_open_gripper(swept) -> None
     kin = default_arm()
     closed = NgrFromRetrieval(kin, OPTIONS).goal_region(scene, result)
     opened = NgrFromRetrieval(kin, OPTIONS, open_gripper=True).goal_region(scene, result)
-    assert closed.ngr.occupancy.sum() < opened.ngr.occupancy.sum()  # type: ignore[attr-defined]
-    assert np.all(opened.ngr.occupancy[closed.ngr.occupancy])  # type: ignore[attr-defined]
+    assert closed.ngr.occupancy.sum() < opened.ngr.occupancy.sum()  # type: ignore[attr-defined]  # the NGR port is the concrete NGR here
+    assert np.all(opened.ngr.occupancy[closed.ngr.occupancy])  # type: ignore[attr-defined]  # the NGR port is the concrete NGR here
     wide = ArmSphereModel(scene, ArmCollisionOptions(object_ids=frozenset(), finger_angle=0.5))
     # Every open-finger sphere centre (within the grid) from the opening state to the grasp
     # state is inside the loop's NGR.
@@ -179,4 +179,4 @@ def test_the_goal_region_of_the_loop_also_covers_the_open_gripper(swept) -> None
         assert centres
         for centre in centres:
             tip = probe(centre, half=0.003)
-            assert not opened.ngr.is_outside(tip, tip.pose)  # type: ignore[attr-defined]
+            assert not opened.ngr.is_outside(tip, tip.pose)  # type: ignore[attr-defined]  # the NGR port is the concrete NGR here

@@ -38,8 +38,8 @@ def _mutated(path: list[object], value: object) -> str:
     data: object = json.loads(json.dumps(_document()))
     target = data
     for key in path[:-1]:
-        target = target[key]  # type: ignore[index]
-    target[path[-1]] = value  # type: ignore[index]
+        target = target[key]  # type: ignore[index]  # walks parsed JSON, typed as object
+    target[path[-1]] = value  # type: ignore[index]  # walks parsed JSON, typed as object
     return json.dumps(data)
 
 

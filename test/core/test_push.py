@@ -528,7 +528,7 @@ def test_an_expired_deadline_stops_sampling() -> None:
 )
 def test_bad_options_name_the_field(field: str, value: object) -> None:
     with pytest.raises(ValueError, match=field):
-        PushOptions(**{field: value})  # type: ignore[arg-type]
+        PushOptions(**{field: value})  # type: ignore[arg-type]  # a deliberately invalid value, of any type
 
 
 def test_push_starts_too_far_from_the_preferred_orientation_are_refused() -> None:

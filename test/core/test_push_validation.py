@@ -106,7 +106,7 @@ def batch() -> list[PushCandidate]:
 def test_one_and_two_workers_choose_the_same_candidate(selection: str) -> None:
     results = []
     for workers in (1, 2):
-        with PushValidation(ScriptedSimulator, workers, selection) as pv:  # type: ignore[arg-type]
+        with PushValidation(ScriptedSimulator, workers, selection) as pv:  # type: ignore[arg-type]  # the selection is parametrised as a plain str
             results.append(pv.validate(batch(), COMMITTED, POSES, Deadline(30)))
     serial, parallel = results
     expected = 1 if selection == 'first' else 3
@@ -185,7 +185,7 @@ def test_bad_arguments_are_rejected() -> None:
     with pytest.raises(ValueError, match='workers'):
         PushValidation(ScriptedSimulator, workers=0)
     with pytest.raises(ValueError, match='selection'):
-        PushValidation(ScriptedSimulator, selection='best')  # type: ignore[arg-type]
+        PushValidation(ScriptedSimulator, selection='best')  # type: ignore[arg-type]  # a deliberately unknown selection
 
 
 def test_nothing_is_simulated_that_would_end_after_the_deadline() -> None:

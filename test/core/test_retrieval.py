@@ -61,7 +61,7 @@ def positions(result: RetrievalResult) -> np.ndarray:
 
 
 @pytest.mark.parametrize('scene_id', SCENES)
-def test_retrieval_succeeds_from_home_and_respects_limits(results, scene_id: str) -> None:  # type: ignore[no-untyped-def]
+def test_retrieval_succeeds_from_home_and_respects_limits(results, scene_id: str) -> None:  # type: ignore[no-untyped-def]  # the fixture argument is typed where the fixture is built
     scene, result = results[scene_id]
     assert result.status is PlanningStatus.SUCCESS, result.message
     assert result.trajectory is not None
@@ -97,7 +97,7 @@ OPEN = 0.5
 
 
 @pytest.mark.parametrize('scene_id', SCENES)
-def test_gripper_opens_clear_of_the_ooi_and_closes_at_the_grasp(results, scene_id: str) -> None:  # type: ignore[no-untyped-def]
+def test_gripper_opens_clear_of_the_ooi_and_closes_at_the_grasp(results, scene_id: str) -> None:  # type: ignore[no-untyped-def]  # the fixture argument is typed where the fixture is built
     scene, result = results[scene_id]
     q = positions(result)
     g = result.grasp_index
@@ -131,7 +131,7 @@ def test_gripper_opens_clear_of_the_ooi_and_closes_at_the_grasp(results, scene_i
 
 
 @pytest.mark.parametrize('scene_id', SCENES)
-def test_trajectory_is_free_under_the_exact_checker(results, scene_id: str) -> None:  # type: ignore[no-untyped-def]
+def test_trajectory_is_free_under_the_exact_checker(results, scene_id: str) -> None:  # type: ignore[no-untyped-def]  # the fixture argument is typed where the fixture is built
     scene, result = results[scene_id]
     q = positions(result)
     space = JointSpace.pr2_right_arm()
@@ -373,7 +373,7 @@ class _SlabInTheWay:
         self.x_range = x_range
         self.blame = blame
 
-    def checker(self, scene: Scene, obstacle_ids: frozenset[int], attached):  # type: ignore[no-untyped-def]
+    def checker(self, scene: Scene, obstacle_ids: frozenset[int], attached):  # type: ignore[no-untyped-def]  # a test double; the port's Protocol gives the types
         inner = self.inner.checker(scene, obstacle_ids, attached)
         if attached is None:
             return inner

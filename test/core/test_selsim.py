@@ -218,7 +218,7 @@ def test_a_planning_failure_keeps_its_status_and_names_the_ooi(level1: Scene) ->
 )
 def test_bad_lattice_options_name_the_field(name: str, value: object) -> None:
     with pytest.raises(ValueError, match=name):
-        LatticeOptions(**{name: value})  # type: ignore[arg-type]
+        LatticeOptions(**{name: value})  # type: ignore[arg-type]  # a deliberately invalid value, of any type
 
 
 # Real components --------------------------------------------------------------------------------

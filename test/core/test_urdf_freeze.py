@@ -71,8 +71,8 @@ def test_frozen_joints_lose_their_degree_of_freedom_and_others_are_kept() -> Non
     assert torso.get('type') == 'fixed'
     assert torso.find('limit') is None
     assert torso.find('axis') is None
-    z = float(torso.find('origin').get('xyz').split()[2])  # type: ignore[union-attr]
-    z_before = float(before['torso_lift_joint'].find('origin').get('xyz').split()[2])  # type: ignore[union-attr]
+    z = float(torso.find('origin').get('xyz').split()[2])  # type: ignore[union-attr]  # the frozen URDF has these elements; find() may return None
+    z_before = float(before['torso_lift_joint'].find('origin').get('xyz').split()[2])  # type: ignore[union-attr]  # the frozen URDF has these elements; find() may return None
     assert z == pytest.approx(z_before + 0.2)
     for name, joint in before.items():
         if name != 'torso_lift_joint':
@@ -127,7 +127,7 @@ def _visuals(
 ) -> list[tuple[bytes, np.ndarray]]:
     """(geometry XML, base-frame pose) of every visual of the named links."""
     return [
-        (ET.tostring(visual.find('geometry')), placed[link.get('name', '')] @ _origin(visual))  # type: ignore[arg-type]
+        (ET.tostring(visual.find('geometry')), placed[link.get('name', '')] @ _origin(visual))  # type: ignore[arg-type]  # the frozen URDF has these elements; find() may return None
         for link in root.iter('link')
         if link.get('name') in links
         for visual in link.findall('visual')
@@ -139,7 +139,7 @@ def test_a_folded_left_arm_keeps_its_visuals_where_they_were_and_loses_its_links
     folded = ET.fromstring(fold_fixed_subtree(frozen, LEFT_ARM_JOINTS[0], source='pr2'))
     original = ET.fromstring(frozen)
     left = {
-        j.find('child').get('link', '')  # type: ignore[union-attr]
+        j.find('child').get('link', '')  # type: ignore[union-attr]  # the frozen URDF has these elements; find() may return None
         for j in original.iter('joint')
         if j.get('name', '').startswith('l_')
     }

@@ -155,7 +155,7 @@ def test_poses_read_only_near_a_limit_find_the_violations_that_every_pose_shows(
             for key, first in _pose_oracle(world, spawn, options).items():
                 oracle.setdefault(key, first)
 
-        world.step = step_and_read_every_pose  # type: ignore[method-assign]
+        world.step = step_and_read_every_pose  # type: ignore[method-assign]  # the test wraps the world step to record poses
         start = world.steps_taken
         report = validator.run([_push(lane_push(0.62, speed=0.6, z=0.95), object_id=7)])
         found = {

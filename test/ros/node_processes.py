@@ -81,5 +81,5 @@ class SpinningNode:
 
         self.executor.shutdown()
         self.thread.join(timeout=5.0)
-        self.node.destroy_node()  # type: ignore[no-untyped-call]
-        rclpy.try_shutdown(context=self.context)  # type: ignore[attr-defined]
+        self.node.destroy_node()  # type: ignore[no-untyped-call]  # rclpy's Node.destroy_node has no annotations
+        rclpy.try_shutdown(context=self.context)  # type: ignore[attr-defined]  # rclpy re-exports try_shutdown implicitly (no __all__)

@@ -74,7 +74,7 @@ def _execute(goal_handle: Any) -> Any:
 @pytest.fixture(scope='module')
 def server() -> Iterator[None]:
     spinning = SpinningNode('race_test_server', DOMAIN_ID, MultiThreadedExecutor)
-    ActionServer(  # type: ignore[no-untyped-call]
+    ActionServer(  # type: ignore[no-untyped-call]  # rclpy's ActionServer.__init__ has no annotations
         spinning.node,
         ExecutePlan,
         ACTION,

@@ -103,7 +103,7 @@ def test_scene_constants_follow_the_core_enums() -> None:
 )
 def test_bad_scene_messages_name_the_field(change: object, field: str) -> None:
     msg = conv.scene_to_msg(load_reference_scene('200000'))
-    change(msg)  # type: ignore[operator]
+    change(msg)  # type: ignore[operator]  # the parametrised change is a callable typed as object
     with pytest.raises(MessageError, match=f'^{field}'):
         conv.scene_from_msg(msg)
 

@@ -99,7 +99,7 @@ def test_a_node_waits_for_the_response_reader_of_its_client(tmp_path: Path) -> N
         executor.add_node(node)
         name = '/scene_ingestion/get_scene'
         usual = node.create_client(GetScene, name)
-        odd_deadline = QoSProfile(depth=10, deadline=Duration(seconds=0.001))  # type: ignore[no-untyped-call]
+        odd_deadline = QoSProfile(depth=10, deadline=Duration(seconds=0.001))  # type: ignore[no-untyped-call]  # rclpy's QoSProfile.__init__ has no annotations
         unmatched = node.create_client(GetScene, name, qos_profile=odd_deadline)
 
         def spin_until_ready() -> bool:

@@ -83,7 +83,7 @@ class Client(SpinningNode):
         self.status = json.loads(msg.data)
 
     def retrieve(self, goal: Retrieve.Goal, timeout: float) -> Retrieve.Result:
-        assert self.action.wait_for_server(timeout_sec=TIMEOUT)  # type: ignore[no-untyped-call]
+        assert self.action.wait_for_server(timeout_sec=TIMEOUT)  # type: ignore[no-untyped-call]  # rclpy's ActionClient.wait_for_server has no annotations
         future = self.action.send_goal_async(goal)
         assert wait_for(future.done)
         handle = future.result()

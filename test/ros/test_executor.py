@@ -103,7 +103,7 @@ class Client(SpinningNode):
         assert self.reset_client.wait_for_service(timeout_sec=TIMEOUT)
         future = self.reset_client.call_async(Trigger.Request())
         assert wait_for(future.done)
-        response = future.result()  # type: ignore[no-untyped-call]
+        response = future.result()  # type: ignore[no-untyped-call]  # rclpy's Future.result has no annotations
         assert response is not None and response.success
 
     def send(self, plan: PlanMsg) -> Run:
@@ -158,7 +158,7 @@ def client(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Client]:
     executor = _start('executor', {'use_sim_time': 'true', 'settle_duration': '1.0'}, tmp)
     client = Client()
     try:
-        assert client.action.wait_for_server(timeout_sec=TIMEOUT)  # type: ignore[no-untyped-call]
+        assert client.action.wait_for_server(timeout_sec=TIMEOUT)  # type: ignore[no-untyped-call]  # rclpy's ActionClient.wait_for_server has no annotations
         assert wait_for(lambda: bool(client.states)), 'no /joint_states'
         yield client
     finally:
@@ -271,7 +271,7 @@ def test_cancel_stops_the_arm_and_a_second_goal_is_rejected(client: Client) -> N
     second = client.send(_slow_push())
     assert not second.accepted  # one plan at a time
     asked = time.monotonic()
-    cancel = run.handle.cancel_goal_async()  # type: ignore[attr-defined]
+    cancel = run.handle.cancel_goal_async()  # type: ignore[attr-defined]  # the goal handle is kept as object; rclpy does not type it
     assert run.done.wait(10.0)
     stopped_after = time.monotonic() - asked
     assert cancel.done() or wait_for(cancel.done, 5.0)

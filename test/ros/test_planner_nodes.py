@@ -125,7 +125,7 @@ class Client(SpinningNode):
     def send(
         self, object_id: int, budget: float = 30.0, seed: int = 0, algorithm: str = 'm4m'
     ) -> Goal:
-        assert self.action.wait_for_server(timeout_sec=TIMEOUT)  # type: ignore[no-untyped-call]
+        assert self.action.wait_for_server(timeout_sec=TIMEOUT)  # type: ignore[no-untyped-call]  # rclpy's ActionClient.wait_for_server has no annotations
         goal = Goal()
         request = Retrieve.Goal(
             object_id=object_id, algorithm=algorithm, time_budget=budget, seed=seed

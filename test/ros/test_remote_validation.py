@@ -66,7 +66,7 @@ def test_a_push_after_a_committed_one_is_judged_by_its_replay_as_in_process() ->
         remote = types.SimpleNamespace(progress=Progress())
         with ThreadPoolExecutor(1) as pool:
             node = RemoteValidation(
-                remote,  # type: ignore[arg-type]
+                remote,  # type: ignore[arg-type]  # a stand-in with only the progress the class reads
                 scene,
                 [],  # no sim_validator: a later push never needs one
                 60.0,

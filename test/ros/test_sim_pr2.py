@@ -108,7 +108,7 @@ class Probe(SpinningNode):
         assert self.reset_client.wait_for_service(timeout_sec=TIMEOUT)
         future = self.reset_client.call_async(Trigger.Request())
         assert self.wait_for(future.done)
-        response = future.result()  # type: ignore[no-untyped-call]
+        response = future.result()  # type: ignore[no-untyped-call]  # rclpy's Future.result has no annotations
         assert response is not None and response.success, response
 
 
