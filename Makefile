@@ -33,6 +33,7 @@ demo: setup
 	$(PY) -m m4m_ros.demo --out out/demo
 
 lint: setup
+	$(VENV)/bin/codespell
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
 
