@@ -14,9 +14,10 @@ Convention (nothing else is parsed):
 - **Ranges**: the bounds declared with `m4m_core.options.bound` (``min``, ``max``, in the
   field's unit) become the descriptor's ``floating_point_range`` (float fields) or
   ``integer_range`` (int fields), so ``ros2 param describe`` shows them and rclpy rejects values
-  outside them. Descriptor ranges are inclusive, so an exclusive bound becomes the nearest value
-  inside it: the next representable float (`math.nextafter`) or the next integer. The range
-  then holds exactly the values the dataclass accepts. Bounds on a tuple field's elements give
+  outside them. Descriptor ranges are inclusive: an exclusive integer bound becomes the next
+  integer inside it; an exclusive float bound stays the range's end, and the dataclass rejects
+  the end value itself, so the reason names the field and its bound (``... must be > 0 s``)
+  rather than the next representable float (5e-324). Bounds on a tuple field's elements give
   no descriptor range (rclpy has none for arrays); the dataclass still checks them. Example::
 
       time_budget: float = field(default=60.0, metadata=bound(unit='s', min=0.0, max=600.0))
@@ -156,10 +157,6 @@ def _descriptor(
     if (low is None and high is None) or spec.is_array:
         return descriptor  # rclpy has no ranges for arrays: the dataclass checks each element
     if spec.kind is Parameter.Type.DOUBLE:
-        if low is not None and rule.min_exclusive:
-            low = math.nextafter(low, math.inf)
-        if high is not None and rule.max_exclusive:
-            high = math.nextafter(high, -math.inf)
         descriptor.floating_point_range = [
             FloatingPointRange(
                 from_value=float(low if low is not None else -sys.float_info.max),

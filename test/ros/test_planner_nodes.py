@@ -365,7 +365,7 @@ def test_planner_parameters_are_the_option_fields_and_bad_values_are_refused(
     zero = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=0.0)
     rejected = _set_planner_parameter(client, 'discovery_timeout', zero)
     assert not rejected.successful
-    assert 'PlannerNodeOptions.discovery_timeout must be a finite number > 0' in rejected.reason
+    assert rejected.reason == 'PlannerNodeOptions.discovery_timeout must be > 0 s, got 0.0'
     read_only = _set_planner_parameter(client, 'scene_topic', string('/elsewhere'))
     assert not read_only.successful  # read at start: changing it later would do nothing
     assert _set_planner_parameter(client, 'object_order', string('paper')).successful

@@ -345,13 +345,15 @@ def test_declare_options_declares_described_ranged_parameters(toy_node: Any) -> 
     )
     attempts = toy_node.describe_parameter('toy.attempts')
     assert (attempts.integer_range[0].from_value, attempts.integer_range[0].to_value) == (1, 10)
-    # exclusive bounds become the nearest inclusive value the dataclass accepts
+    # an exclusive float bound ends the range and the dataclass rejects the end itself, by name;
+    # an exclusive integer bound becomes the next integer inside it
     step = toy_node.describe_parameter('toy.step').floating_point_range[0]
-    assert (step.from_value, step.to_value) == (math.nextafter(0.0, 1.0), sys.float_info.max)
+    assert (step.from_value, step.to_value) == (0.0, sys.float_info.max)
     below = toy_node.describe_parameter('toy.below').integer_range[0]
     assert (below.from_value, below.to_value) == (-(2**63), 4)
     (zero_step,) = toy_node.set_parameters([Parameter('toy.step', value=0.0)])
     assert not zero_step.successful
+    assert zero_step.reason == '_ToyOptions.step must be > 0 m, got 0.0'
     (five,) = toy_node.set_parameters([Parameter('toy.below', value=5)])
     assert not five.successful
     assert list(toy_node.get_parameter('toy.gains').value) == [1.0, 2.0]
