@@ -42,7 +42,8 @@ from trajectory_msgs.msg import JointTrajectoryPoint
 from m4m_core.errors import M4MError
 from m4m_core.geometry import UNIT_QUATERNION_TOLERANCE, Pose
 from m4m_core.mapf.problem import GRID_RESOLUTION, AgentPath
-from m4m_core.plan.model import JointTrajectory, Plan, PlanError, PlanStep, StepKind
+from m4m_core.plan.errors import PlanError
+from m4m_core.plan.model import JointTrajectory, Plan, PlanStep, StepKind
 from m4m_core.plan.model import TrajectoryPoint as CoreTrajectoryPoint
 from m4m_core.planning.ngr import VoxelGrid
 from m4m_core.scene.errors import SceneError

@@ -19,16 +19,17 @@ from rclpy.client import Client
 from rclpy.node import Node
 
 from m4m_core.deadline import Deadline
+from m4m_core.errors import M4MError
 
 POLL = 0.02
 """Wall seconds between checks of the cancel flag and the servers while waiting."""
 
 
-class GoalCancelledError(Exception):
+class GoalCancelledError(M4MError):
     """The goal was cancelled while a stage ran."""
 
 
-class NodeUnavailableError(Exception):
+class NodeUnavailableError(M4MError):
     """A planning node did not answer (the text names it and the call)."""
 
 

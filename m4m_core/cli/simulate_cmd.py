@@ -10,8 +10,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from m4m_core.plan.errors import PlanError
 from m4m_core.plan.io import read_plan
-from m4m_core.plan.model import PlanError
 from m4m_core.scene.errors import SceneError
 from m4m_core.scene.library import load_scene
 from m4m_core.sim.validator import Validator

@@ -20,10 +20,10 @@ import math
 from pathlib import Path
 from typing import Any, TypeGuard, TypeVar
 
+from m4m_core.plan.errors import PlanError
 from m4m_core.plan.model import (
     JointTrajectory,
     Plan,
-    PlanError,
     PlanStep,
     StepKind,
     TrajectoryPoint,

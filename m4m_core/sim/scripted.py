@@ -15,6 +15,7 @@ from m4m_core.geometry import Pose, Vector3
 from m4m_core.plan.model import JointTrajectory
 from m4m_core.robot.ik import IKSolver
 from m4m_core.robot.pr2 import ARM_LIMITS, HOME_ARM_POSITIONS, TOOL_FRAME
+from m4m_core.sim.errors import SweepError
 
 PUSH_HEIGHT = 0.85
 """Height of the tool frame during the benchmark sweep, metres."""
@@ -24,10 +25,6 @@ LANE_END_X = 0.65
 """Tool x at the end of the sweep, metres."""
 
 _CONTINUOUS = np.array([limit.continuous for limit in ARM_LIMITS])
-
-
-class SweepError(RuntimeError):
-    """No inverse-kinematics solution along a requested tool line."""
 
 
 def tool_line(

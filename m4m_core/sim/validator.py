@@ -14,7 +14,8 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 from m4m_core.geometry import Pose
-from m4m_core.plan.model import JointTrajectory, Plan, PlanError, PlanStep, StepKind
+from m4m_core.plan.errors import PlanError
+from m4m_core.plan.model import JointTrajectory, Plan, PlanStep, StepKind
 from m4m_core.robot.pr2 import HOME_ARM_POSITIONS
 from m4m_core.scene.model import ObjectKind, Scene
 from m4m_core.scene.shelf import INTERIOR_MIN

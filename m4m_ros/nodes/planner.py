@@ -58,7 +58,7 @@ from m4m_msgs.srv import (
     RetrieveObject,
     ValidateTrajectories,
 )
-from rclpy.action import ActionServer, CancelResponse  # type: ignore[attr-defined]
+from rclpy.action import ActionServer, CancelResponse  # type: ignore[attr-defined]  # rclpy.action re-exports these implicitly (no __all__)
 from rclpy.action.server import ServerGoalHandle
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.client import Client
@@ -287,7 +287,7 @@ class RemotePushPlanner:
                 if response.error_code == PlanPush.Response.TIMEOUT
                 else PushFailure.START_IK
             )
-            self.remote.node.get_logger().info(response.error_message)  # type: ignore[no-untyped-call]
+            self.remote.node.get_logger().info(response.error_message)  # type: ignore[no-untyped-call]  # rclpy's Node.get_logger has no annotations
             return PushPlanResult(object_id, None, (failure,))
         trajectory = trajectory_from_msg(response.candidates[0], 'candidates[0]')
         waypoints = np.array([trajectory.arm_positions(i) for i in range(len(trajectory.points))])
@@ -397,7 +397,7 @@ class PlannerNode(Node):
 
     def __init__(self) -> None:
         super().__init__('planner')
-        self._log = self.get_logger()  # type: ignore[no-untyped-call]
+        self._log = self.get_logger()  # type: ignore[no-untyped-call]  # rclpy's Node.get_logger has no annotations
         declare_options(self, M4MOptions, exclude=NODE_EXCLUDED_OPTIONS)
         wiring = declare_options(self, PlannerNodeOptions)
         self._group = ReentrantCallbackGroup()
@@ -432,7 +432,7 @@ class PlannerNode(Node):
         self._execute = LockedActionClient(
             self, ExecutePlan, wiring.execute_action, callback_group=self._group
         )
-        self._server = ActionServer(  # type: ignore[no-untyped-call]
+        self._server = ActionServer(  # type: ignore[no-untyped-call]  # rclpy's ActionServer has no annotations
             self,
             Retrieve,
             'retrieve',
@@ -509,18 +509,18 @@ class PlannerNode(Node):
                 elapsed=progress.elapsed,
                 pushes_committed=progress.pushes,
             )
-            handle.publish_feedback(msg)  # type: ignore[no-untyped-call]
+            handle.publish_feedback(msg)  # type: ignore[no-untyped-call]  # rclpy's ServerGoalHandle has no annotations
 
         progress = Progress(publish=feedback)
         watcher = threading.Thread(target=self._watch_cancel, args=(handle, progress), daemon=True)
         watcher.start()
         result = self._serve(request, progress)
         if result.error_code == R.CANCELED:
-            handle.canceled()  # type: ignore[no-untyped-call]
+            handle.canceled()  # type: ignore[no-untyped-call]  # rclpy's ServerGoalHandle has no annotations
         elif result.error_code == R.SUCCESS:
-            handle.succeed()  # type: ignore[no-untyped-call]
+            handle.succeed()  # type: ignore[no-untyped-call]  # rclpy's ServerGoalHandle has no annotations
         else:
-            handle.abort()  # type: ignore[no-untyped-call]
+            handle.abort()  # type: ignore[no-untyped-call]  # rclpy's ServerGoalHandle has no annotations
         return result
 
     @staticmethod
@@ -591,7 +591,7 @@ class PlannerNode(Node):
                 configured,
                 budget=budget,
                 seed=request.seed,
-                algorithm=request.algorithm,  # type: ignore[arg-type]
+                algorithm=request.algorithm,  # type: ignore[arg-type]  # checked against the Literal just above
             )
         except ValueError as err:
             return str(err)
@@ -666,7 +666,7 @@ class PlannerNode(Node):
         self, result: Retrieve.Result, progress: Progress, remote: Remote, timeout: float
     ) -> None:
         statistics: PlanningStatistics = result.statistics
-        if not self._execute.wait_for_server(timeout_sec=remote.discovery):  # type: ignore[no-untyped-call]
+        if not self._execute.wait_for_server(timeout_sec=remote.discovery):  # type: ignore[no-untyped-call]  # rclpy's ActionClient has no annotations
             result.error_code = R.NODE_UNAVAILABLE
             result.error_message = (
                 'retrieve, stage execution: the ExecutePlan action is not available'
@@ -718,7 +718,7 @@ class PlannerNode(Node):
     def destroy_node(self) -> None:
         """Stop the worker pool, then the node."""
         self._pool.shutdown(wait=False, cancel_futures=True)
-        super().destroy_node()  # type: ignore[no-untyped-call]
+        super().destroy_node()  # type: ignore[no-untyped-call]  # rclpy's Node.destroy_node has no annotations
 
 
 def main(args: list[str] | None = None) -> int:

@@ -34,7 +34,8 @@ from rclpy.node import Node
 
 from m4m_core.deadline import Deadline
 from m4m_core.geometry import Pose
-from m4m_core.plan.model import PlanError, PlanStep, StepKind
+from m4m_core.plan.errors import PlanError
+from m4m_core.plan.model import PlanStep, StepKind
 from m4m_core.planning.simulator_pool import PushTask, evaluate
 from m4m_core.scene.model import ObjectKind, Scene
 from m4m_core.sim.constraints import ConstraintOptions
@@ -66,7 +67,7 @@ class SimValidatorNode(Node):
 
     def __init__(self) -> None:
         super().__init__('sim_validator')
-        self._log = self.get_logger()  # type: ignore[no-untyped-call]
+        self._log = self.get_logger()  # type: ignore[no-untyped-call]  # rclpy's Node.get_logger has no annotations
         self._constraints = declare_options(self, ConstraintOptions, 'constraints.')
         self._execution = declare_options(self, ExecutionOptions, 'execution.')
         self._validators: OrderedDict[Scene, Validator] = OrderedDict()
@@ -82,7 +83,7 @@ class SimValidatorNode(Node):
     def destroy_node(self) -> None:
         """Release the simulators, then the node."""
         self.close()
-        super().destroy_node()  # type: ignore[no-untyped-call]
+        super().destroy_node()  # type: ignore[no-untyped-call]  # rclpy's Node.destroy_node has no annotations
 
     def _validator(self, scene: Scene) -> Validator:
         validator = self._validators.pop(scene, None)

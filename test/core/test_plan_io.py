@@ -8,8 +8,9 @@ from pathlib import Path
 
 import pytest
 
+from m4m_core.plan.errors import PlanError
 from m4m_core.plan.io import plan_from_json, plan_to_dict, plan_to_json, read_plan, write_plan
-from m4m_core.plan.model import JointTrajectory, Plan, PlanError, PlanStep, StepKind
+from m4m_core.plan.model import JointTrajectory, Plan, PlanStep, StepKind
 from m4m_core.robot.pr2 import ARM_JOINTS, HOME_ARM_POSITIONS
 
 
@@ -38,8 +39,8 @@ def _mutated(path: list[object], value: object) -> str:
     data: object = json.loads(json.dumps(_document()))
     target = data
     for key in path[:-1]:
-        target = target[key]  # type: ignore[index]
-    target[path[-1]] = value  # type: ignore[index]
+        target = target[key]  # type: ignore[index]  # walks parsed JSON, typed as object
+    target[path[-1]] = value  # type: ignore[index]  # walks parsed JSON, typed as object
     return json.dumps(data)
 
 

@@ -107,7 +107,8 @@ def batch() -> list[PushCandidate]:
 def test_one_and_two_workers_choose_the_same_candidate(selection: str) -> None:
     results = []
     for workers in (1, 2):
-        with PushValidation(ProcessSimulatorPool(ScriptedSimulator, workers), selection) as pv:  # type: ignore[arg-type]
+        pool = ProcessSimulatorPool(ScriptedSimulator, workers)
+        with PushValidation(pool, selection) as pv:  # type: ignore[arg-type]  # a parametrised str
             results.append(pv.validate(batch(), COMMITTED, POSES, Deadline(30)))
     serial, parallel = results
     expected = 1 if selection == 'first' else 3
@@ -186,7 +187,7 @@ def test_bad_arguments_are_rejected() -> None:
     with pytest.raises(ValueError, match='workers'):
         PushValidation(ProcessSimulatorPool(ScriptedSimulator, 0))
     with pytest.raises(ValueError, match='selection'):
-        PushValidation(ProcessSimulatorPool(ScriptedSimulator), selection='best')  # type: ignore[arg-type]
+        PushValidation(ProcessSimulatorPool(ScriptedSimulator), selection='best')  # type: ignore[arg-type]  # deliberately unknown
 
 
 def test_nothing_is_simulated_that_would_end_after_the_deadline() -> None:

@@ -29,7 +29,8 @@ from sim_scenes import (
 )
 
 from m4m_core.geometry import Pose, tilt_angle
-from m4m_core.plan.model import JointTrajectory, PlanError, PlanStep, StepKind
+from m4m_core.plan.errors import PlanError
+from m4m_core.plan.model import JointTrajectory, PlanStep, StepKind
 from m4m_core.robot.pr2 import ARM_LIMITS, HOME_ARM_POSITIONS
 from m4m_core.scene.library import load_reference_scene
 from m4m_core.scene.model import ObjectKind, Scene, SceneObject
@@ -157,7 +158,7 @@ def test_poses_read_only_near_a_limit_find_the_violations_that_every_pose_shows(
             for key, first in _pose_oracle(world, spawn, options).items():
                 oracle.setdefault(key, first)
 
-        world.step = step_and_read_every_pose  # type: ignore[method-assign]
+        world.step = step_and_read_every_pose  # type: ignore[method-assign]  # the test wraps the world step to record poses
         start = world.steps_taken
         report = validator.run([_push(lane_push(0.62, speed=0.6, z=0.95), object_id=7)])
         found = {

@@ -98,7 +98,7 @@ class Client(SpinningNode):
     def send(
         self, object_id: int, budget: float = 30.0, seed: int = 0, algorithm: str = 'm4m'
     ) -> Goal:
-        assert self.action.wait_for_server(timeout_sec=TIMEOUT)  # type: ignore[no-untyped-call]
+        assert self.action.wait_for_server(timeout_sec=TIMEOUT)  # type: ignore[no-untyped-call]  # rclpy's ActionClient.wait_for_server has no annotations
         goal = Goal()
         request = Retrieve.Goal(
             object_id=object_id, algorithm=algorithm, time_budget=budget, seed=seed
@@ -339,7 +339,7 @@ def test_planner_parameters_are_the_option_fields_and_bad_values_are_refused(
     zero = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=0.0)
     rejected = _set_planner_parameter(client, 'discovery_timeout', zero)
     assert not rejected.successful
-    assert 'discovery_timeout out of range' in rejected.reason  # the declared bound, > 0 s
+    assert rejected.reason == 'PlannerNodeOptions.discovery_timeout must be > 0 s, got 0.0'
     read_only = _set_planner_parameter(client, 'scene_topic', string('/elsewhere'))
     assert not read_only.successful  # read at start: changing it later would do nothing
     assert _set_planner_parameter(client, 'object_order', string('paper')).successful
