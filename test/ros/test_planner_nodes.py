@@ -45,12 +45,9 @@ from m4m_core.robot.pr2 import ARM_JOINTS, HOME_ARM_POSITIONS  # noqa: E402
 from m4m_core.scene.library import load_reference_scene  # noqa: E402
 from m4m_ros.action_client import LockedActionClient  # noqa: E402
 from m4m_ros.conversions import scene_to_msg  # noqa: E402
-from m4m_ros.nodes.planner import (  # noqa: E402
-    NODE_EXCLUDED_OPTIONS,
-    PlannerNodeOptions,
-    path_to_msg,
-)
+from m4m_ros.nodes.planner import NODE_EXCLUDED_OPTIONS, PlannerNodeOptions  # noqa: E402
 from m4m_ros.qos import LATCHED  # noqa: E402
+from m4m_ros.remote_ports import path_to_msg  # noqa: E402
 
 DOMAIN_ID = 17  # distinct per ROS test module (see test/ros/README.md)
 TIMEOUT = 30.0
