@@ -1,7 +1,7 @@
 """Write the ament index layout of ``m4m_ros`` into an install prefix (default: this venv).
 
 ``ros2 run`` and ``launch_ros`` find a package's executables by two artefacts under a prefix
-on ``AMENT_PREFIX_PATH`` (ros2_conventions.md §0.1): the marker
+on ``AMENT_PREFIX_PATH`` (docs/ros.md, "Conventions"): the marker
 ``share/ament_index/resource_index/packages/m4m_ros`` and executables in ``lib/m4m_ros/``.
 pip puts console scripts in ``bin/`` and writes no marker, so this step (``make setup`` runs
 it) adds, idempotently:

@@ -1,4 +1,4 @@
-"""RViz markers of a planning run: one namespace per layer, latched (ros2_conventions §3.6).
+"""RViz markers of a planning run: one namespace per layer, latched (docs/ros.md).
 
 `plan_markers` builds one ``visualization_msgs/MarkerArray`` that starts with a DELETEALL (so a
 new plan replaces the old one in RViz) followed by the layers, each in its own namespace:

@@ -1,4 +1,4 @@
-"""QoS profiles shared by the m4m nodes (ros2_conventions.md §2.6)."""
+"""QoS profiles shared by the m4m nodes (docs/ros.md, "Conventions")."""
 
 from __future__ import annotations
 

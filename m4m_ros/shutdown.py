@@ -5,7 +5,7 @@ signal thread and raised KeyboardInterrupt at an arbitrary point of the main thr
 teardown of the executor and the node: a process stopped with SIGINT then exited with SIGSEGV or
 hung in 3 of 6 full test runs. Here SIGINT and SIGTERM only set a flag; the main loops poll
 `running` (at most every `STOP_POLL` seconds) and tear down in the main thread, in the order
-that never aborts (executor, node, context; platform_notes.md "rclpy behaviour seen here"). A
+that never aborts (executor, node, context; docs/ros.md, "Conventions"). A
 second SIGINT raises KeyboardInterrupt, for a user whose Ctrl-C waits on a long callback.
 """
 

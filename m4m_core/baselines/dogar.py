@@ -1,4 +1,6 @@
-"""The Dogar baseline: backward search over the negative goal region (paper §V, notes §8.2).
+"""The Dogar baseline: backward search over the negative goal region (paper §V).
+
+docs/reference.md §8.2 says how the reference adapted it.
 
 Dogar & Srinivasa (2012) as adapted by the M4M paper (§V "Baselines"):
 

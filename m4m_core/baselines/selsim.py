@@ -1,15 +1,15 @@
 """The SelSim baseline: selective simulation with planning and tracking phases (paper §V).
 
-Selective Simulation as adapted by the M4M paper (§V "Baselines", reference notes §8.2):
+Selective Simulation as adapted by the M4M paper (§V "Baselines", docs/reference.md §8.2):
 
 - **Planning phase**: the OoI retrieval (approach, grasp, lift, extraction) is planned with only
-  the simple joint motion primitives of the reference lattice (notes §3.2, §12.8): each joint
-  ±`LatticeOptions.long_step` (7°, joints 1-4) away from the start and goal, ±`short_step`
-  (4°, all joints) near them, on a 1° lattice, plus a snap to the goal state. Only the
-  *relevant* objects are modelled: the immovables, the shelf and the movables found relevant so
-  far. Here a relevant movable is an obstacle the motion keeps clear of (the paper's planner
-  simulated interactions with it; with only these primitives it could not use them for a
-  rearrangement anyway, see the paper's results), the others are ignored.
+  the simple joint motion primitives of the reference lattice (docs/reference.md §3.2, §12.8): each
+  joint ±`LatticeOptions.long_step` (7°, joints 1-4) away from the start and goal, ±`short_step`
+  (4°, all joints) near them, on a 1° lattice, plus a snap to the goal state. Only the *relevant*
+  objects are modelled: the immovables, the shelf and the movables found relevant so far. Here a
+  relevant movable is an obstacle the motion keeps clear of (the paper's planner simulated
+  interactions with it; with only these primitives it could not use them for a rearrangement
+  anyway, see the paper's results), the others are ignored.
 - **Tracking phase**: the planned retrieval is executed in simulation with every object. If it
   replays, the plan is found. Otherwise the object that violated a constraint (the first
   violation naming a movable; failing that, the movables the arm displaced) joins the relevant
@@ -51,7 +51,7 @@ FloatArray = NDArray[np.float64]
 
 @dataclass(frozen=True, slots=True)
 class LatticeOptions:
-    """The simple motion primitives and their search (reference notes §3.2-3.3).
+    """The simple motion primitives and their search (docs/reference.md §3.2-3.3).
 
     Attributes:
         resolution: lattice cell of every joint, rad (> 0; reference 1°).

@@ -4,8 +4,8 @@ Spheres generated to contain every collision primitive of the right arm and grip
 (``urdf/pr2.urdf``), so it never calls a colliding configuration free; their exact signed
 distances to the scene's boxes and cylinders are computed in numpy, batched, after a per-link
 bounding-sphere broadphase. The reference planner used a hand-made sphere model of the arm
-against a distance field (reference notes §3.1, §9.4); this one is conservative by construction
-and exposes its spheres for the NGR (reference notes §4). The world checked is
+against a distance field (docs/reference.md §3.1, §9.4); this one is conservative by construction
+and exposes its spheres for the NGR (docs/reference.md §4). The world checked is
 `m4m_core.collision.arm_world`.
 """
 

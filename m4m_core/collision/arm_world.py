@@ -4,7 +4,7 @@ Two checkers implement the planners' port `m4m_core.planning.ports.ArmCollisionC
 `m4m_core.collision.arm_spheres.ArmSphereModel` (conservative spheres, batched in numpy) and
 `m4m_core.collision.arm_exact.ExactArmChecker` (python-fcl on the primitives themselves). Both
 check the same world, described by `ArmCollisionOptions`: the chosen scene objects, the
-optional virtual table in front of the shelf (reference notes §1.2), an optional object held in
+optional virtual table in front of the shelf (docs/reference.md §1.2), an optional object held in
 the gripper (`Attachment`), and the robot's own static body (base, torso, left arm) against the
 arm links from the elbow on. Lengths in metres, angles in radians.
 """
@@ -41,7 +41,7 @@ _CHUNK = 1024
 
 
 def virtual_table() -> SceneObject:
-    """The virtual table: a copy of the shelf floor moved toward the robot (reference §1.2).
+    """The virtual table: the shelf floor copied toward the robot (docs/reference.md §1.2).
 
     It spans x 0.26-0.46 m with the floor's y and z, keeping the arm from dipping below shelf
     height in front of the shelf.

@@ -1,6 +1,6 @@
 """Object-object collision and distance checks with FCL, for the MAPF abstraction.
 
-The MAPF layer (reference notes §5.1-5.3) moves objects in the plane but checks them with their
+The MAPF layer (docs/reference.md §5.1-5.3) moves objects in the plane but checks them with their
 full SE(3) shape: an object at a candidate pose must not touch the static bodies (shelf walls,
 top and back; the immovable obstacles; the object of interest; never the floor it rests on),
 two agents' poses must not overlap, and the step cost uses the distance to the static bodies.
@@ -115,7 +115,7 @@ def object_geometry_cached(obj: SceneObject) -> fcl.CollisionGeometry:
 
 
 class ObjectCollisionChecker:
-    """Exact FCL checks of scene objects at arbitrary SE(3) poses (reference notes §5.1-5.3).
+    """Exact FCL checks of scene objects at arbitrary SE(3) poses (docs/reference.md §5.1-5.3).
 
     Objects are passed as `SceneObject` values (their shape and size matter, their own pose is
     ignored in favour of the pose given). Contact counts as collision.

@@ -6,7 +6,7 @@ Three tools shared by the object checker and the arm checkers:
 - `PrimitiveSet`: a fixed set of boxes and cylinders as numpy arrays, with the exact signed
   distance of many spheres to every member at once. Negative distances are penetration depths.
 - `cover_box` / `cover_cylinder`: spheres whose union contains a box or a cylinder, so a sphere
-  model built from them is conservative by construction (reference notes §9.4 describe the
+  model built from them is conservative by construction (docs/reference.md §9.4 describe the
   hand-made sphere model of the original planner; this one is generated from the primitives).
 
 All lengths are in metres.

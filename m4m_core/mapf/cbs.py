@@ -4,7 +4,7 @@ CBS (Sharon et al., 2015) searches a constraint tree: each node holds constraint
 cheapest path per agent satisfying them (`m4m_core.mapf.low_level`); its cost is the sum of the
 path costs. The cheapest node is expanded; if its paths are conflict-free it is the solution,
 otherwise the earliest conflict between two agents is split into two children, each adding a
-constraint on one of the two agents (reference notes §5.3-5.4); `CbsOptions.constraint_kind`
+constraint on one of the two agents (docs/reference.md §5.3-5.4); `CbsOptions.constraint_kind`
 chooses the constraints (the reference's geometric ones by default, or sound ones that keep CBS
 optimal, see `ConstraintKind`).
 

@@ -1,4 +1,4 @@
-"""CBS constraints and conflicts: frozen, hashable values (paper §IV-A; reference notes §5.3).
+"""CBS constraints and conflicts: frozen, hashable values (paper §IV-A; docs/reference.md §5.3).
 
 Time steps: a vertex/pose constraint at t restricts the agent's location at t; an edge/swept
 constraint at t restricts its motion from t to t + 1. An agent whose path has ended stays at its

@@ -114,7 +114,7 @@ class GeometryCache:
         return valid
 
     def step_cost(self, agent: int, cell: Cell) -> float:
-        """Cost of an action (move or wait) that ends at `cell` (reference notes §5.2)."""
+        """Cost of an action (move or wait) that ends at `cell` (docs/reference.md §5.2)."""
         cache = self._cost[agent]
         cost = cache.get(cell)
         if cost is None:

@@ -1,6 +1,6 @@
 """Low-level search of CBS: one agent's cheapest constrained path in space-time.
 
-Uniform-cost (Dijkstra) search over states (location, t) (reference notes §5.2: focal search with
+Uniform-cost (Dijkstra) search over states (location, t) (docs/reference.md §5.2: focal search with
 h = 0 and no conflict heuristic, i.e. uniform-cost search). The start state is the exact start
 pose at t = 0; each action (wait or 1-cell move) ends on a cell at t + 1 and costs
 `CbsOptions.step_cost` of that cell's static clearance.

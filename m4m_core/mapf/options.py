@@ -1,4 +1,4 @@
-"""Options of the MAPF solver (paper §IV-A; reference notes §5.2-5.4)."""
+"""Options of the MAPF solver (paper §IV-A; docs/reference.md §5.2-5.4)."""
 
 from __future__ import annotations
 
@@ -21,9 +21,9 @@ class ConstraintKind(enum.Enum):
     children cover every valid solution (sound, optimal), and the first prunes like the
     reference's constraint."""
     GEOMETRIC = 'geometric'
-    """The reference's constraint (notes §5.3), for each agent: 'a must not collide with b
-    placed at b's conflicting pose at time t'. Prunes much more per split, but is not sound: a
-    solution in which both agents left their conflicting poses can be cut off, so optimality
+    """The reference's constraint (docs/reference.md §5.3), for each agent: 'a must not collide
+    with b placed at b's conflicting pose at time t'. Prunes much more per split, but is not sound:
+    a solution in which both agents left their conflicting poses can be cut off, so optimality
     and completeness are lost."""
 
 
@@ -31,12 +31,12 @@ class ConstraintKind(enum.Enum):
 class CbsOptions:
     """Options of Conflict-Based Search and its low-level search.
 
-    The defaults are the reference's CBS (notes §5): geometric constraints and the goal test
-    that avoids the other agents' paths, with an optimal (w = 1) high level and a uniform-cost
+    The defaults are the reference's CBS (docs/reference.md §5): geometric constraints and the goal
+    test that avoids the other agents' paths, with an optimal (w = 1) high level and a uniform-cost
     low level (`goal_heuristic` turns it to A*, which finds paths of the same cost). That
-    combination is fast on shelf problems (tens of ms for 15 objects) but not guaranteed
-    optimal or complete. `CbsOptions.optimal()` gives CBS that is optimal on the sum of costs
-    (as the paper states), at a much higher run time on cluttered shelves.
+    combination is fast on shelf problems (tens of ms for 15 objects) but not guaranteed optimal or
+    complete. `CbsOptions.optimal()` gives CBS that is optimal on the sum of costs (as the paper
+    states), at a much higher run time on cluttered shelves.
 
     Attributes:
         time_limit: CBS wall-time limit in seconds (> 0; reference 30 s), on top of the

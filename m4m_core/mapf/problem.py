@@ -1,4 +1,4 @@
-"""The MAPF abstraction of a shelf rearrangement problem (paper §IV-A; reference notes §5.1).
+"""The MAPF abstraction of a shelf rearrangement problem (paper §IV-A; docs/reference.md §5.1).
 
 Every movable object is an agent. Agents move on a 1 cm grid anchored at the world origin, on
 the shelf's (x, y) plane: each action takes one time step and is either a wait or a 1 cm move
@@ -89,7 +89,8 @@ class FloorBounds:
 
 
 FLOOR_BOUNDS: Final = FloorBounds(0.48, 1.08, -0.90, -0.10)
-"""The shelf floor rectangle of the reference (notes §5.1): centres strictly inside it."""
+"""The shelf floor rectangle of the reference (docs/reference.md §5.1): centres strictly inside
+it."""
 
 
 @dataclass(frozen=True, slots=True)

@@ -2,7 +2,7 @@
 
 Agents are the scene's movable objects, named by object id. Static obstacles are those of
 `m4m_core.collision.objects.ObjectCollisionChecker`: the immovables, the object of interest and
-the shelf walls, top and back; never the floor the objects stand on (reference notes §5.1).
+the shelf walls, top and back; never the floor the objects stand on (docs/reference.md §5.1).
 """
 
 from __future__ import annotations

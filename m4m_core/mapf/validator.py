@@ -1,6 +1,6 @@
 """Independent checker of MAPF solutions: the test oracle and the planner's safety net.
 
-It re-derives every rule of the abstraction (paper §IV-A; reference notes §5) from the paths and
+It re-derives every rule of the abstraction (paper §IV-A; docs/reference.md §5) from the paths and
 the ports alone, sharing no search code with CBS:
   * one path per agent, starting at the agent's exact start pose and start cell;
   * consecutive cells equal or 4-neighbours (no teleports);

@@ -1,6 +1,6 @@
 """Straight-line Cartesian motions of one arm frame, by damped least-squares IK stepping.
 
-Used for the retrieval's straight phases (reference notes §3.4-3.5): pre-grasp → grasp, the lift
+Used for the retrieval's straight phases (docs/reference.md §3.4-3.5): pre-grasp → grasp, the lift
 and the extraction out of the shelf. The frame's position is interpolated linearly and its
 orientation by slerp in steps of at most `position_step` / `angle_step`; each intermediate pose
 is reached from the previous joint state by damped least-squares iterations (Wampler 1986) on the

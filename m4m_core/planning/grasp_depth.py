@@ -1,4 +1,4 @@
-"""How far past the OoI's centre the grasp frame goes (extends reference notes §3.4).
+"""How far past the OoI's centre the grasp frame goes (extends docs/reference.md §3.4).
 
 The reference puts the grasp frame (0.20 m ahead of the wrist) 2.5 cm past the OoI centre along
 the approach, whatever the object's size. With the PR2's gripper that is often inside the
@@ -16,10 +16,10 @@ left it in the shelf.
   the open gripper (palm, fingers and tips) the clearance away from the OoI. The closing
   fingers then squeeze it from the sides.
 - Otherwise the fingers cannot surround it, and closing them would push it away, so the
-  grasp frame stops where the *closed* gripper is the clearance away from the OoI. The
-  validator, like the reference (notes §2.3), then holds the object with a fixed constraint
-  at its pose relative to the gripper, and the grasp frame is within its grasp tolerance of
-  the object's surface.
+  grasp frame stops where the *closed* gripper is the clearance away from the OoI. The validator,
+  like the reference (docs/reference.md §2.3), then holds the object with a fixed constraint at its
+  pose relative to the gripper, and the grasp frame is within its grasp tolerance of the object's
+  surface.
 
 - Where the gripper is clear of the immovables and the shelf at the shallowest offset, the
   grasp frame also stops before the gripper comes within the clearance of them (level-0

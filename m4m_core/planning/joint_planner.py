@@ -1,6 +1,6 @@
 """Joint-space motion planning: seeded bidirectional RRT-Connect with path shortcutting.
 
-The reference planned every retrieval phase with MHA* on a 1° joint lattice (reference notes
+The reference planned every retrieval phase with MHA* on a 1° joint lattice (docs/reference.md
 §3.1-3.3). This module is the sampling-based replacement: RRT-Connect (Kuffner & LaValle, ICRA
 2000) between two joint states, every edge checked densely (at most `collision_step` per joint
 between checked states, all states of an edge checked in one batch), then randomised shortcutting
@@ -64,7 +64,7 @@ class JointSpace:
 
     @classmethod
     def pr2_right_arm(cls, *, soft_limits: bool = True) -> JointSpace:
-        """The PR2 right arm within its soft (default) or hard limits (reference notes §9.1)."""
+        """The PR2 right arm within its soft (default) or hard limits (docs/reference.md §9.1)."""
         return cls(
             lower=tuple(lim.soft_lower if soft_limits else lim.lower for lim in ARM_LIMITS),
             upper=tuple(lim.soft_upper if soft_limits else lim.upper for lim in ARM_LIMITS),

@@ -1,7 +1,7 @@
 """Joint-space paths that hold a frame level: RRT-Connect with projection onto the constraint.
 
 The reference planned the final extraction from the lift state back to the home state with the
-held object's roll and pitch within 5°, yaw free (reference notes §3.5), so a carried object is
+held object's roll and pitch within 5°, yaw free (docs/reference.md §3.5), so a carried object is
 not tipped on the way out. This planner keeps that constraint in joint space. The two trees grow
 as in RRT-Connect (`m4m_core.planning.joint_planner`), greedily toward a uniform sample and then
 toward each other, but every step of at most `LevelPlannerOptions.step` rad is projected back onto

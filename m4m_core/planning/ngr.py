@@ -1,10 +1,10 @@
 """The negative goal region (NGR) V(π̂_R): the volume swept by the arm and the carried OoI.
 
-The paper (§IV) defines the NGR as the workspace volume the arm occupies while executing π̂_R,
-the retrieval planned with the immovables only; movable objects must end outside it. The
-reference (notes §4) voxelised the arm's collision spheres, shrunk by 1 cm, at the stored
-waypoints only, without the carried object (notes §11.3 "NGR gaps"). This implementation follows
-notes §12.10 and closes those gaps:
+The paper (§IV) defines the NGR as the workspace volume the arm occupies while executing π̂_R, the
+retrieval planned with the immovables only; movable objects must end outside it. The reference
+(docs/reference.md §4) voxelised the arm's collision spheres, shrunk by 1 cm, at the stored
+waypoints only, without the carried object (docs/reference.md §11.3 "NGR gaps"). This
+implementation follows docs/reference.md §12.10 and closes those gaps:
 
 - the trajectory is densified so that no joint moves more than `max_joint_step` and no sphere
   centre (nor any corner of the held object's box) more than `max_sweep_step` between samples,

@@ -1,4 +1,4 @@
-"""Time profiling of joint paths into `JointTrajectory` values (reference notes §3.3, §12.7).
+"""Time profiling of joint paths into `JointTrajectory` values (docs/reference.md §3.3, §12.7).
 
 The reference profiled every path at 10 % of the URDF velocity limits: each segment between two
 waypoints lasts max over joints of |Δq| / (speed_fraction × velocity limit). Paths are first

@@ -1,7 +1,7 @@
 """Batched forward kinematics and Jacobians of the PR2 right arm, read from ``urdf/pr2.urdf``.
 
 The chain runs from ``base_footprint`` through the torso lift (a parameter, 0.1 m in every plan)
-to the right arm's seven joints and the gripper (reference notes §1.1, §9.1-9.2). Poses are
+to the right arm's seven joints and the gripper (docs/reference.md §1.1, §9.1-9.2). Poses are
 homogeneous 4x4 transforms in ``base_footprint``, lengths in metres, angles in radians. A batch of
 N configurations is an (N, 7) array in `ARM_JOINTS` order; every call is vectorised over N.
 """

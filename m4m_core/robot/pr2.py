@@ -1,9 +1,9 @@
 """PR2 joint data used for planning and simulation.
 
-Values are those of the reference PR2 URDF (``pr2_description``, BSD) as listed in the reference
-notes §9.1-9.2: joint names, hard limits, the soft (safety-controller) limits the reference
-planner searched within, and velocity limits. Angles in radians, lengths in metres, velocities in
-rad/s (m/s for the torso).
+Values are those of the reference PR2 URDF (``pr2_description``, BSD) as listed in
+docs/reference.md §9.1-9.2: joint names, hard limits, the soft (safety-controller) limits the
+reference planner searched within, and velocity limits. Angles in radians, lengths in metres,
+velocities in rad/s (m/s for the torso).
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Reference forward-kinematics values of the PR2 from the original ``pr2_description`` URDF.
 
-The project's ``urdf/pr2.urdf`` is a simplified copy of the reference PR2 URDF (reference notes
+The project's ``urdf/pr2.urdf`` is a simplified copy of the reference PR2 URDF (docs/reference.md
 §9). To check that the simplification kept the kinematics, this module evaluates the *original*
 URDF with yourdfpy (an implementation independent of `m4m_core.robot.kinematics`) at seeded
 random configurations and stores the poses of the tool and grasp frames in
@@ -41,7 +41,7 @@ REFERENCE_FK_COUNT = 1000
 """Number of stored configurations; the first half at torso 0.1 m, the rest at random lifts."""
 
 TORSO_RANGE = (0.0, 0.33)
-"""Hard limits of the torso lift in metres (reference notes §9.1)."""
+"""Hard limits of the torso lift in metres (docs/reference.md §9.1)."""
 
 FRAMES = (TOOL_FRAME, GRASP_FRAME)
 

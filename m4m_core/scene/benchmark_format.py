@@ -1,9 +1,9 @@
 """Reader and writer of the benchmark scene files ``plan_<id>_SCENE.txt``.
 
-The format is the one of the M4M authors' scene files (reference notes §1.4, README "Benchmark
-scene format"): tagged blocks ``O`` (objects), ``R`` (robot base pose, must be identity), ``S``
-(an old joint state, read and ignored), ``G`` (pre-grasp as x, y, z and ZYX Euler angles
-yaw = a, pitch = b, roll = c) and ``ooi`` (id of the object of interest). Object rows are
+The format is the one of the M4M authors' scene files (docs/reference.md §1.4, docs/formats.md
+"Benchmark scene format"): tagged blocks ``O`` (objects), ``R`` (robot base pose, must be
+identity), ``S`` (an old joint state, read and ignored), ``G`` (pre-grasp as x, y, z and ZYX
+Euler angles yaw = a, pitch = b, roll = c) and ``ooi`` (id of the object of interest). Object rows are
 ``id, shape, type, x, y, z, roll, pitch, yaw, x_size, y_size, z_size, mass, mu, movable`` with
 box sizes as half-extents and cylinder sizes as radius, radius, full height.
 
@@ -291,7 +291,7 @@ def _parse_pregrasp(number: int, fields: list[str]) -> Pose:
         _parse_float(f, where, n) for f, n in zip(fields, names, strict=True)
     )
     if abs(abs(roll) - math.pi) < _FLIPPED_ROLL_TOLERANCE:
-        # The reference parser's convention (reference notes §1.4): a stored roll of ±π
+        # The reference parser's convention (docs/reference.md §1.4): a stored roll of ±π
         # (with pitch ±π) is the same rotation as yaw + π.
         roll, pitch, yaw = 0.0, 0.0, yaw + math.pi
     values = (x, y, z, roll, pitch, yaw)

@@ -1,4 +1,4 @@
-"""Random shelf scenes like the benchmark's (reference notes §1.5, §1.6, §12.3).
+"""Random shelf scenes like the benchmark's (docs/reference.md §1.5, §1.6, §12.3).
 
 The procedure follows the reference code and what the 400 published scenes show:
 
@@ -11,12 +11,12 @@ The procedure follows the reference code and what the 400 published scenes show:
    comes closer than `object_clearance` to a placed one (exact test, python-fcl) is re-drawn.
 2. Choose the OoI: the immovables are tried in order (as the dataset's OoI statistics suggest),
    each with up to `pregrasp_samples` pre-grasps 0.075-0.125 m from its centre at its centre
-   height, yaw in [-70°, 80°] pointing at it. A pre-grasp is accepted if a gripper-sized box
-   behind it is clear of the shelf and the other immovables and the injected `PregraspCheck`
-   (by default: the arm's IK reaches it) agrees. The published pre-grasps pass the same
-   clearance test (all 400) while 188 of them are blocked by movables: movables are placed after
-   the pre-grasp and may block it, which is what makes rearrangement necessary.
-   The default check also asks IK for the grasp and lift poses that follow (reference §3.4).
+   height, yaw in [-70°, 80°] pointing at it. A pre-grasp is accepted if a gripper-sized box behind
+   it is clear of the shelf and the other immovables and the injected `PregraspCheck` (by default:
+   the arm's IK reaches it) agrees. The published pre-grasps pass the same clearance test (all 400)
+   while 188 of them are blocked by movables: movables are placed after the pre-grasp and may block
+   it, which is what makes rearrangement necessary. The default check also asks IK for the grasp
+   and lift poses that follow (docs/reference.md §3.4).
 3. Place the movables as in step 1.
 
 If an object cannot be placed or no OoI has a feasible pre-grasp, the whole scene is drawn again.
@@ -65,7 +65,7 @@ class PregraspCheck(Protocol):
 class IKPregraspCheck:
     """A `PregraspCheck` asking the right arm's IK for the pre-grasp, grasp and lift poses.
 
-    The grasp and lift follow the reference planner (reference notes §3.4): the grasp frame at
+    The grasp and lift follow the reference planner (docs/reference.md §3.4): the grasp frame at
     the OoI centre plus `GRASP_ADVANCE` along the approach yaw, at the pre-grasp height and
     orientation, and the lift `LIFT_HEIGHT` above the grasp. Joint limits only: arm
     collisions are the planner's concern (the clutter is meant to be in the way).
@@ -106,7 +106,7 @@ class IKPregraspCheck:
 
 @dataclass(frozen=True, slots=True)
 class GeneratorOptions:
-    """Parameters of the random scene generator (defaults: reference notes §1.6, §12.3).
+    """Parameters of the random scene generator (defaults: docs/reference.md §1.6, §12.3).
 
     Attributes:
         immovables: immovable objects including the OoI (>= 1).
@@ -128,7 +128,7 @@ class GeneratorOptions:
         pregrasp_yaw: (min, max) approach yaw of the pre-grasp, in rad (min <= max).
         pregrasp_samples: pre-grasp candidates tried per immovable (>= 1).
         gripper_length: length of the gripper box behind the planning frame, in m (> 0): the
-            PR2 palm and open fingers span about 0.17 m (reference notes §9.3).
+            PR2 palm and open fingers span about 0.17 m (docs/reference.md §9.3).
         gripper_half_width: half width of the gripper box across the approach, in m (> 0).
         gripper_half_height: half height of the gripper box, in m (> 0).
     """

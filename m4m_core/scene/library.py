@@ -1,6 +1,6 @@
 """The 400 reference benchmark scenes shipped in ``m4m_core/data/reference_scenes``.
 
-Ids are the 6-digit benchmark ids; the first digit gives the level (reference notes §1.4):
+Ids are the 6-digit benchmark ids; the first digit gives the level (docs/reference.md §1.4):
 0xxxxx → 0 movables, 1xxxxx → 5, 2xxxxx → 10, 3xxxxx → 15 (the paper's levels 1-3 are 5, 10,
 15). Scenes are read once and cached (they are immutable).
 """

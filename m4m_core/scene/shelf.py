@@ -1,6 +1,6 @@
 """The shelf ("fridge") of the reference scenes, in the robot's ``base_footprint`` frame.
 
-Numbers from the reference implementation's ``tabletop.env`` (reference notes §1.2): five static
+Numbers from the reference implementation's ``tabletop.env`` (docs/reference.md §1.2): five static
 boxes, the open side facing the robot (-x). All lengths in metres.
 """
 
@@ -18,7 +18,7 @@ INTERIOR_MAX: Vector3 = (1.08, -0.10, 1.09)
 """Upper corner of the free interior, in metres (top board underside at z 1.09)."""
 
 SHELF_FRICTION = 0.8
-"""Lateral friction coefficient of every shelf part (reference notes §2.2)."""
+"""Lateral friction coefficient of every shelf part (docs/reference.md §2.2)."""
 
 SHELF_PART_NAMES = ('floor', 'back', 'top', 'right', 'left')
 

@@ -2,9 +2,9 @@
 
 Per-object field checks (finite numbers, unit quaternions, positive sizes, masses) happen when a
 `SceneObject` is built; this module checks what needs the whole scene. The rules, chosen to
-accept all 400 reference scenes (reference notes §1.5) and nothing physically wrong:
+accept all 400 reference scenes (docs/reference.md §1.5) and nothing physically wrong:
 
-- The shelf parts are exactly the five boxes of the reference shelf (reference notes §1.2).
+- The shelf parts are exactly the five boxes of the reference shelf (docs/reference.md §1.2).
 - Inside the shelf: every other object's centre lies over the floor rectangle
   (x 0.48-1.08, y -0.90…-0.10), its footprint does not cross the side walls or the back wall
   and it stays below the top board (1 mm tolerance). Overhanging the open front edge is allowed,
@@ -49,7 +49,7 @@ _SHELF_GEOMETRY_TOLERANCE = 1e-9
 
 @functools.cache
 def reference_shelf_parts() -> tuple[SceneObject, ...]:
-    """The five static shelf parts of the reference scenes, ids 1 to 5 (reference notes §1.2)."""
+    """The five static shelf parts of the reference scenes, ids 1 to 5 (docs/reference.md §1.2)."""
     return tuple(
         SceneObject(
             id=part_id,

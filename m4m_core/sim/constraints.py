@@ -1,6 +1,6 @@
 """Interaction constraints checked at every simulation step (design "Interaction constraints").
 
-Reference notes §2.4 and §12.6: an object may not tilt more than 25° from its spawn orientation,
+docs/reference.md §2.4 and §12.6: an object may not tilt more than 25° from its spawn orientation,
 move faster than 1 m/s (the paper; the reference code instead bounds the angular speed about x
 and y by 2 rad/s, and both are checked here), or fall off the shelf. Nothing may touch an
 immovable obstacle, neither the robot nor another object; the robot may not touch the shelf.
@@ -99,7 +99,7 @@ class Violation:
 
 @dataclass(frozen=True, slots=True)
 class ConstraintOptions:
-    """Thresholds of the interaction constraints (design defaults; reference notes §2.4).
+    """Thresholds of the interaction constraints (design defaults; docs/reference.md §2.4).
 
     Attributes:
         max_tilt: largest tilt of an object's z axis from its spawn orientation, radians,
@@ -147,7 +147,7 @@ class ConstraintChecker:
         world: the simulated world.
         options: the thresholds.
         spawn_orientations: the orientation each object's tilt is measured from (the scene's
-            original poses, reference notes §2.4), by object id.
+            original poses, docs/reference.md §2.4), by object id.
     """
 
     def __init__(

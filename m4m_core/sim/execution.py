@@ -1,6 +1,6 @@
 """Executing plan steps in PyBullet and collecting constraint violations (`Execution`).
 
-Reference notes §2.3-2.5 and §12.5: the arm is teleported (robot-object collisions off) to the
+docs/reference.md §2.3-2.5 and §12.5: the arm is teleported (robot-object collisions off) to the
 first waypoint of the first trajectory, then each segment is driven with VELOCITY_CONTROL at the
 wrapped Δq/Δt for round(Δt·240) steps; after each trajectory the arm holds its position under
 POSITION_CONTROL while the world settles for 2 s, all checks still running. Pushes keep the

@@ -20,7 +20,7 @@ from m4m_core.sim.world import (
 
 @dataclass(frozen=True, slots=True)
 class ExecutionOptions:
-    """How trajectories are executed (reference notes §2.3, §12.5).
+    """How trajectories are executed (docs/reference.md §2.3, §12.5).
 
     Attributes:
         settle_duration: settling time after each trajectory, seconds, in [0, 60]; default 2.
@@ -42,7 +42,7 @@ class ExecutionOptions:
         retrieval_clearance: the OoI counts as retrieved when its centre ends at least this far
             in front of the shelf opening (x < 0.48 m - clearance), metres, >= 0; default 0.05.
         min_push_displacement: a candidate push is valid only if the pushed object's centre
-            moved more than this, metres, >= 0; default 0.01 (reference notes §2.5).
+            moved more than this, metres, >= 0; default 0.01 (docs/reference.md §2.5).
         solver_iterations: PyBullet constraint-solver iterations per physics step, in
             [1, 1000]; default 50 (PyBullet's default, which the reference used). Fewer are
             faster (20: about 1.5x) but change the physics, so rollouts and their violations

@@ -5,7 +5,7 @@ trajectories to follow (a new one replaces the current one, like the topic inter
 ros2_control's ``joint_trajectory_controller``), gripper commands, and steps the physics at
 240 Hz; it reports joint states, object poses and constraint violations as they happen.
 
-The arm is driven exactly as `m4m_core.sim.validator` drives it (reference notes §2.3, §12.5):
+The arm is driven exactly as `m4m_core.sim.validator` drives it (docs/reference.md §2.3, §12.5):
 each segment of a trajectory with VELOCITY_CONTROL at the wrapped Δq/Δt for round(Δt·240) steps,
 then POSITION_CONTROL holding the arm where it is. A gripper command moves the fingers at the
 constant speed that reaches its target in its duration, then holds them where they are (finite

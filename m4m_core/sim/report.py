@@ -108,7 +108,7 @@ class PushStatus(enum.Enum):
 
 @dataclass(frozen=True, slots=True)
 class PushOutcome:
-    """Result of simulating one candidate push (reference notes §2.5).
+    """Result of simulating one candidate push (docs/reference.md §2.5).
 
     Attributes:
         status: valid, violation or not moved.
@@ -138,7 +138,7 @@ class PushOutcome:
     def judge(
         cls, report: SimulationReport, object_id: int, before: Pose, min_displacement: float
     ) -> PushOutcome:
-        """The outcome of a simulated push (reference notes §2.5).
+        """The outcome of a simulated push (docs/reference.md §2.5).
 
         Args:
             report: the simulation report of the push (possibly after a committed prefix).

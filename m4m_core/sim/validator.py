@@ -305,7 +305,7 @@ class Validator:
         *,
         stop_at_first: bool = True,
     ) -> PushOutcome:
-        """Simulate one candidate push (the push validation's SimulatePush); reference notes §2.5.
+        """Simulate one candidate push (SimulatePush; docs/reference.md §2.5).
 
         Args:
             scene_poses: current poses of some or all non-shelf objects (others: scene poses).

@@ -2,7 +2,7 @@
 
 `run_node` is the shared ``main()`` body: init, build the node, spin until SIGINT or SIGTERM (or
 an external shutdown), then shut down in one thread, in the order that never aborts (executor,
-node, context; platform_notes.md "rclpy behaviour seen here").
+node, context; docs/ros.md, "Conventions").
 
 Signals only set a flag the spin loop polls (`m4m_ros.shutdown`).
 """

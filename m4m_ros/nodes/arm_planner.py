@@ -1,6 +1,6 @@
 """arm_planner: retrieval planning (with the NGR) and push planning as ROS services.
 
-Design "arm_planner". Two services, each wrapping the in-process core planner that `m4m plan`
+Two services, each wrapping the in-process core planner that `m4m plan`
 uses (`m4m_core.wiring.default_ports`):
 
 - ``~/plan_retrieval`` (``m4m_msgs/PlanRetrieval``): `RetrievalPlannerImpl.plan_retrieval` with

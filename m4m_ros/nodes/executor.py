@@ -1,13 +1,13 @@
 """executor: the ``ExecutePlan`` action, running a plan Ψ on the right arm controller.
 
-Design "executor"; ROS conventions §3.4. Each plan step's trajectory is published on
-``/<controller_name>/joint_trajectory`` (the fire-and-forget topic interface of a ros2_control
-``joint_trajectory_controller``, e.g. ``sim_pr2``), and ``/joint_states`` tells when it has been
+Each plan step's trajectory is published on ``/<controller_name>/joint_trajectory`` (the
+fire-and-forget topic interface of a ros2_control ``joint_trajectory_controller``, e.g.
+``sim_pr2``; docs/ros.md, "Conventions"), and ``/joint_states`` tells when it has been
 tracked: as the PR2's controller, a trajectory succeeds once every arm joint is within
 ``goal_tolerance`` of its final point at or after the trajectory's duration, and fails
 (CONTROLLER_TIMEOUT) if that has not happened ``goal_time_tolerance`` later. Gripper commands go
 to ``/<gripper_controller_name>/joint_trajectory``. A retrieve step runs as the validator runs it
-(reference notes §2.3): fingers closed, the trajectory up to the waypoint ``grasp_point_index -
+(docs/reference.md §2.3): fingers closed, the trajectory up to the waypoint ``grasp_point_index -
 1``, gripper open, on to waypoint ``grasp_point_index``, gripper closed (the grasp), then the
 rest. After each step the executor waits ``settle_duration``. All waits use the node clock, so
 with ``use_sim_time:=true`` they follow ``sim_pr2``'s ``/clock``.

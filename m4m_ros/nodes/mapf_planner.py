@@ -1,6 +1,6 @@
 """mapf_planner: the MAPF abstraction and CBS (paper §IV-A) as the ``~/plan_mapf`` service.
 
-Design "mapf_planner". ``m4m_msgs/PlanMapf``: the scene's movables at their poses must all end
+``m4m_msgs/PlanMapf``: the scene's movables at their poses must all end
 outside the negative goal region given as a sparse voxel grid; the answer is one
 ``m4m_msgs/MapfPath`` per movable object, in object id order. It wraps
 `m4m_core.planning.m4m.stages.CbsRearrangement` (`m4m_core.mapf.cbs.solve` on

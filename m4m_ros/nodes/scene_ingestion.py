@@ -56,7 +56,7 @@ from m4m_ros.params import declare_options
 from m4m_ros.qos import LATCHED, RELIABLE_STREAM
 
 SHELVES = ('reference',)
-"""Shelf models scene_ingestion can add: the benchmark shelf (reference notes §1.2)."""
+"""Shelf models scene_ingestion can add: the benchmark shelf (docs/reference.md §1.2)."""
 
 MARKER_NAMESPACE = 'scene'
 LABEL_ID_OFFSET = 1000

@@ -1,7 +1,7 @@
 """sim_pr2: a stand-in for the PR2's ``r_arm_controller``, simulating arm and scene in PyBullet.
 
-It impersonates the topic interface of a ros2_control ``joint_trajectory_controller`` (design
-"sim_pr2"; ROS conventions §3.4): trajectories on ``/<controller_name>/joint_trajectory``
+It impersonates the topic interface of a ros2_control ``joint_trajectory_controller`` (docs/ros.md,
+"Conventions"): trajectories on ``/<controller_name>/joint_trajectory``
 replace the current one, an empty one stops the arm where it is. The physics (`LiveSim`, the
 validator's control law at 240 Hz) runs in its own thread at ``real_time_factor`` times real
 time. The node publishes ``/joint_states``, the objects' poses on ``detections`` as perception

@@ -69,7 +69,7 @@ def touches_ooi(scene: Scene, q: np.ndarray, finger_angle: float, padding: float
 
 
 def test_the_open_fingertips_leave_the_gap_of_the_urdf_boxes(depth: GraspDepth) -> None:
-    # The fingertip boxes are the meshes' bounding boxes (reference notes §9.3): at 0.5 rad
+    # The fingertip boxes are the meshes' bounding boxes (docs/reference.md §9.3): at 0.5 rad
     # their inner faces are about 8.4 cm apart.
     assert 0.038 < depth.tip_half_gap < 0.046
 

@@ -65,7 +65,7 @@ def test_fk_matches_the_reference_urdf(frame: str, key: str) -> None:
 
 
 def test_home_pose_and_torso_match_the_reference_notes() -> None:
-    # Reference notes §1.1: torso_lift_link at (-0.05, 0, 0.8907) with torso 0.1; at home the
+    # docs/reference.md §1.1: torso_lift_link at (-0.05, 0, 0.8907) with torso 0.1; at home the
     # planning link is near (0.375, -0.578, 0.920), roll 0.3°, pitch 1.6°, yaw 35°.
     arm = default_arm()
     np.testing.assert_allclose(arm.root_transform(0.1)[:3, 3], (-0.05, 0, 0.890675), atol=1e-9)

@@ -41,7 +41,7 @@ JointState = tuple[tuple[Loc, bool], ...]
 
 
 def step_cost(clearance: float) -> float:
-    """The reference step cost (1 + 2^(1 - d / 0.15)) x 1000 (reference notes §5.2)."""
+    """The reference step cost (1 + 2^(1 - d / 0.15)) x 1000 (docs/reference.md §5.2)."""
     return float((1.0 + 2.0 ** (1.0 - clearance / 0.15)) * 1000.0)
 
 

@@ -31,7 +31,7 @@ REFERENCE_URDF = Path('/work/shared/reference/pr2_description/pr2.urdf')
 POSITION_TOLERANCE = 1e-3  # m
 ANGLE_TOLERANCE = math.radians(0.1)
 
-# Mesh AABBs of the reference collision meshes (reference notes §9.3), link frame, metres.
+# Mesh AABBs of the reference collision meshes (docs/reference.md §9.3), link frame, metres.
 MESH_AABBS: dict[str, tuple[tuple[float, float, float], tuple[float, float, float]]] = {
     'shoulder_pan_link': ((-0.127, -0.127, -0.491), (0.229, 0.127, 0.142)),
     'shoulder_lift_link': ((-0.127, -0.077, -0.127), (0.122, 0.076, 0.127)),
