@@ -3,8 +3,8 @@
 The format is the one of the M4M authors' scene files (docs/reference.md §1.4, docs/formats.md
 "Benchmark scene format"): tagged blocks ``O`` (objects), ``R`` (robot base pose, must be
 identity), ``S`` (an old joint state, read and ignored), ``G`` (pre-grasp as x, y, z and ZYX
-Euler angles yaw = a, pitch = b, roll = c) and ``ooi`` (id of the object of interest). Object rows are
-``id, shape, type, x, y, z, roll, pitch, yaw, x_size, y_size, z_size, mass, mu, movable`` with
+Euler angles yaw = a, pitch = b, roll = c) and ``ooi`` (id of the object of interest). Object
+rows are ``id, shape, type, x, y, z, roll, pitch, yaw, x_size, y_size, z_size, mass, mu, movable`` with
 box sizes as half-extents and cylinder sizes as radius, radius, full height.
 
 Writing then reading gives an equal scene (floats are written with ``repr`` and Euler angles
