@@ -110,7 +110,7 @@ def _write_png(scene: Any, plan: Any, path: Path) -> None:
     from matplotlib.axes import Axes
 
     from m4m_core.plan.model import StepKind
-    from m4m_core.planning.figures import grasp_frame_path
+    from m4m_core.render.figures import grasp_frame_path
     from m4m_core.render.topdown import render_topdown
     from m4m_core.robot.kinematics import default_arm
 

@@ -18,9 +18,9 @@ import sys
 from pathlib import Path
 
 from m4m_core.plan.io import write_plan
-from m4m_core.planning.figures import write_ngr_figure, write_sequence
 from m4m_core.planning.m4m import M4MOptions, plan_scene
 from m4m_core.planning.status import PlanningStatus
+from m4m_core.render.figures import write_ngr_figure, write_sequence
 from m4m_core.scene.errors import SceneError
 from m4m_core.scene.library import load_scene
 

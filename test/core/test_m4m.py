@@ -27,7 +27,6 @@ from m4m_core.mapf.ports import GoalRegion
 from m4m_core.mapf.problem import AgentPath, cell_of
 from m4m_core.plan.io import plan_from_json, plan_to_json, read_plan
 from m4m_core.plan.model import JointTrajectory, PlanStep, StepKind
-from m4m_core.planning.figures import write_ngr_figure, write_sequence
 from m4m_core.planning.m4m import (
     M4MOptions,
     M4MPorts,
@@ -40,6 +39,7 @@ from m4m_core.planning.push import PushCandidate, PushFailure, PushPlanResult
 from m4m_core.planning.push_room import ForbiddenDirections
 from m4m_core.planning.push_validation import PushValidation, ValidationResult
 from m4m_core.planning.status import PlanningStatus
+from m4m_core.render.figures import write_ngr_figure, write_sequence
 from m4m_core.robot.pr2 import HOME_ARM_POSITIONS
 from m4m_core.scene.library import load_reference_scene
 from m4m_core.scene.model import ObjectKind, Scene, SceneObject, Shape
