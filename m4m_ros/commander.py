@@ -17,6 +17,11 @@ safe to call from any thread that is not that executor's)::
 `result` is the full ``Retrieve.Result``; `last_error` its ``(error_code, error_message)``
 (``(0, '')`` after a success), or a commander-side error: the goal was rejected or the server
 was not found (NODE_UNAVAILABLE).
+
+The result is asked for once the goal is accepted. Should that answer never come although the
+goal's status says it has ended (seen on a 2-core machine under a load of 9: the planner
+finished, the commander waited for minutes), `wait` and `is_task_complete` ask again every
+`RESULT_RETRY` seconds; the server keeps finished goals' results for 15 minutes.
 """
 
 from __future__ import annotations
@@ -25,6 +30,7 @@ import threading
 import time
 from typing import Any
 
+from action_msgs.msg import GoalStatus
 from m4m_msgs.action import Retrieve
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
@@ -34,6 +40,9 @@ from m4m_ros.action_client import LockedActionClient
 
 DEFAULT_ACTION = '/retrieve'
 """The planner's Retrieve action."""
+RESULT_RETRY = 5.0
+"""Seconds a goal may have ended without its result arriving before it is asked for again."""
+_ENDED = (GoalStatus.STATUS_SUCCEEDED, GoalStatus.STATUS_CANCELED, GoalStatus.STATUS_ABORTED)
 
 
 class M4MCommander:
@@ -64,6 +73,8 @@ class M4MCommander:
         self._error: tuple[int, str] = (Retrieve.Result.SUCCESS, '')
         self._done = threading.Event()
         self._done.set()
+        self._ended_at: float | None = None
+        """When the running goal's status was first seen ended without a result (monotonic s)."""
 
     @property
     def node(self) -> Node:
@@ -95,6 +106,7 @@ class M4MCommander:
         """
         with self._lock:
             self._feedback, self._result, self._handle = None, None, None
+            self._ended_at = None
             self._done.clear()
         if not self.wait_until_ready(timeout):
             return self._fail(
@@ -142,11 +154,39 @@ class M4MCommander:
 
     def is_task_complete(self) -> bool:
         """True when no goal runs (the last one finished, failed or was never sent)."""
+        if self._done.is_set():
+            return True
+        self._ask_again_if_ended()
         return self._done.is_set()
 
     def wait(self, timeout: float | None = None) -> bool:
         """Wait for the running goal to finish; True if it did within ``timeout`` seconds."""
-        return self._done.wait(timeout)
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while True:
+            left = RESULT_RETRY if deadline is None else deadline - time.monotonic()
+            if self._done.wait(max(min(left, RESULT_RETRY), 0.0)):
+                return True
+            self._ask_again_if_ended()
+            if deadline is not None and time.monotonic() >= deadline:
+                return self._done.is_set()
+
+    def _ask_again_if_ended(self) -> None:
+        """Ask for the result again if the goal ended `RESULT_RETRY` s ago without one."""
+        with self._lock:
+            handle = self._handle
+            if handle is None or self._done.is_set() or handle.status not in _ENDED:
+                return
+            now = time.monotonic()
+            if self._ended_at is None:
+                self._ended_at = now
+                return
+            if now - self._ended_at < RESULT_RETRY:
+                return
+            self._ended_at = now
+        self._node.get_logger().warning(  # type: ignore[no-untyped-call]
+            'the Retrieve goal ended but its result did not arrive; asking again'
+        )
+        handle.get_result_async().add_done_callback(self._on_result)
 
     def feedback(self) -> Retrieve.Feedback | None:
         """The latest feedback of the running (or last) goal."""

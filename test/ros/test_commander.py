@@ -23,6 +23,7 @@ from rclpy.context import Context  # noqa: E402
 from test_planner_nodes import start_node  # noqa: E402
 
 from m4m_core.scene.library import load_reference_scene  # noqa: E402
+from m4m_ros import commander as commander_module  # noqa: E402
 from m4m_ros.commander import M4MCommander  # noqa: E402
 from m4m_ros.conversions import scene_to_msg  # noqa: E402
 from m4m_ros.qos import LATCHED  # noqa: E402
@@ -92,6 +93,28 @@ def test_retrieve_reports_feedback_and_a_result(harness: Harness) -> None:
     feedback = commander.feedback()
     assert feedback is not None and feedback.phase == 'simulation'
     assert 0.0 < feedback.elapsed <= result.statistics.planning_time + 0.5
+
+
+def test_a_result_that_never_came_is_asked_for_again(
+    harness: Harness, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    commander = harness.commander
+    ooi = harness.publish(EASY)
+    assert commander.retrieve(ooi, budget=30.0, seed=7, execute=False)
+    assert commander.wait(60.0)
+    first = commander.result()
+    assert first is not None
+    monkeypatch.setattr(commander_module, 'RESULT_RETRY', 0.2)
+    with commander._lock:  # as if the answer to the result request had been lost
+        commander._result = None
+        commander._done.clear()
+    assert not commander.is_task_complete()
+    assert commander.result() is None
+    assert commander.wait(10.0)  # the goal has ended: the result is asked for again
+    again = commander.result()
+    assert again is not None
+    assert again.seed == first.seed == 7
+    assert [s.object_id for s in again.plan.steps] == [s.object_id for s in first.plan.steps]
 
 
 def test_errors_come_back_through_last_error(harness: Harness) -> None:
