@@ -132,3 +132,26 @@ def plan_markers(scene: Scene, result: M4MResult, paths: Sequence[MapfPath] = ()
             line.points.append(_point(*frame[:3, 3]))
         markers.append(line)
     return MarkerArray(markers=markers)
+
+
+def region_from_markers(
+    msg: MarkerArray,
+) -> tuple[np.ndarray, float, list[np.ndarray]] | None:
+    """The NGR footprint and MAPF paths of `plan_markers` output, for a Figure 4 picture.
+
+    Returns:
+        the (M, 2) centres of the NGR's occupied columns and the cell side (metres), and each
+        ``mapf_paths`` line strip as (N, 2) points (metres); None without an ``ngr`` layer.
+    """
+    cubes = [m for m in msg.markers if m.ns == 'ngr' and m.type == Marker.CUBE_LIST]
+    if not cubes or not cubes[0].points:
+        return None
+    size = float(cubes[0].scale.x)
+    xy = np.array([(p.x, p.y) for p in cubes[0].points], dtype=np.float64)
+    centres = np.unique(np.round(xy, 6), axis=0)  # one per column: the voxels differ in z
+    paths = [
+        np.array([(p.x, p.y) for p in m.points], dtype=np.float64)
+        for m in msg.markers
+        if m.ns == 'mapf_paths' and m.type == Marker.LINE_STRIP and m.points
+    ]
+    return centres, size, paths

@@ -1,8 +1,9 @@
 """``m4m demo``: the offline pieces end to end on a reference scene.
 
 Loads a reference scene, draws it (top-down and 3-D), drives the arm through a push in PyBullet
-and reports what the validator saw. The ROS node suite takes this command's place in
-``make demo`` once it lands.
+and reports what the validator saw: a check of the drawing and simulation pieces with no
+planner and no ROS. ``make demo`` runs the whole system instead (``python -m m4m_ros.demo``: the
+ROS node suite plans and executes a retrieval from a replayed perception bag).
 """
 
 from __future__ import annotations
@@ -76,5 +77,5 @@ def run(args: argparse.Namespace) -> int:
     }
     (out / 'report.json').write_text(report.to_json())
     print(json.dumps(summary, indent=2))
-    print('(offline demo: the ROS node suite replaces this once it lands)')
+    print('(offline pieces only: `make demo` plans and executes a retrieval with the ROS suite)')
     return 0

@@ -44,7 +44,7 @@ class ScenePublisherOptions:
         score: the detection confidence reported for every object, 0 to 1.
     """
 
-    scene: str = field(default='200001', metadata={'read_only': True})
+    scene: str = field(default='100013', metadata={'read_only': True})
     rate: float = field(default=5.0, metadata={'min': 0.1, 'max': 100.0, 'read_only': True})
     frame_id: str = field(default=PLANNING_FRAME, metadata={'read_only': True})
     object_database: str = field(default=DEFAULT_DATABASE, metadata={'read_only': True})

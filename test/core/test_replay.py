@@ -1,4 +1,5 @@
-"""The filmed replay of a plan (`m4m_core.render.replay`) and the Figure 2 stages drawn from it.
+"""The filmed replay of a plan (`m4m_core.render.replay`) and the pictures drawn from it
+(`m4m_core.render.execution`).
 
 A small plan in a lane scene of `conftest_sim`: the tool pushes a cylinder 5 cm deeper into the
 shelf, comes back along the lane (a second push step), then a retrieval approaches, opens,
@@ -17,9 +18,8 @@ from conftest_sim import LANE_Y, cylinder, lane_configurations, lane_grasp_lines
 from PIL import Image
 
 from m4m_core.plan.model import JointTrajectory, Plan, PlanStep, StepKind
-from m4m_core.render.figures import grasp_frame_path, write_stages
+from m4m_core.render.execution import write_execution_pictures
 from m4m_core.render.replay import Replay, ReplayOptions, replay_plan, write_gif
-from m4m_core.robot.kinematics import default_arm
 from m4m_core.scene.model import ObjectKind, Scene
 
 PUSHED = 7
@@ -81,22 +81,28 @@ def test_the_replay_keeps_a_scene_per_stage_and_films_every_half_second(
     assert not np.array_equal(frames[0], frames[len(frames) // 2])  # the arm moved
 
 
-def test_the_stages_and_the_gif_are_written(plan: Plan, replay: Replay, tmp_path: Path) -> None:
-    arm = default_arm()
-    pushes = [
-        (step.object_id or 0, grasp_frame_path(step.trajectory, arm))
-        for step in plan.steps
-        if step.kind is StepKind.PUSH
-    ]
-    assert plan.retrieval is not None
-    retrieval = grasp_frame_path(plan.retrieval.trajectory, arm)
-    files = write_stages(replay.stages, pushes, retrieval, tmp_path)
+def test_the_execution_pictures_are_the_stages_the_region_the_gif_and_the_solution(
+    scene: Scene, plan: Plan, tmp_path: Path
+) -> None:
+    region = (np.array([[0.5, -0.5], [0.52, -0.5]]), 0.02, [np.array([[0.55, -0.5], [0.6, -0.4]])])
+    options = ReplayOptions(frame_period=0.5, width=240, height=180)
+    files, replay = write_execution_pictures(scene, plan, tmp_path, region, options=options)
     names = [f.name for f in files]
-    assert names == ['00_initial.png', '01_push_7.png', '02_push_7.png', '03_retrieval.png']
-    assert len(list(tmp_path.glob('*.png'))) == len(pushes) + 2
-    assert all(f.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n' for f in files)
-    gif = write_gif(replay.frames, tmp_path / 'execution.gif', fps=4.0)
-    assert 0 < gif.stat().st_size < MAX_GIF_BYTES
+    assert names == [
+        '00_initial.png',
+        '01_push_7.png',
+        '02_push_7.png',
+        '03_retrieval.png',
+        'ngr_mapf.png',
+        'execution.gif',
+        'solution.png',
+    ]
+    pushes = sum(1 for step in plan.steps if step.kind is StepKind.PUSH)
+    assert len([n for n in names if n[:2].isdigit()]) == pushes + 2
+    assert all(f.is_file() and f.stat().st_size > 0 for f in files)
+    assert all(f.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n' for f in files if f.suffix == '.png')
+    gif = tmp_path / 'execution.gif'
+    assert gif.stat().st_size < MAX_GIF_BYTES
     with Image.open(gif) as image:
         assert image.format == 'GIF'
         count = int(getattr(image, 'n_frames', 1))

@@ -34,7 +34,7 @@ from m4m_ros.qos import LATCHED, RELIABLE_STREAM  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
-DEMO_PROBLEM = '200001'
+DEMO_PROBLEM = '100013'
 """The reference problem of the shipped demo bag and the object database's ref classes."""
 DEMO_BAG = REPO / 'm4m_ros' / 'data' / 'bags' / f'scene_{DEMO_PROBLEM}'
 DOMAIN = 11  # distinct per ROS test module (see test/ros/README.md)

@@ -6,7 +6,7 @@ problem, with an object database written from that scene, then replayed with m4m
 Retrieve goal executes its plan; sim_pr2 must report the object retrieved and no violation, and
 the plan must equal the one `m4m plan` (run as a command: the in-process planner) gives for the
 scene scene_ingestion published, with the same seed. The shipped demo bag (problem
-200001) is exercised by `make demo` and, through scene_ingestion, by test_bags.py.
+100013) is exercised by `make demo` and, through scene_ingestion, by test_bags.py.
 """
 
 from __future__ import annotations

@@ -42,7 +42,7 @@ REPO = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
 DOMAIN = 18  # distinct per ROS test module (see test/ros/README.md)
 TIMEOUT = 15.0
-DEMO_PROBLEM = '200001'
+DEMO_PROBLEM = '100013'
 """The reference problem whose classes the shipped object database holds."""
 REFERENCE = load_reference_scene(DEMO_PROBLEM)
 DATABASE = load_object_database(REPO / 'config' / 'object_database.yaml')
@@ -212,8 +212,8 @@ def _bad_inputs() -> list[tuple[str, Callable[[Any], None], str]]:
         m.header.frame_id = 'map'
 
     def overlap(m: Any) -> None:
-        m.detections[9].pose.position.x = m.detections[10].pose.position.x
-        m.detections[9].pose.position.y = m.detections[10].pose.position.y
+        m.detections[8].pose.position.x = m.detections[9].pose.position.x
+        m.detections[8].pose.position.y = m.detections[9].pose.position.y
 
     return [
         (

@@ -3,23 +3,23 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data: null
   duration:
-    nanoseconds: 2800039941
+    nanoseconds: 2763567154
   files:
   - duration:
-      nanoseconds: 2800039941
-    message_count: 15
-    path: scene_200001.mcap
+      nanoseconds: 2763567154
+    message_count: 16
+    path: scene_100013.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797166318602209571
-  message_count: 15
+      nanoseconds_since_epoch: 1798206226384427625
+  message_count: 16
   relative_file_paths:
-  - scene_200001.mcap
+  - scene_100013.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 1797166318602209571
+    nanoseconds_since_epoch: 1798206226384427625
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 15
+  - message_count: 16
     topic_metadata:
       name: /detections
       offered_qos_profiles:
