@@ -9,7 +9,7 @@
 2. Records detections, the ingested scene, the planner's markers, the arm commands,
    ``/joint_states`` and sim_pr2's status into ``<out>/run_mcap`` (``m4m_bag_record``, MCAP).
 3. Replays the shipped perception bag of reference problem 100013 (``m4m_bag_play``), in which
-   M4M pushes two or three objects out of the way before the retrieval (measurements in the
+   M4M pushes at least two objects out of the way before the retrieval (measurements in the
    bag folder's README); a bag folder ``scene_<id>`` names the scene ``<id>``.
 4. Sends a Retrieve goal with ``execute: true`` through `M4MCommander`, prints its feedback,
    and lets sim_pr2 execute the plan.
@@ -130,6 +130,14 @@ def _say(text: str) -> None:
     print(f'[demo] {text}', flush=True)
 
 
+def _replayed(replay: dict[str, Any] | None) -> str:
+    """The PyBullet replay's own outcome (its physics can part from sim_pr2's on contacts)."""
+    if replay is None:
+        return '-'
+    outcome = 'retrieved' if replay['retrieved'] else 'not retrieved'
+    return f'{outcome}, {replay["violations"]} violation(s), {replay["frames"]} frames'
+
+
 def _table(summary: dict[str, Any]) -> str:
     """The outcome as a two-column text table."""
     planning = summary.get('planning_time')
@@ -139,8 +147,9 @@ def _table(summary: dict[str, Any]) -> str:
         ('pushes', str(summary.get('pushes', '-'))),
         ('objects pushed', ', '.join(str(i) for i in summary.get('objects_pushed', [])) or '-'),
         ('planning time', '-' if planning is None else f'{planning:.1f} s'),
-        ('execution', summary.get('outcome', '-')),
+        ('execution', summary.get('outcome') or f'failed: {summary.get("error", "?")}'),
         ('violations', str(len(summary.get('violations', [])))),
+        ('replay (GIF)', _replayed(summary.get('replay'))),
         ('wall time', f'{summary.get("wall_time", 0.0):.1f} s'),
         ('files', '\n'.join(Path(f).name for f in summary.get('files', [])) or '-'),
     ]
@@ -338,6 +347,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             'frames': len(again.frames),
         }
         summary['files'] = [str(out / 'plan.json'), *(str(f) for f in files)]
+    summary.setdefault('scene', scene_id_of(args.bag))
+    summary.setdefault('seed', args.seed)
     summary['wall_time'] = time.monotonic() - started
     summary['recording'] = str(record_dir)
     (out / 'summary.json').write_text(json.dumps(summary, indent=1))
