@@ -45,7 +45,7 @@ class ScenePublisherOptions:
         score: the detection confidence reported for every object, 0 to 1.
     """
 
-    scene: str = field(default='200001', metadata={'read_only': True})
+    scene: str = field(default='100013', metadata={'read_only': True})
     rate: float = field(
         default=5.0, metadata={**bound(unit='Hz', min=0.1, max=100.0), 'read_only': True}
     )

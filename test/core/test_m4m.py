@@ -27,7 +27,6 @@ from m4m_core.mapf.ports import GoalRegion
 from m4m_core.mapf.problem import AgentPath, cell_of
 from m4m_core.plan.io import plan_from_json, plan_to_json, read_plan
 from m4m_core.plan.model import JointTrajectory, PlanStep, StepKind
-from m4m_core.planning.figures import write_ngr_figure, write_sequence
 from m4m_core.planning.m4m.loop import plan_m4m
 from m4m_core.planning.m4m.options import M4MOptions
 from m4m_core.planning.m4m.ports import M4MPorts, RetrievalAttempt
@@ -36,6 +35,7 @@ from m4m_core.planning.push_room import ForbiddenDirections
 from m4m_core.planning.push_validation import PushValidation, ValidationResult
 from m4m_core.planning.simulator_pool import ProcessSimulatorPool
 from m4m_core.planning.status import PlanningStatus
+from m4m_core.render.figures import write_ngr_figure, write_sequence
 from m4m_core.robot.pr2 import HOME_ARM_POSITIONS
 from m4m_core.scene.library import load_reference_scene
 from m4m_core.scene.model import ObjectKind, Scene, SceneObject, Shape
