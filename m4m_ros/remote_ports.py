@@ -112,7 +112,9 @@ class RemoteRetrieval:
         attempt = RemoteRetrievalAttempt(
             status,
             'retrieval found',
-            trajectory_from_msg(response.trajectory),
+            trajectory_from_msg(
+                response.trajectory, 'trajectory', response.trajectory_times, 'trajectory_times'
+            ),
             int(response.grasp_point_index) - 1,
             int(response.grasp_index),
             response.ngr if response.ngr.occupied_indices else None,
@@ -229,7 +231,9 @@ class RemotePushPlanner:
             )
             self.remote.node.get_logger().info(response.error_message)  # type: ignore[no-untyped-call]  # rclpy's Node.get_logger has no annotations
             return PushPlanResult(object_id, None, (failure,))
-        trajectory = trajectory_from_msg(response.candidates[0], 'candidates[0]')
+        first = response.candidates[0]
+        times = list(response.candidate_times)[: len(first.points)]
+        trajectory = trajectory_from_msg(first, 'candidates[0]', times, 'candidate_times')
         waypoints = np.array([trajectory.arm_positions(i) for i in range(len(trajectory.points))])
         candidate = PushCandidate(
             object_id=object_id,

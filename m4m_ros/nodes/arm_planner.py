@@ -37,6 +37,7 @@ from m4m_core.wiring import PUSH_IK_RESTARTS, ArmCollisionWorld, NumericIK, defa
 from m4m_ros.conversions import (
     MessageError,
     mapf_path_from_msg,
+    trajectory_times,
     trajectory_to_msg,
     voxel_grid_to_msg,
 )
@@ -103,6 +104,7 @@ class ArmPlannerNode(Node):
             )
             return
         response.trajectory = trajectory_to_msg(result.trajectory)
+        response.trajectory_times = trajectory_times(result.trajectory)
         response.grasp_index = max(0, result.grasps_tried - 1)  # grasps are tried in order
         response.grasp_point_index = result.attach_index
         if request.compute_ngr:
@@ -139,6 +141,7 @@ class ArmPlannerNode(Node):
         rng = np.random.default_rng(request.seed)
         failures: list[str] = []
         candidates: list[JointTrajectoryMsg] = []
+        times: list[float] = []
         complete: list[bool] = []
         while len(candidates) < wanted and not deadline.expired:
             planned = self._push.plan_push(scene, object_id, xy, q, rng, deadline)
@@ -148,8 +151,10 @@ class ArmPlannerNode(Node):
                     break
                 continue
             candidates.append(trajectory_to_msg(planned.candidate.trajectory))
+            times += trajectory_times(planned.candidate.trajectory)
             complete.append(planned.candidate.complete)
         response.candidates = candidates
+        response.candidate_times = times
         response.complete = complete
         if candidates:
             response.error_code = PlanPush.Response.SUCCESS

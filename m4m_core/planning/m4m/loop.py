@@ -52,6 +52,7 @@ from m4m_core.planning.m4m.run import (
 from m4m_core.planning.push_room import ForbiddenDirections
 from m4m_core.planning.status import PlanningStatus
 from m4m_core.scene.model import ObjectKind, Scene
+from m4m_core.scene.pregrasp import with_pregrasp
 
 
 def plan_m4m(scene: Scene, ports: M4MPorts, options: M4MOptions | None = None) -> M4MResult:
@@ -67,6 +68,10 @@ def plan_m4m(scene: Scene, ports: M4MPorts, options: M4MOptions | None = None) -
     """
     options = options or M4MOptions()
     run = Run(scene, ports, options)
+    if scene.pregrasp is None:  # a perceived scene: the same derived pre-grasp in every path
+        with run.clock.stage('retrieval'):
+            run.scene = with_pregrasp(scene)
+        run.scenes[0] = run.scene
     immovable_ids = frozenset(o.id for o in scene.immovables)
     every_id = frozenset(o.id for o in scene.objects if o.kind is not ObjectKind.SHELF)
     simple = run.retrieve(immovable_ids)
