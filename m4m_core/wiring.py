@@ -44,7 +44,8 @@ from m4m_core.planning.m4m.stages import (
     ReseededPushPlanner,
     ReseededRetrieval,
 )
-from m4m_core.planning.push import FclObjectCollision, PushPlanner, PushPorts
+from m4m_core.planning.push import PushPlanner
+from m4m_core.planning.push_ports import FclObjectCollision, PushPorts
 from m4m_core.planning.push_validation import PushValidation
 from m4m_core.planning.retrieval import RetrievalOptions, RetrievalPlannerImpl
 from m4m_core.planning.simulator_pool import ProcessSimulatorPool

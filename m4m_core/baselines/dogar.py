@@ -53,7 +53,8 @@ from m4m_core.planning.m4m.ports import PushPlannerPort, RetrievalAttempt, Retri
 from m4m_core.planning.m4m.stages import NgrFromRetrieval, SceneGoalRegion
 from m4m_core.planning.ngr import NGR, NGROptions, build_ngr
 from m4m_core.planning.ports import ForwardKinematics
-from m4m_core.planning.push import ObjectCollision, PushCandidate, PushOptions
+from m4m_core.planning.push import PushCandidate, PushOptions
+from m4m_core.planning.push_ports import ObjectCollision
 from m4m_core.planning.push_validation import INITIAL_SLOWNESS, allowed_simulated_time
 from m4m_core.planning.simulator_pool import PlanSimulator
 from m4m_core.planning.status import PlanningStatus

@@ -4,7 +4,7 @@ Given the path of a movable object from the MAPF solution, the planner
 
 1. shortcuts the path against the immovable world (immovable obstacles, the object of interest
    and the shelf) into straight segments with corners x^1 = start, ..., x^n = end (the paper); with
-   ``shortcut=False`` only the start and end are kept (the reference code, notes §6.1);
+   ``shortcut=False`` only the start and end are kept (the reference code, docs/reference.md §6.1);
 2. intersects the ray from x^1 along the direction from x^2 to x^1 (behind the object, opposite
    the motion) with the object's tight axis-aligned bounding box, giving x^aabb;
 3. samples the push points x_push^i ~ N(x^i, σ² I) in (x, y), σ = 2.5 cm, with x^0 = x^aabb moved
@@ -21,15 +21,19 @@ Given the path of a movable object from the MAPF solution, the planner
 6. appends the retreat, the push configurations in reverse, so the tool backs out to x_push^0.
 
 The tool frame (`m4m_core.robot.pr2.TOOL_FRAME`) keeps one orientation during the push. The paper
-fixes none; the reference aimed at yaw along the push with a 30° downward pitch (notes §6.3), but
-its approach goal constrained only the position, so it pushed with whatever orientation the arm
-arrived at. Here full-pose IK is tried first at yaw = push direction and the pitches of
-`PushOptions.tool_pitches` (30°, 45°, 60°), then position-only solutions within
-`PushOptions.max_tool_deviation` of the reference orientation, closest first; the first
-collision-free start whose push passes every check is used. (Measured on the benchmark's
-clutter: at 3 cm above the floor few reachable starts are collision-free, whatever the
-orientation.) A preferred orientation at which the gripper alone touches an object
+fixes none; the reference aimed at yaw along the push with a 30° downward pitch
+(docs/reference.md §6.3), but its approach goal constrained only the position, so it pushed with
+whatever orientation the arm arrived at. Here full-pose IK is tried first at yaw = push
+direction and the pitches of `PushOptions.tool_pitches` (30°, 45°, 60°), then position-only
+solutions within `PushOptions.max_tool_deviation` of the reference orientation, closest first;
+the first collision-free start whose push passes every check is used. (Measured on the
+benchmark's clutter: at 3 cm above the floor few reachable starts are collision-free, whatever
+the orientation.) A preferred orientation at which the gripper alone touches an object
 (`m4m_core.planning.gripper_gate`) is not solved: none of its solutions would be free.
+
+This module holds the options, the results and the sampling loop; the steps live in
+`m4m_core.planning.push_path` (1-3), `m4m_core.planning.push_start` (the push start of 4),
+`m4m_core.planning.push_follow` (5) and the ports in `m4m_core.planning.push_ports`.
 
 All randomness comes from the injected generator; the planner never reads the clock except
 through the deadline, so with a deadline that does not expire the result is a function of the
@@ -42,103 +46,28 @@ import enum
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Protocol
 
 import numpy as np
-from numpy.typing import NDArray
 
-from m4m_core.collision.objects import ObjectCollisionChecker
-from m4m_core.collision.primitives import point_signed_distance
 from m4m_core.deadline import Deadline
-from m4m_core.geometry import Pose, quaternion_from_rpy, rotation_matrix
+from m4m_core.geometry import quaternion_from_rpy, rotation_matrix
 from m4m_core.options import bound, check_options
 from m4m_core.plan.model import JointTrajectory
-from m4m_core.planning.cartesian import CartesianOptions, PoseJacobianKinematics, straight_line
-from m4m_core.planning.grasps import BatchIKSolver
-from m4m_core.planning.gripper_gate import GripperGate, gripper_gate
-from m4m_core.planning.joint_planner import JointPath, JointSpace
-from m4m_core.planning.ports import (
-    ArmCollisionChecker,
-    CollisionWorld,
-    ForwardKinematics,
-    InverseKinematics,
-    WristReach,
+from m4m_core.planning.gripper_gate import gripper_gate
+from m4m_core.planning.push_follow import FollowedPush, follow_segments, touches_object
+from m4m_core.planning.push_path import (
+    XY,
+    clear_push_points,
+    deduplicate_path,
+    shortcut_path,
+    unit_vector,
 )
+from m4m_core.planning.push_ports import JointArray, PushPorts
+from m4m_core.planning.push_start import free_starts, preferred_starts, push_start_configurations
 from m4m_core.planning.status import PlanningStatus
-from m4m_core.planning.trajectory import TimingOptions, profile
+from m4m_core.planning.trajectory import profile
 from m4m_core.robot.pr2 import TOOL_FRAME
 from m4m_core.scene.model import Scene
-from m4m_core.scene.shelf import FLOOR_TOP_Z
-
-JointArray = NDArray[np.float64]
-"""Joint positions in radians: shape (7,) for one configuration, (n, 7) for a path."""
-
-XY = tuple[float, float]
-
-START_REACHED = 1e-3
-"""Largest distance in metres between the tool and a push start it reaches."""
-
-
-class ObjectCollision(Protocol):
-    """Collision checks of one object, moved, against the immovable world."""
-
-    def object_collides(self, scene: Scene, object_id: int, pose: Pose) -> bool:
-        """Would object ``object_id`` at ``pose`` touch an immovable obstacle or the shelf?
-
-        Immovable obstacles include the object of interest; other movables are ignored.
-        """
-        ...
-
-
-class JointPathPlanner(Protocol):
-    """A collision-free joint-space path planner (`m4m_core.planning.joint_planner`)."""
-
-    def plan(
-        self,
-        start: JointArray,
-        goal: JointArray,
-        checker: ArmCollisionChecker,
-        deadline: Deadline,
-        rng: np.random.Generator,
-        max_iterations: int | None = None,
-    ) -> JointPath:
-        """A path from ``start`` to ``goal`` whose states ``checker`` finds free.
-
-        The search stops after ``max_iterations`` iterations (None: the planner's default).
-        """
-        ...
-
-
-@dataclass(frozen=True, slots=True)
-class PushPorts:
-    """Everything the push planner needs from the robot and the world.
-
-    Attributes:
-        kinematics: forward kinematics and Jacobians of the tool frame (push start and
-            Cartesian push segments).
-        ik: full-pose inverse kinematics of the tool frame (push start at the preferred
-            orientations).
-        collision_world: arm checkers against a chosen set of scene objects (shelf always).
-        object_collision: moved-object-versus-immovable-world checks (for shortcutting).
-        joint_planner: the approach planner.
-        space: the joint limits the push configurations must respect.
-        timing: how the joint waypoints are timed (default 10 % of the velocity limits).
-        closed_world: the arm checkers with the fingers closed, as the retrieval planner models
-            them (None: not checked). The push ends back at its start configuration, and the
-            next step, often the retrieval, starts there and closes the fingers; so the push
-            start must be clear with closed fingers too. (Level-2 problem 200003: after the
-            third push the closed fingertips were within the 5 mm padding of the shelf floor,
-            the final retrievals all refused their start state, and the run failed.)
-    """
-
-    kinematics: ForwardKinematics
-    ik: InverseKinematics
-    collision_world: CollisionWorld
-    object_collision: ObjectCollision
-    joint_planner: JointPathPlanner
-    space: JointSpace = field(default_factory=JointSpace.pr2_right_arm)
-    timing: TimingOptions = field(default_factory=TimingOptions)
-    closed_world: CollisionWorld | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -192,12 +121,12 @@ class PushOptions:
             paper's PlanPush returns one ψ, the M4M loop calls it again when time remains).
         start_clearance: a push start (the tool frame) closer than this to any object or
             shelf part is redrawn before any IK, metres (>= 0; the reference rejected starts
-            within 1 cm, notes §6.3). In clutter most draws fall there: on level-3 problem
-            300005, 77 of 140 push starts were within 1 cm of an object, 54 inside one, and
-            each cost a failed IK search (about 0.2 s).
+            within 1 cm, docs/reference.md §6.3). In clutter most draws fall there: on level-3
+            problem 300005, 77 of 140 push starts were within 1 cm of an object, 54 inside
+            one, and each cost a failed IK search (about 0.2 s).
         start_draws: push-point draws per sample until one has a clear start (>= 1).
         require_contact: reject pushes whose arm motion never touches the pushed object
-            (reference §6.7).
+            (docs/reference.md §6.7).
         partial_pushes: when no start of a sample can follow the whole push (the arm's reach
             ends, IK changes branch, or the arm would touch the immovable world), keep the
             longest prefix it can follow, if it goes at least ``standoff +
@@ -326,94 +255,6 @@ class PushPlanResult:
         return '; '.join(f'{f.value} ({n}x)' for f, n in counts.items())
 
 
-def deduplicate_path(path: Sequence[XY]) -> tuple[XY, ...]:
-    """The path without consecutive repeats (MAPF wait actions), as float pairs in metres."""
-    out: list[XY] = []
-    for x, y in path:
-        point = (float(x), float(y))
-        if not out or math.dist(out[-1], point) > 1e-9:
-            out.append(point)
-    return tuple(out)
-
-
-def shortcut_path(
-    scene: Scene,
-    object_id: int,
-    path: Sequence[XY],
-    object_collision: ObjectCollision,
-    resolution: float,
-) -> tuple[XY, ...]:
-    """Shortcut an object path into straight segments that avoid the immovable world (§IV-B).
-
-    Greedy: from the current corner, jump to the furthest later path point whose straight segment
-    is free for the object (checked every ``resolution`` metres, orientation and height kept);
-    consecutive path points are always joinable since the MAPF path itself is collision-free.
-
-    Args:
-        scene: the current scene (the object's pose gives its orientation and height).
-        object_id: the moving object.
-        path: the object's centre positions (x, y) in metres, start first.
-        object_collision: moved-object checks against immovables and the shelf.
-        resolution: check spacing along a segment, metres.
-
-    Returns:
-        The corners x^1 = start, ..., x^n = end (at least two if the path moves).
-    """
-    points = deduplicate_path(path)
-    if len(points) <= 2:
-        return points
-    pose = scene[object_id].pose
-
-    def segment_free(a: XY, b: XY) -> bool:
-        steps = max(1, math.ceil(math.dist(a, b) / resolution))
-        for k in range(1, steps):
-            s = k / steps
-            x, y = a[0] + s * (b[0] - a[0]), a[1] + s * (b[1] - a[1])
-            if object_collision.object_collides(
-                scene, object_id, pose.with_position(x, y, pose.position[2])
-            ):
-                return False
-        return True
-
-    corners = [points[0]]
-    current = 0
-    last = len(points) - 1
-    while current < last:
-        nxt = last
-        while nxt > current + 1 and not segment_free(points[current], points[nxt]):
-            nxt -= 1
-        corners.append(points[nxt])
-        current = nxt
-    return tuple(corners)
-
-
-def aabb_exit_point(
-    lower: NDArray[np.float64], upper: NDArray[np.float64], origin: XY, direction: XY
-) -> XY:
-    """Where the ray from ``origin`` (inside the box) along ``direction`` leaves the xy box.
-
-    Args:
-        lower: the box's lower corner (x, y, ...), metres.
-        upper: the box's upper corner, metres.
-        origin: a point inside the box's xy footprint, metres.
-        direction: a non-zero xy direction.
-    """
-    dx, dy = direction
-    t = math.inf
-    for o, d, lo, hi in ((origin[0], dx, lower[0], upper[0]), (origin[1], dy, lower[1], upper[1])):
-        if abs(d) > 1e-12:
-            bound = hi if d > 0 else lo
-            t = min(t, (bound - o) / d)
-    t = max(t, 0.0)
-    return origin[0] + t * dx, origin[1] + t * dy
-
-
-def _unit(a: XY, b: XY) -> XY:
-    """Unit vector from a to b."""
-    length = math.dist(a, b)
-    return (b[0] - a[0]) / length, (b[1] - a[1]) / length
-
-
 def plan_push(
     scene: Scene,
     object_id: int,
@@ -463,129 +304,6 @@ def plan_push(
     return PushPlanResult(object_id, None, tuple(failures))
 
 
-def sample_push_points(
-    scene: Scene,
-    object_id: int,
-    corners: Sequence[XY],
-    options: PushOptions,
-    rng: np.random.Generator,
-) -> tuple[tuple[float, float, float], ...]:
-    """The push points x_push^0..x_push^n for shortcut corners x^1..x^n (paper Fig. 3).
-
-    x_push^0 ~ N(x^aabb, σ² I) moved ``standoff`` back along the first segment's reverse;
-    x_push^i ~ N(x^i, σ² I); the last point is extended by ``overshoot`` along the last segment.
-    All at z = shelf floor + ``push_height``.
-    """
-    z = FLOOR_TOP_Z + options.push_height
-    first_dir = _unit(corners[0], corners[1])
-    lower, upper = scene[object_id].world_aabb()
-    hit = aabb_exit_point(lower, upper, corners[0], (-first_dir[0], -first_dir[1]))
-    noise = rng.normal(0.0, 1.0, size=(len(corners), 2)) * options.sigma
-    x0 = (
-        hit[0] + float(noise[0, 0]) - options.standoff * first_dir[0],
-        hit[1] + float(noise[0, 1]) - options.standoff * first_dir[1],
-        z,
-    )
-    points = [x0]
-    for i, corner in enumerate(corners[1:], start=1):
-        points.append((corner[0] + float(noise[i, 0]), corner[1] + float(noise[i, 1]), z))
-    if options.overshoot > 0:
-        last_dir = _unit(corners[-2], corners[-1])
-        x, y, _ = points[-1]
-        points[-1] = (x + options.overshoot * last_dir[0], y + options.overshoot * last_dir[1], z)
-    return tuple(points)
-
-
-def point_clearance(scene: Scene, point: Sequence[float]) -> float:
-    """Signed distance in metres from `point` to the nearest object or shelf part of `scene`."""
-    return min(point_signed_distance(point, obj, obj.pose) for obj in scene.objects)
-
-
-def _clear_push_points(
-    scene: Scene,
-    object_id: int,
-    corners: Sequence[XY],
-    options: PushOptions,
-    rng: np.random.Generator,
-) -> tuple[tuple[float, float, float], ...] | None:
-    """The first of `start_draws` draws of push points whose start is clear, or None."""
-    for _ in range(options.start_draws):
-        points = sample_push_points(scene, object_id, corners, options, rng)
-        if point_clearance(scene, points[0]) >= options.start_clearance:
-            return points
-    return None
-
-
-def push_start_configurations(
-    ports: PushPorts,
-    target: JointArray,
-    preferred: JointArray,
-    q_start: JointArray,
-    options: PushOptions,
-    rng: np.random.Generator,
-) -> list[JointArray]:
-    """Arm configurations placing the tool at ``target`` (3,), best orientation first.
-
-    Position-only damped least squares from ``options.start_seeds`` starts (the current arm
-    state first), like the reference, whose approach goal constrained only the position. The
-    solutions within ``max_tool_deviation`` of the ``preferred`` tool rotation (3, 3) are
-    returned sorted by that deviation (ties by start order).
-    """
-    lower = np.asarray(ports.space.lower)
-    upper = np.asarray(ports.space.upper)
-    continuous = np.asarray(ports.space.continuous)
-    lo = np.where(continuous, -math.pi, lower)
-    hi = np.where(continuous, math.pi, upper)
-    q = rng.uniform(lo, hi, size=(options.start_seeds, len(lo)))
-    q[0] = q_start
-    kinematics = ports.kinematics
-    if _beyond_reach(kinematics, target):
-        return []
-    damping2 = 0.02**2
-    joint = kinematics if isinstance(kinematics, PoseJacobianKinematics) else None
-    for _ in range(options.start_iterations):
-        if joint is not None:  # one pass down the chain for both (the same values)
-            pose, full = joint.pose_and_jacobian(q, TOOL_FRAME)
-        else:
-            pose, full = kinematics.fk(q, TOOL_FRAME), kinematics.jacobian(q, TOOL_FRAME)
-        error = target[None, :] - pose[:, :3, 3]
-        jac = full[:, :3, :]
-        gram = jac @ jac.transpose(0, 2, 1) + damping2 * np.eye(3)
-        step = (jac.transpose(0, 2, 1) @ np.linalg.solve(gram, error[:, :, None]))[:, :, 0]
-        scale = np.maximum(1.0, np.max(np.abs(step), axis=1) / 0.3)
-        q = np.clip(
-            q + step / scale[:, None],
-            np.where(continuous, -np.inf, lower),
-            np.where(continuous, np.inf, upper),
-        )
-    poses = ports.kinematics.fk(q, TOOL_FRAME)
-    reached = np.linalg.norm(poses[:, :3, 3] - target[None, :], axis=1) <= START_REACHED
-    cosine = (np.trace(preferred.T[None] @ poses[:, :3, :3], axis1=1, axis2=2) - 1.0) / 2.0
-    deviation = np.arccos(np.clip(cosine, -1.0, 1.0))
-    keep = np.flatnonzero(reached & (deviation <= options.max_tool_deviation))
-    order = keep[np.argsort(deviation[keep], kind='stable')]
-    # Continuous joints are taken nearest the current state so the approach does not spin.
-    wrapped = q_start + np.where(
-        continuous, np.mod(q - q_start + math.pi, 2 * math.pi) - math.pi, q - q_start
-    )
-    return [np.asarray(wrapped[i], dtype=np.float64) for i in order]
-
-
-def _beyond_reach(kinematics: ForwardKinematics, target: JointArray) -> bool:
-    """Is the tool position ``target`` (3,) out of the arm's reach (no start can reach it)?
-
-    The wrist lies within `WristReach.wrist_reach` of its centre, and the tool a fixed
-    distance from the wrist, so a target farther away than both (and `START_REACHED`) is out
-    of reach whatever the orientation. (Measured on level-3 problem 300004: 61 of the 63 push
-    starts without a full-pose IK solution were that far.)
-    """
-    if not isinstance(kinematics, WristReach):
-        return False
-    centre, radius = kinematics.wrist_reach()
-    offset = float(np.linalg.norm(kinematics.wrist_in(TOOL_FRAME)))
-    return float(np.linalg.norm(target - centre)) > radius + offset + START_REACHED
-
-
 def _sample_push(
     scene: Scene,
     object_id: int,
@@ -597,10 +315,10 @@ def _sample_push(
     deadline: Deadline,
 ) -> PushCandidate | PushFailure:
     """One push sample: push points, push-start configurations, push IK, contact, approach."""
-    points = _clear_push_points(scene, object_id, corners, options, rng)
+    points = clear_push_points(scene, object_id, corners, options, rng)
     if points is None:
         return PushFailure.START_BLOCKED
-    first_dir = _unit(corners[0], corners[1])
+    first_dir = unit_vector(corners[0], corners[1])
     yaw = math.atan2(first_dir[1], first_dir[0])
     world = ports.collision_world
     every_id = frozenset(o.id for o in scene.objects)
@@ -613,7 +331,7 @@ def _sample_push(
     gate = gripper_gate(all_objects, ports.ik, TOOL_FRAME)
     starts = [
         np.asarray(q, dtype=np.float64)
-        for found in _preferred_starts(ports, points[0], yaw, q_now, options, rng, gate)
+        for found in preferred_starts(ports, points[0], yaw, q_now, options, rng, gate)
         for q in found
     ]
     preferred = rotation_matrix(quaternion_from_rpy(0.0, options.tool_pitches[0], yaw))
@@ -621,14 +339,16 @@ def _sample_push(
         ports, np.asarray(points[0]), preferred, q_now, options, rng
     )
     failure = PushFailure.START_IK
-    free = _free_starts(starts, all_objects, closed)
-    chosen: _FollowedPush | None = None
+    free = free_starts(starts, all_objects, closed)
+    chosen: FollowedPush | None = None
     for q_push0 in free[: options.start_candidates]:
-        followed = _follow_segments(points, q_push0, immovable, ports, options)
+        followed = follow_segments(points, q_push0, immovable, ports, options)
         if followed is None:
             failure = PushFailure.PUSH_IK
             continue
-        if options.require_contact and not _touches(scene, object_id, followed.states, world):
+        if options.require_contact and not touches_object(
+            scene, object_id, followed.states, world
+        ):
             failure = PushFailure.NO_CONTACT
             continue
         if followed.complete:
@@ -667,150 +387,6 @@ def _sample_push(
         goal_xy=corners[-1],
         complete=chosen.complete,
     )
-
-
-def _preferred_starts(
-    ports: PushPorts,
-    point: tuple[float, float, float],
-    yaw: float,
-    q_now: JointArray,
-    options: PushOptions,
-    rng: np.random.Generator,
-    gate: GripperGate | None = None,
-) -> list[Sequence[JointArray]]:
-    """Full-pose IK of the tool at ``point`` with each preferred pitch, yaw ``yaw``.
-
-    Each pitch has its own generator, spawned from ``rng``; a `BatchIKSolver` solves them
-    together, with the same solutions as one at a time. (Measured on level-3 problem 300019:
-    the three IK calls of each push attempt were 60 % of the push planning time.) The pitches
-    `gate` blocks (`m4m_core.planning.gripper_gate`: the gripper there touches an object, so
-    every solution would fail `_free_starts`) get no solutions and are not solved.
-    """
-    targets = [Pose(point, quaternion_from_rpy(0.0, pitch, yaw)) for pitch in options.tool_pitches]
-    rngs = rng.spawn(len(targets))
-    blocked = [False] * len(targets) if gate is None else gate(targets).tolist()
-    wanted = [k for k, hit in enumerate(blocked) if not hit]
-    found: dict[int, Sequence[JointArray]] = {k: [] for k, hit in enumerate(blocked) if hit}
-    if isinstance(ports.ik, BatchIKSolver):
-        solved = ports.ik.solutions_many(
-            [targets[k] for k in wanted],
-            TOOL_FRAME,
-            [rngs[k] for k in wanted],
-            options.ik_solutions,
-            seed_q=q_now,
-        )
-    else:
-        solved = [
-            ports.ik.solutions(targets[k], TOOL_FRAME, rngs[k], q_now, options.ik_solutions)
-            for k in wanted
-        ]
-    found.update(zip(wanted, solved, strict=True))
-    return [found[k] for k in range(len(targets))]
-
-
-def _free_starts(
-    starts: Sequence[JointArray],
-    checker: ArmCollisionChecker,
-    closed: ArmCollisionChecker | None,
-) -> list[JointArray]:
-    """The `starts` free under `checker` (and `closed`, if given), in order; one batch each."""
-    if not starts:
-        return []
-    batch = np.stack(starts)
-    free = ~np.asarray(checker.in_collision(batch), dtype=bool)
-    if closed is not None and free.any():
-        free[free] = ~np.asarray(closed.in_collision(batch[free]), dtype=bool)
-    return [starts[i] for i in np.flatnonzero(free).tolist()]
-
-
-def _touches(scene: Scene, object_id: int, push: JointArray, world: CollisionWorld) -> bool:
-    """Does the arm touch the pushed object anywhere along the push configurations?"""
-    target_only = world.checker(scene, frozenset({object_id}), None)
-    return bool(np.any(target_only.in_collision(push)))
-
-
-@dataclass(frozen=True, slots=True)
-class _FollowedPush:
-    """The push configurations an arm can follow from a push start.
-
-    Attributes:
-        states: (m, 7) configurations from the push start, radians.
-        travelled: the tool's path length along them, metres.
-        complete: they reach the last push point.
-    """
-
-    states: JointArray
-    travelled: float
-    complete: bool
-
-
-def _follow_segments(
-    points: Sequence[tuple[float, float, float]],
-    q_push0: JointArray,
-    immovable: ArmCollisionChecker,
-    ports: PushPorts,
-    options: PushOptions,
-) -> _FollowedPush | None:
-    """Cartesian straight lines through the push points, as far as the arm can follow them.
-
-    The tool keeps its push-start orientation; each step (at most ``cartesian_step``) is
-    solved by damped least squares from the previous configuration (the reference's
-    Jacobian-based controller, notes §6.6). The push may touch movables but not the immovable
-    world (immovables, the object of interest, the shelf): it ends before the first
-    configuration that does, or where IK stops. Such a partial push is returned only with
-    `PushOptions.partial_pushes` and when the tool goes at least ``standoff +
-    min_partial_advance``; None otherwise.
-    """
-    cartesian = CartesianOptions(
-        position_step=options.cartesian_step, max_joint_step=options.max_joint_step
-    )
-    orientation = ports.kinematics.fk(q_push0, TOOL_FRAME)[:3, :3]
-    states = [q_push0[None, :]]
-    q = q_push0
-    complete = True
-    for point in points[1:]:
-        target = np.eye(4)
-        target[:3, :3] = orientation
-        target[:3, 3] = point
-        line = straight_line(ports.kinematics, q, target, TOOL_FRAME, ports.space, cartesian)
-        states.append(line.states[1:])
-        if not line.reached:
-            complete = False
-            break
-        q = line.states[-1]
-    path = np.vstack(states)
-    touching = np.asarray(immovable.in_collision(path), dtype=bool)
-    if touching.any():
-        complete = False
-        path = path[: int(np.argmax(touching))]
-    if len(path) < 2:
-        return None
-    tool = ports.kinematics.fk(path, TOOL_FRAME)[:, :3, 3]
-    travelled = float(np.sum(np.linalg.norm(np.diff(tool, axis=0), axis=1)))
-    if not complete and not (
-        options.partial_pushes and travelled >= options.standoff + options.min_partial_advance
-    ):
-        return None
-    return _FollowedPush(path, travelled, complete)
-
-
-class FclObjectCollision:
-    """The `ObjectCollision` port over `m4m_core.collision.objects.ObjectCollisionChecker`.
-
-    Static bodies are the immovables (the object of interest included) and the shelf walls,
-    top and back (not the floor the objects stand on); one checker is kept per scene.
-    """
-
-    def __init__(self) -> None:
-        self._scene: Scene | None = None
-        self._checker: ObjectCollisionChecker | None = None
-
-    def object_collides(self, scene: Scene, object_id: int, pose: Pose) -> bool:
-        """True if object ``object_id`` at ``pose`` touches a static body of ``scene``."""
-        if self._checker is None or self._scene is not scene:
-            self._scene = scene
-            self._checker = ObjectCollisionChecker(scene)
-        return self._checker.object_against_static(scene[object_id], pose)
 
 
 @dataclass(frozen=True, slots=True)

@@ -27,7 +27,7 @@ from m4m_core.collision.objects import ObjectCollisionChecker
 from m4m_core.geometry import Pose, quaternion_from_rpy, wrap_angle
 from m4m_core.mapf.ports import GoalRegion
 from m4m_core.options import bound, check_options
-from m4m_core.planning.push import aabb_exit_point
+from m4m_core.planning.push_path import aabb_exit_point
 from m4m_core.scene.model import ObjectKind, Scene, SceneObject, Shape
 from m4m_core.scene.shelf import FLOOR_TOP_Z
 

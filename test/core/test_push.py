@@ -18,18 +18,15 @@ from m4m_core.geometry import Pose
 from m4m_core.planning.grasps import BatchIKSolver
 from m4m_core.planning.joint_planner import JointPath, JointSpace
 from m4m_core.planning.ports import ArmCollisionChecker, WristReach
-from m4m_core.planning.push import (
-    PushCandidate,
-    PushFailure,
-    PushOptions,
-    PushPorts,
+from m4m_core.planning.push import PushCandidate, PushFailure, PushOptions, plan_push
+from m4m_core.planning.push_path import (
     aabb_exit_point,
-    plan_push,
     point_clearance,
-    push_start_configurations,
     sample_push_points,
     shortcut_path,
 )
+from m4m_core.planning.push_ports import PushPorts
+from m4m_core.planning.push_start import push_start_configurations
 from m4m_core.planning.status import PlanningStatus
 from m4m_core.planning.trajectory import TimingOptions, profile
 from m4m_core.robot.pr2 import HOME_ARM_POSITIONS, TOOL_FRAME

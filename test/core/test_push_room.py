@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 from m4m_core.deadline import Deadline
 from m4m_core.geometry import Pose
 from m4m_core.planning.m4m.stages import CbsRearrangement
-from m4m_core.planning.push import aabb_exit_point
+from m4m_core.planning.push_path import aabb_exit_point
 from m4m_core.planning.push_room import ForbiddenDirections, PushRoomGoalRegion, PushRoomOptions
 from m4m_core.scene.library import load_reference_scene
 from m4m_core.scene.model import Scene
