@@ -47,7 +47,8 @@ from m4m_core.planning.m4m.stages import (
 from m4m_core.planning.push import PushPlanner
 from m4m_core.planning.push_ports import FclObjectCollision, PushPorts
 from m4m_core.planning.push_validation import PushValidation
-from m4m_core.planning.retrieval import RetrievalOptions, RetrievalPlannerImpl
+from m4m_core.planning.retrieval import RetrievalPlannerImpl
+from m4m_core.planning.retrieval_options import RetrievalOptions
 from m4m_core.planning.simulator_pool import ProcessSimulatorPool
 from m4m_core.robot.ik import IKOptions, IKSolver
 from m4m_core.robot.kinematics import default_arm

@@ -1,14 +1,14 @@
 """``PlanRetrieval`` of the paper's Algorithm 1: approach, grasp, lift and extract the OoI.
 
 Given the objects to treat as obstacles (the immovables for π̂, every object for the final plan)
-and the arm's current state, the planner (reference notes §3.4-3.5, §11.1, §12.8-12.9):
+and the arm's current state, the planner (docs/reference.md §3.4-3.5, §11.1, §12.8-12.9):
 
 1. samples grasps (`m4m_core.planning.grasps`): a horizontal side grasp with its straight
    pre-grasp → grasp move and lift, all collision-free against the obstacles other than the OoI;
    each grasp also has an **opening state** on the straight move in (`GripperOpening`: the
    closed gripper is clear of the OoI up to it, the open gripper there too, and the open
    gripper's single joint-space segment from it to the grasp state is free). The executor
-   (reference notes §2.3) keeps the fingers closed until `grasp_index`, opens them there,
+   (docs/reference.md §2.3) keeps the fingers closed until `grasp_index`, opens them there,
    moves along that one segment and closes them on the OoI at ``grasp_index + 1``, the grasp
    state; a closed gripper moved all the way in would shove the OoI (the grasp frame ends
    past its centre);
@@ -42,14 +42,17 @@ The trajectory is then densified and time-profiled (`m4m_core.planning.trajector
 the open-gripper segment, which stays one segment. The reference searched each phase with MHA*
 on a 1° lattice; this is a sampling-based equivalent (faster, not resolution-complete). Shelf
 parts are always obstacles.
+
+This module holds the planner and its result; its options are in
+`m4m_core.planning.retrieval_options`, the checkers it composes in
+`m4m_core.planning.retrieval_checkers` and the straight moves out of the shelf (staging and
+retreat) in `m4m_core.planning.retrieval_exit`.
 """
 
 from __future__ import annotations
 
-import math
 import time
-from dataclasses import dataclass, field
-from typing import Protocol, runtime_checkable
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -57,134 +60,35 @@ from numpy.typing import NDArray
 from m4m_core.collision.arm_world import Attachment
 from m4m_core.deadline import Deadline
 from m4m_core.geometry import Pose
-from m4m_core.options import bound, check_options
 from m4m_core.plan.model import JointTrajectory
-from m4m_core.planning.cartesian import CartesianOptions, straight_line
 from m4m_core.planning.grasp_depth import GraspDepth, GripperGeometry
 from m4m_core.planning.grasps import (
     GraspCandidate,
     GraspMemo,
-    GraspOptions,
     GripperOpening,
     sample_grasps,
 )
-from m4m_core.planning.joint_planner import JointPlanner, JointPlannerOptions, JointSpace
-from m4m_core.planning.level_planner import LevelPlanner, LevelPlannerOptions
+from m4m_core.planning.joint_planner import JointPlanner, JointSpace
+from m4m_core.planning.level_planner import LevelPlanner
 from m4m_core.planning.ports import (
     ArmCollisionChecker,
-    BoolArray,
     CollisionWorld,
     ForwardKinematics,
     InverseKinematics,
 )
+from m4m_core.planning.retrieval_checkers import (
+    ApproachChecker,
+    BothCheckers,
+    FingerAwareCollisionWorld,
+)
+from m4m_core.planning.retrieval_exit import ShelfExit, StageFailure
+from m4m_core.planning.retrieval_options import RetrievalOptions
 from m4m_core.planning.status import PlanningStatus
-from m4m_core.planning.trajectory import TimingOptions, densify, segment_durations
-from m4m_core.robot.pr2 import ARM_JOINTS, GRASP_FRAME, HOME_ARM_POSITIONS
+from m4m_core.planning.trajectory import densify, segment_durations
+from m4m_core.robot.pr2 import ARM_JOINTS, GRASP_FRAME
 from m4m_core.scene.model import Scene
-from m4m_core.scene.shelf import INTERIOR_MIN
 
 FloatArray = NDArray[np.float64]
-
-SHELF_FRONT_X = INTERIOR_MIN[0]
-"""x of the shelf's open face (front edge of the floor), in metres."""
-
-
-@dataclass(frozen=True, slots=True)
-class RetrievalOptions:
-    """Options of `RetrievalPlannerImpl`.
-
-    Attributes:
-        grasp: grasp sampling options.
-        joint_planner: RRT-Connect options (approach and return home).
-        cartesian: step sizes and tolerances of the straight retreat.
-        timing: time profiling of the output trajectory.
-        transit_speed_fraction: fraction of the joint velocity limits the two transits are
-            timed at, in (0, 1]: the approach (from the start to the pre-grasp) and the return
-            home from in front of the shelf (`return_home`). Both are planned clear of the
-            obstacles the call is given, so they run faster than the move in, the grasp, the
-            lift and the extraction, which are timed by `timing` (10 %, the reference's single
-            speed), as the push planner's approach does (`PushOptions.approach_speed_fraction`).
-        max_grasps: grasp candidates tried before giving up (>= 1; reference 20 retries).
-        approach_iterations: RRT-Connect iterations of each approach search (>= 1; the
-            staging search and the direct one each get this many). The reference limited the
-            search time (2 s); an iteration limit keeps the result a function of the scene and
-            the seed only.
-        home_iterations: RRT-Connect iterations of each return-home search (>= 1; the
-            reference limited it to 4 s). A tall held box leaves few free states (level-0
-            problem 000033: a 31 cm box, about 6 mm of room above and below it in the shelf),
-            and 600 iterations found no path with any of its 20 grasps; 1200 find one.
-        reuse_grasps: compute the grasp kinematics (IK solutions and straight moves) of an OoI
-            placement once per planner and reuse them in later calls, from a generator seeded
-            by `grasp_seed` (`m4m_core.planning.grasps.GraspMemo`); the collision tests still
-            run per call, and each call starts at a height drawn from its own generator. The
-            memo only stores functions of the OoI placement, so results never depend on
-            earlier calls. False (default) samples fresh grasps from each call's generator
-            (the reference).
-        grasp_seed: seed of the reused grasp kinematics (>= 0).
-        ooi_exempt_radius: joint-space distance (Euclidean, rad) from the pre-grasp state
-            within which the approach may touch the OoI (>= 0; the reference removed the OoI
-            from the whole approach, but the executor flags any touch before the gripper
-            opens, so the default is 0).
-        finger_opening: finger angle the executor opens the gripper to, rad, in (0, 0.548]
-            (the validator: 0.5 rad/s for 1 s).
-        open_finger_padding: clearance required of the open gripper (its opening state and
-            its move in to the grasp), metres, in [0, 0.2]. The finger boxes already cover the
-            finger meshes' extents (reference notes §9.3), and the fingers are open only for
-            the grasp; with the motions' 5 mm (`ArmCollisionWorld.padding`) level-0 problem
-            000087 has no grasp.
-        retreat_clearance: the held object's front-most point must end this far in front of
-            the shelf's open face (x < 0.48 m - clearance), metres (>= 0).
-        extraction_clearance: the held object's centre must end this far in front of the
-            shelf's open face, metres (>= 0): the validator's ``retrieval_clearance`` (5 cm)
-            plus 1 cm for how the held object settles.
-        staging_clearance: the approach's staging state has the grasp frame this far in
-            front of the shelf's open face, metres (>= 0).
-        return_home: after the retreat, plan back to `home`, where the held object is free
-            and out of the shelf (as after the retreat); elsewhere the retrieval ends where
-            the retreat does.
-        level_extraction: when no grasp has a free straight retreat, plan the carried path
-            from the lift state to `home` in joint space, keeping the held object level
-            (`m4m_core.planning.level_planner`), for the grasps where `home` holds the object
-            free and out of the shelf, in the order they were tried: the reference's
-            extraction (notes §3.5: roll and pitch within 5°, yaw free). A straight retreat
-            is preferred because it sweeps less of the shelf (a smaller NGR), and a grasp
-            with a straight retreat that only movable objects stop is left to the pushes
-            that clear them. False keeps to the straight retreat.
-        level: the level extraction's tolerance and steps.
-        level_iterations: samples of each level extraction search (>= 1).
-        home: the home arm state in rad (reference ``problem.yaml``).
-    """
-
-    grasp: GraspOptions = field(default_factory=GraspOptions)
-    joint_planner: JointPlannerOptions = field(default_factory=JointPlannerOptions)
-    cartesian: CartesianOptions = field(default_factory=CartesianOptions)
-    timing: TimingOptions = field(default_factory=TimingOptions)
-    transit_speed_fraction: float = field(
-        default=0.3, metadata=bound(min=0.0, max=1.0, min_exclusive=True)
-    )
-    max_grasps: int = field(default=20, metadata=bound(min=1))
-    approach_iterations: int = field(default=300, metadata=bound(min=1))
-    home_iterations: int = field(default=1200, metadata=bound(min=1))
-    reuse_grasps: bool = False
-    grasp_seed: int = field(default=0, metadata=bound(min=0))
-    ooi_exempt_radius: float = field(default=0.0, metadata=bound(unit='rad', min=0.0))
-    finger_opening: float = field(
-        default=0.5, metadata=bound(unit='rad', min=0.0, max=0.548, min_exclusive=True)
-    )
-    open_finger_padding: float = field(default=0.0, metadata=bound(unit='m', min=0.0, max=0.2))
-    retreat_clearance: float = field(default=0.03, metadata=bound(unit='m', min=0.0))
-    extraction_clearance: float = field(default=0.06, metadata=bound(unit='m', min=0.0))
-    staging_clearance: float = field(default=0.08, metadata=bound(unit='m', min=0.0))
-    return_home: bool = True
-    level_extraction: bool = True
-    level: LevelPlannerOptions = field(default_factory=LevelPlannerOptions)
-    level_iterations: int = field(default=300, metadata=bound(min=1))
-    home: tuple[float, ...] = field(
-        default=HOME_ARM_POSITIONS, metadata=bound(unit='rad', length=7)
-    )
-
-    def __post_init__(self) -> None:
-        check_options(self)
 
 
 @dataclass(frozen=True, slots=True)
@@ -229,85 +133,6 @@ class RetrievalResult:
         return self.status is PlanningStatus.SUCCESS
 
 
-@runtime_checkable
-class FingerAwareCollisionWorld(Protocol):
-    """A `CollisionWorld` that can model the gripper's fingers at a given opening."""
-
-    def checker(
-        self, scene: Scene, obstacle_ids: frozenset[int], attached: Attachment | None
-    ) -> ArmCollisionChecker:
-        """As `CollisionWorld.checker`."""
-        ...
-
-    def with_finger_angle(self, angle: float, padding: float) -> CollisionWorld:
-        """This world with the fingers opened to `angle` rad (0 = closed), `padding` m clear."""
-        ...
-
-
-class _ApproachChecker:
-    """Obstacles plus the OoI, except within a joint-space radius of the pre-grasp."""
-
-    def __init__(
-        self,
-        without_ooi: ArmCollisionChecker,
-        with_ooi: ArmCollisionChecker,
-        q_pregrasp: FloatArray,
-        radius: float,
-        space: JointSpace,
-    ) -> None:
-        self._without, self._with = without_ooi, with_ooi
-        self._pregrasp, self._radius, self._space = q_pregrasp, radius, space
-
-    def _near(self, q: FloatArray) -> BoolArray:
-        return np.asarray(self._space.distance(q, self._pregrasp[None, :]) <= self._radius)
-
-    def in_collision(self, q_batch: FloatArray) -> BoolArray:
-        q = np.atleast_2d(np.asarray(q_batch, dtype=np.float64))
-        near = self._near(q)
-        out = np.zeros(len(q), dtype=bool)
-        if near.any():
-            out[near] = self._without.in_collision(q[near])
-        if (~near).any():
-            out[~near] = self._with.in_collision(q[~near])
-        return out
-
-    def colliding_objects(self, q: FloatArray) -> frozenset[int]:
-        near = bool(self._near(np.atleast_2d(q))[0])
-        return (self._without if near else self._with).colliding_objects(q)
-
-
-@dataclass(frozen=True, slots=True)
-class _BothCheckers:
-    """Collides where either checker does (the carried states' two finger models)."""
-
-    first: ArmCollisionChecker
-    second: ArmCollisionChecker
-
-    def in_collision(self, q_batch: FloatArray) -> BoolArray:
-        first: BoolArray = np.asarray(self.first.in_collision(q_batch), dtype=bool)
-        second: BoolArray = np.asarray(self.second.in_collision(q_batch), dtype=bool)
-        return first | second
-
-    def colliding_objects(self, q: FloatArray) -> frozenset[int]:
-        return self.first.colliding_objects(q) | self.second.colliding_objects(q)
-
-
-@dataclass(frozen=True, slots=True)
-class _Failure:
-    """Why a grasp gave no retrieval.
-
-    Attributes:
-        stage: the stage that failed.
-        detail: why.
-        movables_in_the_way: a straight retreat was stopped by movable objects only, so
-            pushing them may free it (the M4M loop's job, not the level extraction's).
-    """
-
-    stage: str
-    detail: str
-    movables_in_the_way: bool = False
-
-
 @dataclass(frozen=True, slots=True)
 class _LevelCandidate:
     """A grasp whose straight retreats failed where `home` holds the object free and out.
@@ -330,7 +155,7 @@ class _LevelCandidate:
     closed: FloatArray
     approach_end: int
     carry: ArmCollisionChecker
-    failure: _Failure
+    failure: StageFailure
 
 
 class RetrievalPlannerImpl:
@@ -372,6 +197,7 @@ class RetrievalPlannerImpl:
             )
         self.open_collision = open_collision
         self.space = space if space is not None else JointSpace.pr2_right_arm()
+        self.shelf_exit = ShelfExit(kinematics, self.space, self.options)
         self.joint_planner = JointPlanner(self.space, self.options.joint_planner)
         self.level_planner = LevelPlanner(
             kinematics, GRASP_FRAME, self.space, self.options.level, self.joint_planner
@@ -431,7 +257,7 @@ class RetrievalPlannerImpl:
         if with_ooi.in_collision(q_start[None, :])[0]:
             hit = sorted(with_ooi.colliding_objects(q_start))
             return result(PlanningStatus.INVALID_INPUT, f'start state collides with {hit}')
-        failures: list[_Failure] = []
+        failures: list[StageFailure] = []
         tried = 0
         opening = GripperOpening(
             with_ooi,
@@ -452,7 +278,7 @@ class RetrievalPlannerImpl:
             self.grasp_depth,
         )
         level_candidates: list[_LevelCandidate] = []
-        level_failures: list[_Failure] = []
+        level_failures: list[StageFailure] = []
         for grasp in grasps:
             if tried >= self.options.max_grasps:
                 break
@@ -463,7 +289,7 @@ class RetrievalPlannerImpl:
             if isinstance(outcome, _LevelCandidate):
                 level_candidates.append(outcome)
                 outcome = outcome.failure
-            if isinstance(outcome, _Failure):
+            if isinstance(outcome, StageFailure):
                 failures.append(outcome)
                 continue
             trajectory, grasp_index = outcome
@@ -478,7 +304,7 @@ class RetrievalPlannerImpl:
             )
         for candidate in level_candidates:
             level = self._level_extraction(candidate, deadline, rng)
-            if isinstance(level, _Failure):
+            if isinstance(level, StageFailure):
                 level_failures.append(level)
                 continue
             trajectory, grasp_index = level
@@ -524,18 +350,18 @@ class RetrievalPlannerImpl:
         deadline: Deadline,
         rng: np.random.Generator,
         number: int,
-    ) -> tuple[JointTrajectory, int] | _Failure | _LevelCandidate:
+    ) -> tuple[JointTrajectory, int] | StageFailure | _LevelCandidate:
         """The retrieval with `grasp`, the `number`-th tried, or why it failed.
 
         A grasp whose straight retreats fail where home holds the object free and out comes
         back as a `_LevelCandidate`.
         """
         options = self.options
-        approach_checker = _ApproachChecker(
+        approach_checker = ApproachChecker(
             without_ooi, with_ooi, grasp.q_pregrasp, options.ooi_exempt_radius, self.space
         )
         approach = self._approach(q_start, grasp, approach_checker, deadline, rng)
-        if isinstance(approach, _Failure):
+        if isinstance(approach, StageFailure):
             return approach
         q_grasp = grasp.q_grasp
         held_at = Pose.from_matrix(
@@ -547,17 +373,17 @@ class RetrievalPlannerImpl:
         lifted = grasp.q_lift
         if carry.in_collision(lifted[None, :])[0]:
             hit = sorted(carry.colliding_objects(lifted))
-            return _Failure('lift', f'the lifted object collides with {hit}')
+            return StageFailure('lift', f'the lifted object collides with {hit}')
         home = np.asarray(options.home)
         ends_home = (
             options.return_home
-            and self._extracted(scene, home, held_at)
+            and self.shelf_exit.extracted(scene, home, held_at)
             and not carry.in_collision(home[None, :])[0]
         )
         move_in = np.asarray(grasp.approach)
         closed = np.vstack([approach, move_in[1 : grasp.open_index + 1]])
-        retreat = self._retreat(scene, grasp, carry, held_at, finish_at_home=ends_home)
-        if isinstance(retreat, _Failure):
+        retreat = self.shelf_exit.retreat(scene, grasp, carry, held_at, finish_at_home=ends_home)
+        if isinstance(retreat, StageFailure):
             if ends_home and options.level_extraction and not retreat.movables_in_the_way:
                 return _LevelCandidate(number, grasp, closed, len(approach) - 1, carry, retreat)
             return retreat
@@ -568,13 +394,13 @@ class RetrievalPlannerImpl:
                 retreat[-1], home, carry, deadline, rng, options.home_iterations
             )
             if to_home.status is not PlanningStatus.SUCCESS:
-                return _Failure('return home with the object', to_home.message)
+                return StageFailure('return home with the object', to_home.message)
             carried.append(to_home.as_array()[1:])
         return self._timed(closed, len(approach) - 1, np.vstack(carried), home_start)
 
     def _level_extraction(
         self, candidate: _LevelCandidate, deadline: Deadline, rng: np.random.Generator
-    ) -> tuple[JointTrajectory, int] | _Failure:
+    ) -> tuple[JointTrajectory, int] | StageFailure:
         """The retrieval with the candidate's grasp, extracted level from the lift to home."""
         grasp = candidate.grasp
         home = np.asarray(self.options.home)
@@ -582,7 +408,7 @@ class RetrievalPlannerImpl:
             grasp.q_lift, home, candidate.carry, deadline, rng, self.options.level_iterations
         )
         if level.status is not PlanningStatus.SUCCESS:
-            return _Failure('level extraction home', level.message)
+            return StageFailure('level extraction home', level.message)
         move_in = np.asarray(grasp.approach)
         carried = np.vstack([move_in[-1:], np.asarray(grasp.lift)[1:], level.as_array()[1:]])
         return self._timed(candidate.closed, candidate.approach_end, carried, len(carried) - 1)
@@ -607,7 +433,7 @@ class RetrievalPlannerImpl:
         world = self._held_worlds.get(angle)
         if world is None:
             world = self._held_worlds[angle] = collision.with_finger_angle(angle, 0.0)
-        return _BothCheckers(closed, world.checker(scene, obstacles, held))
+        return BothCheckers(closed, world.checker(scene, obstacles, held))
 
     def _timed(
         self, closed: FloatArray, approach_end: int, carried: FloatArray, home_start: int
@@ -641,7 +467,7 @@ class RetrievalPlannerImpl:
         checker: ArmCollisionChecker,
         deadline: Deadline,
         rng: np.random.Generator,
-    ) -> FloatArray | _Failure:
+    ) -> FloatArray | StageFailure:
         """Joint states from the start to the pre-grasp.
 
         First through a staging state in front of the shelf, reached from the pre-grasp by a
@@ -649,7 +475,9 @@ class RetrievalPlannerImpl:
         has to reach free space; then, if that fails, by a direct search to the pre-grasp.
         """
         iterations = self.options.approach_iterations
-        staging = self._straight_out(grasp, grasp.q_pregrasp, grasp.pregrasp_pose, checker)
+        staging = self.shelf_exit.straight_out(
+            grasp, grasp.q_pregrasp, grasp.pregrasp_pose, checker
+        )
         if staging is not None:
             outside = self.joint_planner.plan(
                 q_start, staging[-1], checker, deadline, rng, iterations
@@ -660,105 +488,5 @@ class RetrievalPlannerImpl:
             q_start, grasp.q_pregrasp, checker, deadline, rng, iterations
         )
         if direct.status is not PlanningStatus.SUCCESS:
-            return _Failure('approach to the pre-grasp', direct.message)
+            return StageFailure('approach to the pre-grasp', direct.message)
         return direct.as_array()
-
-    def _straight_out(
-        self,
-        grasp: GraspCandidate,
-        q_from: FloatArray,
-        pose: Pose,
-        checker: ArmCollisionChecker,
-        front: float | None = None,
-    ) -> FloatArray | None:
-        """A free straight move of the grasp frame out of the shelf, or None.
-
-        The frame keeps its orientation and moves toward -x (else back along the approach
-        yaw) until its x is `front` (default `staging_clearance` in front of the shelf).
-        """
-        limit = SHELF_FRONT_X - self.options.staging_clearance if front is None else front
-        needed = pose.position[0] - limit
-        if needed <= 0:
-            return q_from[None, :]
-        directions = [np.array([-1.0, 0.0, 0.0])]
-        back = np.array([-math.cos(grasp.yaw), -math.sin(grasp.yaw), 0.0])
-        if back[0] < -0.3:
-            directions.append(back)
-        for direction in directions:
-            target = pose.matrix()
-            target[:3, 3] += (needed / -direction[0]) * direction
-            path = straight_line(
-                self.kinematics, q_from, target, GRASP_FRAME, self.space, self.options.cartesian
-            )
-            if path.reached and not checker.in_collision(path.states[1:]).any():
-                return path.states
-        return None
-
-    def _extracted(self, scene: Scene, q: FloatArray, held_at: Pose) -> bool:
-        """Is the OoI held at `held_at` (grasp frame) out of the shelf at arm state `q`?
-
-        Out means all of it in front of the shelf's open face, and its centre
-        `RetrievalOptions.extraction_clearance` in front of it.
-        """
-        pose = Pose.from_matrix(self.kinematics.fk(q, GRASP_FRAME) @ held_at.matrix())
-        front = float(scene.ooi.moved_to(pose).world_aabb()[1][0])
-        centre = pose.position[0]
-        return (
-            front <= SHELF_FRONT_X and centre <= SHELF_FRONT_X - self.options.extraction_clearance
-        )
-
-    def _retreat(
-        self,
-        scene: Scene,
-        grasp: GraspCandidate,
-        carry: ArmCollisionChecker,
-        held_at: Pose,
-        *,
-        finish_at_home: bool,
-    ) -> FloatArray | _Failure:
-        """Straight carried retreat out of the shelf: toward -x, else back along the approach.
-
-        It goes until the object's front-most point is `RetrievalOptions.retreat_clearance`
-        and its centre `RetrievalOptions.extraction_clearance` in front of the shelf's open
-        face. A retreat cut short by the arm's reach is accepted where it has already
-        extracted the object (`_extracted`), or with `finish_at_home`, where the search to home
-        finishes it.
-        """
-        options = self.options
-        lift_pose = grasp.lift_pose.matrix()
-        needed = max(
-            float(scene.ooi.world_aabb()[1][0]) - (SHELF_FRONT_X - options.retreat_clearance),
-            scene.ooi.pose.position[0] - (SHELF_FRONT_X - options.extraction_clearance),
-        )
-        q_lift = grasp.q_lift
-        if needed <= 0:
-            return q_lift[None, :]
-        directions = [np.array([-1.0, 0.0, 0.0])]
-        back = np.array([-math.cos(grasp.yaw), -math.sin(grasp.yaw), 0.0])
-        if back[0] < -0.3:
-            directions.append(back)
-        detail = ''
-        movables = frozenset(o.id for o in scene.movables)
-        movables_in_the_way = False
-        for direction in directions:
-            distance = needed / -direction[0]
-            target = lift_pose.copy()
-            target[:3, 3] += distance * direction
-            path = straight_line(
-                self.kinematics, q_lift, target, GRASP_FRAME, self.space, self.options.cartesian
-            )
-            short = not path.reached
-            if short and not (
-                len(path.states) > 1
-                and (finish_at_home or self._extracted(scene, path.states[-1], held_at))
-            ):
-                detail = path.message
-                continue
-            hits = np.flatnonzero(carry.in_collision(path.states[1:]))
-            if hits.size:
-                blocking = carry.colliding_objects(path.states[1 + int(hits[0])])
-                detail = f'the carried object or arm hits {sorted(blocking)}'
-                movables_in_the_way |= bool(blocking) and blocking <= movables
-                continue
-            return path.states
-        return _Failure('extraction out of the shelf', detail, movables_in_the_way)

@@ -16,12 +16,9 @@ from m4m_core.geometry import Pose
 from m4m_core.plan.model import Plan, PlanStep, StepKind
 from m4m_core.planning.cartesian import PoseJacobianKinematics, rotation_vector, straight_line
 from m4m_core.planning.joint_planner import JointSpace
-from m4m_core.planning.retrieval import (
-    SHELF_FRONT_X,
-    RetrievalOptions,
-    RetrievalPlannerImpl,
-    RetrievalResult,
-)
+from m4m_core.planning.retrieval import RetrievalPlannerImpl, RetrievalResult
+from m4m_core.planning.retrieval_exit import SHELF_FRONT_X
+from m4m_core.planning.retrieval_options import RetrievalOptions
 from m4m_core.planning.status import PlanningStatus
 from m4m_core.planning.trajectory import TimingOptions
 from m4m_core.robot.kinematics import default_arm
