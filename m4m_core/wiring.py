@@ -29,7 +29,7 @@ from m4m_core.sim.validator import Validator
 
 if TYPE_CHECKING:
     from m4m_core.baselines.dogar import DogarOptions, DogarPorts
-    from m4m_core.baselines.ompl_mamo import OmplMamoPorts
+    from m4m_core.baselines.ompl_mamo_types import OmplMamoPorts
     from m4m_core.baselines.selsim import SelSimOptions, SelSimPorts
     from m4m_core.planning.m4m.ports import RetrievalPort
 
@@ -285,7 +285,7 @@ def ompl_mamo_ports(
 
     The validators' PyBullet clients are closed on exit.
     """
-    from m4m_core.baselines.ompl_mamo import OmplMamoPorts
+    from m4m_core.baselines.ompl_mamo_types import OmplMamoPorts
 
     kinematics = default_arm()
     immovables = ArmCollisionWorld(kind='exact', padding=immovable_padding)

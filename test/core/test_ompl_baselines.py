@@ -9,17 +9,14 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 import pytest
 
-from m4m_core.baselines.ompl_mamo import (
-    GraspTail,
-    MamoSteering,
-    OmplAlgorithm,
+from m4m_core.baselines.ompl_mamo import OmplAlgorithm, plan_ompl_mamo
+from m4m_core.baselines.ompl_mamo_search import MamoSteering, SearchCounters
+from m4m_core.baselines.ompl_mamo_tails import GraspTail, grasp_tail_from_retrieval
+from m4m_core.baselines.ompl_mamo_types import (
     OmplMamoOptions,
     OmplMamoPorts,
     OmplMamoResult,
     OmplMamoStatus,
-    SearchCounters,
-    grasp_tail_from_retrieval,
-    plan_ompl_mamo,
 )
 from m4m_core.collision.arm_world import Attachment
 from m4m_core.deadline import Deadline
