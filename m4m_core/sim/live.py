@@ -48,7 +48,8 @@ from m4m_core.sim.constraints import (
 )
 from m4m_core.sim.execution import create_world, distance_to_object
 from m4m_core.sim.execution_options import ExecutionOptions
-from m4m_core.sim.world import RIGID_JOINTS, STEPS_PER_SECOND, TIME_STEP
+from m4m_core.sim.world import STEPS_PER_SECOND, TIME_STEP
+from m4m_core.sim.world_build import RIGID_JOINTS
 
 MAX_FINGER_POSITION = 0.548
 """Largest finger joint angle of the PR2 gripper (fully open), radians."""

@@ -1,24 +1,24 @@
 """A PyBullet world of one scene and the PR2, as the reference simulator builds it but faster.
 
-Reference notes §2.1-2.3 and §12.4: one ``BulletClient`` in DIRECT mode per world, gravity
--9.81 m/s², time step 1/240 s, default solver (50 iterations; fewer on request, which changes
-the physics); the shelf parts static, every other object a dynamic box or cylinder with the
-scene's mass and lateral friction (spinning and rolling friction 0), all of them rigid bodies
-in maximal coordinates by default (below; the reference's were multibodies); the PR2
-(``urdf/pr2.urdf``, primitive collision shapes) with a fixed base at the origin, torso at 0.1 m
-and the left arm tucked. The torso and the left arm (with its gripper) are loaded as fixed joints
-at those positions (`RIGID_JOINTS`), where the reference held them with joint motors: they never
-move in a plan, and a rigid joint costs the physics engine nothing (with them motorised, a step
-of a level-3 scene at rest took 0.36 ms instead of 0.26 ms). The rigid left arm is then folded
-into the torso (`fold_fixed_subtree`): its links are gone, their visuals stay, and it collides
-with nothing. Nothing can reach it anyway (the tucked arm stays at x < 0.36 m, the shelf's
-interior begins at x = 0.48 m, and PyBullet ignores the robot's self-collisions); with its
-collision shapes, a rigid left arm made rollouts depend on the rollouts before them (two
-replays of one plan ended up to 3e-5 m apart), and its 16 links, even without collisions,
-made a step of a level-3 scene at rest about 8 % slower. The ground is the reference's
-``plane.urdf`` collision box (`GROUND_HALF_EXTENTS`, `GROUND_FRICTION`).
-``deterministicOverlappingPairs`` is switched on before any body exists, so that a rollout
-started from a restored state replays bit for bit.
+docs/reference.md §2.1-2.3 and §12.4: one ``BulletClient`` in DIRECT mode per world, gravity
+-9.81 m/s², time step 1/240 s, default solver (50 iterations; fewer on request, which changes the
+physics); the shelf parts static, every other object a dynamic box or cylinder with the scene's
+mass and lateral friction (spinning and rolling friction 0), all of them rigid bodies in maximal
+coordinates by default (below; the reference's were multibodies); the PR2 (``urdf/pr2.urdf``,
+primitive collision shapes) with a fixed base at the origin, torso at 0.1 m and the left arm
+tucked. The torso and the left arm (with its gripper) are loaded as fixed joints at those positions
+(`world_build.RIGID_JOINTS`), where the reference held them with joint motors: they never move in a
+plan, and a rigid joint costs the physics engine nothing (with them motorised, a step of a level-3
+scene at rest took 0.36 ms instead of 0.26 ms). The rigid left arm is then folded into the torso
+(`fold_fixed_subtree`): its links are gone, their visuals stay, and it collides with nothing.
+Nothing can reach it anyway (the tucked arm stays at x < 0.36 m, the shelf's interior begins at
+x = 0.48 m, and PyBullet ignores the robot's self-collisions); with its collision shapes, a rigid
+left arm made rollouts depend on the rollouts before them (two replays of one plan ended up to
+3e-5 m apart), and its 16 links, even without collisions, made a step of a level-3 scene at rest
+about 8 % slower. The ground is the reference's ``plane.urdf`` collision box
+(`world_build.GROUND_HALF_EXTENTS`, `world_build.GROUND_FRICTION`).
+``deterministicOverlappingPairs`` is switched on before any body exists, so that a rollout started
+from a restored state replays bit for bit.
 
 Two optional speed-ups change the physics and are off by default (the reference used PyBullet's
 defaults): *sleeping* lets objects that have rested for 2 s be deactivated, so their contacts
@@ -41,16 +41,16 @@ restores its saved states itself (`restore_state`).
 Bodies are created once; rollouts restore a saved state and reset poses (removing bodies leaks
 collision shapes in PyBullet). `SimWorld.restore_state` also drops cached contacts, without which
 restored rollouts still depend on the previous rollout.
+
+The bodies are built by `m4m_core.sim.world_build`; this module holds the world's physics
+settings, its stepping, its saved states and the control of the arm, the fingers and the held
+object.
 """
 
 from __future__ import annotations
 
 import contextlib
-import ctypes
-import os
-import sys
-import tempfile
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -59,19 +59,16 @@ from pybullet_utils.bullet_client import BulletClient
 
 from m4m_core.geometry import Pose, Quaternion, Vector3
 from m4m_core.robot.pr2 import (
-    ARM_JOINTS,
-    GRASP_FRAME,
-    GRIPPER_JOINTS,
     HOME_ARM_POSITIONS,
-    LEFT_ARM_JOINTS,
-    LEFT_ARM_REST,
-    LEFT_GRIPPER_JOINTS,
-    TOOL_FRAME,
-    TORSO_JOINT,
-    TORSO_POSITION,
 )
-from m4m_core.robot.urdf_freeze import absolute_mesh_paths, fold_fixed_subtree, freeze_joints
-from m4m_core.scene.model import ObjectKind, Scene, SceneObject, Shape
+from m4m_core.scene.model import ObjectKind, Scene
+from m4m_core.sim.world_build import (
+    create_ground,
+    create_object,
+    index_robot,
+    load_robot,
+    quiet_stdout,
+)
 
 TIME_STEP = 1.0 / 240.0
 """Physics time step in seconds (PyBullet's default, hard-coded in the reference)."""
@@ -84,73 +81,6 @@ MAX_SOLVER_ITERATIONS = 1000
 DEFAULT_SOLVER_RESIDUAL_THRESHOLD = 1e-7
 """Residual below which the constraint solver stops iterating: PyBullet's default."""
 MAX_SOLVER_RESIDUAL_THRESHOLD = 1.0
-
-GROUND_HALF_EXTENTS = (100.0, 100.0, 5.0)
-"""Half-sizes of the ground box (reference ``plane.urdf``), metres; its top is at z = 0."""
-GROUND_FRICTION = 1.0
-"""Lateral friction of the ground (reference ``plane.urdf``)."""
-
-Rgba = tuple[float, float, float, float]
-KIND_COLOURS: Mapping[ObjectKind, Rgba] = {
-    ObjectKind.SHELF: (0.55, 0.45, 0.35, 1.0),
-    ObjectKind.IMMOVABLE: (0.85, 0.1, 0.1, 1.0),
-    ObjectKind.MOVABLE: (0.15, 0.35, 0.9, 1.0),
-}
-"""Visual colour per object kind (immovables red, movables blue)."""
-OOI_COLOUR: Rgba = (0.95, 0.85, 0.1, 1.0)
-"""Visual colour of the object of interest (yellow)."""
-RIGID_JOINTS: Mapping[str, float] = {
-    TORSO_JOINT: TORSO_POSITION,
-    **dict(zip(LEFT_ARM_JOINTS, LEFT_ARM_REST, strict=True)),
-    **dict.fromkeys(LEFT_GRIPPER_JOINTS, 0.0),
-}
-"""Joints simulated as fixed, at these positions (m for the torso, rad otherwise)."""
-
-
-def default_robot_urdf() -> Path:
-    """Path of the project's simplified PR2 URDF (``urdf/pr2.urdf`` next to ``m4m_core``)."""
-    return Path(__file__).resolve().parents[2] / 'urdf' / 'pr2.urdf'
-
-
-@contextlib.contextmanager
-def quiet_stdout() -> Iterator[None]:
-    """Silence the C-level prints of PyBullet (``argv[0]=`` etc.) on file descriptor 1.
-
-    Our commands print JSON on stdout, so native prints must not end up there.
-    """
-    sys.stdout.flush()
-    saved = os.dup(1)
-    try:
-        with Path(os.devnull).open('w') as sink:
-            os.dup2(sink.fileno(), 1)
-            try:
-                yield
-            finally:
-                ctypes.CDLL(None).fflush(None)
-                os.dup2(saved, 1)
-    finally:
-        os.close(saved)
-
-
-@dataclass(frozen=True, slots=True)
-class RobotIndices:
-    """PyBullet indices of the PR2's joints and links in one world.
-
-    Attributes:
-        body: the robot's body id.
-        arm_joints: joint indices of `ARM_JOINTS`, in that order.
-        finger_joints: joint indices of `GRIPPER_JOINTS`.
-        tool_link: link index of the tool frame (``r_gripper_tool_frame``).
-        grasp_link: link index of the grasp frame (``r_gripper_finger_dummy_planning_link``).
-        moving_links: every link whose pose depends on the right arm's joints.
-    """
-
-    body: int
-    arm_joints: tuple[int, ...]
-    finger_joints: tuple[int, ...]
-    tool_link: int
-    grasp_link: int
-    moving_links: tuple[int, ...]
 
 
 @dataclass(frozen=True, slots=True)
@@ -242,10 +172,16 @@ class SimWorld:
         )
         client.setGravity(0.0, 0.0, GRAVITY)
         client.setTimeStep(TIME_STEP)
-        self.ground = self._create_ground()
+        self.ground = create_ground(client, maximal_coordinates=maximal_coordinates)
         self.body_of: dict[int, int] = {}
         for obj in scene.objects:
-            self.body_of[obj.id] = self._create_object(obj)
+            self.body_of[obj.id] = create_object(
+                client,
+                obj,
+                ooi_id=scene.ooi_id,
+                maximal_coordinates=maximal_coordinates,
+                sleeping=sleeping,
+            )
         self.object_of: dict[int, int] = {body: oid for oid, body in self.body_of.items()}
         self.shelf_bodies = frozenset(self.body_of[o.id] for o in scene.shelf_parts)
         self.steps_taken = 0
@@ -258,23 +194,8 @@ class SimWorld:
         (`restore_state`, `set_motion_state`, `set_object_poses`)."""
         self.dynamic_bodies = tuple(sorted(set(self.object_of) - self.shelf_bodies))
         """Bodies of the non-shelf objects, ascending."""
-        urdf = Path(robot_urdf) if robot_urdf is not None else default_robot_urdf()
-        if not urdf.is_file():
-            msg = f'robot description {urdf} does not exist'
-            raise FileNotFoundError(msg)
-        rigid = freeze_joints(urdf.read_text(), RIGID_JOINTS, source=str(urdf))
-        rigid = fold_fixed_subtree(rigid, LEFT_ARM_JOINTS[0], source=str(urdf))
-        # The rigid copy is loaded from a temporary folder, so relative mesh paths of a user's
-        # description are made absolute first.
-        rigid = absolute_mesh_paths(rigid, urdf.parent)
-        with tempfile.TemporaryDirectory(prefix='m4m_robot_') as folder:
-            rigid_urdf = Path(folder) / urdf.name
-            rigid_urdf.write_text(rigid)
-            with quiet_stdout():
-                body = client.loadURDF(
-                    str(rigid_urdf), useFixedBase=True, flags=pybullet.URDF_USE_INERTIA_FROM_FILE
-                )
-        self.robot = self._index_robot(body)
+        body = load_robot(client, robot_urdf)
+        self.robot = index_robot(client, body)
         self._robot_dofs = tuple(
             index
             for index in range(client.getNumJoints(body))
@@ -287,102 +208,6 @@ class SimWorld:
             for link in range(-1, client.getNumJoints(body))
         )
         """Every (body, link) of the world (link -1: the base), in a fixed order."""
-
-    # -- construction -------------------------------------------------------------------------
-
-    def _create_ground(self) -> int:
-        """The ground as the reference's ``plane.urdf`` has it: a static box, its top at z = 0.
-
-        Unlike an infinite plane, whose bounding box pairs it with every collider, nothing above
-        the ground costs collision work with it.
-        """
-        client = self.client
-        shape = client.createCollisionShape(pybullet.GEOM_BOX, halfExtents=GROUND_HALF_EXTENTS)
-        body = int(
-            client.createMultiBody(
-                0.0,
-                shape,
-                basePosition=(0.0, 0.0, -GROUND_HALF_EXTENTS[2]),
-                useMaximalCoordinates=self.maximal_coordinates,
-            )
-        )
-        client.changeDynamics(body, -1, lateralFriction=GROUND_FRICTION)
-        return body
-
-    def _create_object(self, obj: SceneObject) -> int:
-        client = self.client
-        colour = OOI_COLOUR if obj.id == self.scene.ooi_id else KIND_COLOURS[obj.kind]
-        if obj.shape is Shape.BOX:
-            collision = client.createCollisionShape(
-                pybullet.GEOM_BOX, halfExtents=list(obj.half_extents)
-            )
-            visual = client.createVisualShape(
-                pybullet.GEOM_BOX, halfExtents=list(obj.half_extents), rgbaColor=colour
-            )
-        else:
-            radius, height = obj.half_extents[0], obj.height
-            collision = client.createCollisionShape(
-                pybullet.GEOM_CYLINDER, radius=radius, height=height
-            )
-            visual = client.createVisualShape(
-                pybullet.GEOM_CYLINDER, radius=radius, length=height, rgbaColor=colour
-            )
-        mass = 0.0 if obj.kind is ObjectKind.SHELF else obj.mass
-        body = int(
-            client.createMultiBody(
-                baseMass=mass,
-                baseCollisionShapeIndex=collision,
-                baseVisualShapeIndex=visual,
-                basePosition=list(obj.pose.position),
-                baseOrientation=list(obj.pose.orientation),
-                useMaximalCoordinates=self.maximal_coordinates,
-            )
-        )
-        client.changeDynamics(body, -1, lateralFriction=obj.friction)
-        if self.sleeping and obj.kind is not ObjectKind.SHELF:
-            client.changeDynamics(
-                body, -1, activationState=pybullet.ACTIVATION_STATE_ENABLE_SLEEPING
-            )
-        return body
-
-    def _index_robot(self, body: int) -> RobotIndices:
-        client = self.client
-        joints: dict[str, int] = {}
-        links: dict[str, int] = {}
-        parents: dict[int, int] = {}
-        for index in range(client.getNumJoints(body)):
-            info = client.getJointInfo(body, index)
-            joints[info[1].decode()] = index
-            links[info[12].decode()] = index
-            parents[index] = int(info[16])
-        self._joint_index = joints
-        needed = (*ARM_JOINTS, *GRIPPER_JOINTS, TORSO_JOINT)
-        missing = [name for name in needed if name not in joints]
-        missing += [name for name in (TOOL_FRAME, GRASP_FRAME) if name not in links]
-        if missing:
-            msg = f'the robot description lacks {missing}'
-            raise ValueError(msg)
-
-        def below(first_joint: str) -> tuple[int, ...]:
-            first = joints[first_joint]
-
-            def descends(index: int) -> bool:
-                while index >= 0:
-                    if index == first:
-                        return True
-                    index = parents[index]
-                return False
-
-            return tuple(i for i in sorted(parents) if descends(i))
-
-        return RobotIndices(
-            body=body,
-            arm_joints=tuple(joints[n] for n in ARM_JOINTS),
-            finger_joints=tuple(joints[n] for n in GRIPPER_JOINTS),
-            tool_link=links[TOOL_FRAME],
-            grasp_link=links[GRASP_FRAME],
-            moving_links=below(ARM_JOINTS[0]),
-        )
 
     # -- state ----------------------------------------------------------------------------------
 
@@ -560,7 +385,7 @@ class SimWorld:
     def reset_arm(self, positions: Sequence[float], *, fingers: float) -> None:
         """Teleport the right arm (and fingers) with robot-object collisions switched off.
 
-        Reference notes §2.3: collisions between the moving arm links and the objects are
+        docs/reference.md §2.3: collisions between the moving arm links and the objects are
         disabled while the joints are reset, then enabled again. The arm is then held at the
         new positions by position motors.
 

@@ -26,10 +26,10 @@ from m4m_core.scene.model import ObjectKind, Shape
 from m4m_core.sim.world import (
     DEFAULT_SOLVER_ITERATIONS,
     DEFAULT_SOLVER_RESIDUAL_THRESHOLD,
-    GROUND_FRICTION,
     TIME_STEP,
     SimWorld,
 )
+from m4m_core.sim.world_build import GROUND_FRICTION
 
 
 @pytest.fixture(scope='module')

@@ -18,7 +18,8 @@ from m4m_core.robot.kinematics import default_arm
 from m4m_core.robot.pr2 import LEFT_ARM_JOINTS
 from m4m_core.robot.urdf_freeze import absolute_mesh_paths, fold_fixed_subtree, freeze_joints
 from m4m_core.robot.urdf_model import project_urdf_path
-from m4m_core.sim.world import RIGID_JOINTS, SimWorld, quiet_stdout
+from m4m_core.sim.world import SimWorld
+from m4m_core.sim.world_build import RIGID_JOINTS, quiet_stdout
 
 PR2 = project_urdf_path()
 
