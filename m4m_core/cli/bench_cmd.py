@@ -21,7 +21,9 @@ from m4m_core.bench.errors import BenchmarkError, ResultsFileError, UnknownAlgor
 from m4m_core.bench.presets import PRESETS, BenchmarkPreset
 from m4m_core.bench.records import merge_results, read_results
 from m4m_core.bench.runner import Shard, build_jobs, run_benchmark
-from m4m_core.bench.summary import render_markdown, summarize, write_plots
+from m4m_core.bench.summary import summarize
+from m4m_core.bench.summary_markdown import render_markdown
+from m4m_core.bench.summary_plots import write_plots
 from m4m_core.scene.errors import SceneError
 from m4m_core.scene.library import (
     level_of_id,

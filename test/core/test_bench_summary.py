@@ -10,15 +10,9 @@ import numpy as np
 from matplotlib import image
 
 from m4m_core.bench.records import ResultsData, ResultsProblem, RunRecord, read_results
-from m4m_core.bench.summary import (
-    PAPER_TABLE,
-    REPLAY_FAILURE,
-    ClaimCheck,
-    OrderCheck,
-    render_markdown,
-    summarize,
-    write_plots,
-)
+from m4m_core.bench.summary import PAPER_TABLE, REPLAY_FAILURE, ClaimCheck, OrderCheck, summarize
+from m4m_core.bench.summary_markdown import render_markdown
+from m4m_core.bench.summary_plots import write_plots
 
 ALGORITHMS = ('m4m', 'm4m_hat', 'rrt')
 LEVEL_PREFIX = {5: '1', 10: '2', 15: '3'}
