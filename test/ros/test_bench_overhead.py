@@ -19,15 +19,14 @@ from m4m_core.planning.m4m.options import M4MOptions
 from m4m_core.planning.m4m.results import M4MStats
 from m4m_core.robot.pr2 import ARM_JOINTS, HOME_ARM_POSITIONS
 from m4m_core.scene.library import load_reference_scene
-from m4m_ros.bench_overhead import (
+from m4m_ros.bench_overhead import expected_scene, write_database
+from m4m_ros.bench_overhead_report import (
     Machine,
     Measurement,
     PlanComparison,
     compare_plans,
-    expected_scene,
     format_report,
     overhead,
-    write_database,
 )
 
 MACHINE = Machine(
