@@ -100,7 +100,7 @@ class NumericIK:
     ) -> list[Sequence[FloatArray]]:
         """`solutions` for each target (its own generator), solved together (`solve_many`).
 
-        Makes this a `m4m_core.planning.grasps.BatchIKSolver`; the results are those of
+        Makes this a `m4m_core.planning.ports.BatchIKSolver`; the results are those of
         `solutions` target by target, every target with the seed ``seed_q``.
         """
         seeds = [seed_q] * len(targets)

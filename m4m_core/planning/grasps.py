@@ -1,4 +1,4 @@
-"""Grasp sampling for the object of interest (reference notes §3.4, §11.1, §12.9).
+"""Grasp sampling for the object of interest (docs/reference.md §3.4, §11.1, §12.9).
 
 A grasp is a horizontal side grasp: the grasp frame (``r_gripper_finger_dummy_planning_link``,
 0.20 m ahead of the wrist) sits `beyond_centre` past the OoI centre along the approach yaw, at a
@@ -33,143 +33,42 @@ caused every failed opening (97 of the 98 candidates of one final retrieval), ea
 cost both straight moves (about 20 ms each) before. Cheaper still, before any IK: a height sample
 whose gripper, placed by the grasp pose alone, collides (`m4m_core.planning.gripper_gate`) would
 have all its solutions rejected by the first test, so it is not solved.
+
+This module holds the sampling loop, its tests and the grasp it yields; the options are in
+`m4m_core.planning.grasp_options`, the grasp poses in `m4m_core.planning.grasp_poses` and the
+kinematics of the height samples (poses, IK solutions, straight moves) in
+`m4m_core.planning.grasp_memo`.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator
 from dataclasses import dataclass, field
-from typing import Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
 
 from m4m_core.deadline import Deadline
-from m4m_core.errors import OptionsError
 from m4m_core.geometry import Pose
 from m4m_core.options import bound, check_options
-from m4m_core.planning.cartesian import CartesianOptions, straight_line
 from m4m_core.planning.grasp_depth import GraspDepth
-from m4m_core.planning.gripper_gate import GripperGate, gripper_gate
+from m4m_core.planning.grasp_memo import GraspMemo, HeightSample
+from m4m_core.planning.grasp_options import GraspOptions
+from m4m_core.planning.grasp_poses import available_lift
+from m4m_core.planning.gripper_gate import gripper_gate
 from m4m_core.planning.joint_planner import JointSpace, as_rows
 from m4m_core.planning.ports import (
     ArmCollisionChecker,
+    BatchIKSolver,
     BoolArray,
     ForwardKinematics,
     InverseKinematics,
 )
 from m4m_core.robot.pr2 import GRASP_FRAME
 from m4m_core.scene.model import Scene
-from m4m_core.scene.shelf import FLOOR_TOP_Z, INTERIOR_MAX
 
 FloatArray = NDArray[np.float64]
-
-
-@dataclass(frozen=True, slots=True)
-class GraspOptions:
-    """Options of `sample_grasps`.
-
-    Attributes:
-        height_range: grasp-frame height above the shelf floor (0.77 m), (low, high) in metres
-            (reference U[0.025, 0.075]).
-        beyond_centre: grasp-frame offset past the OoI centre along the approach yaw, metres;
-            with a `GraspDepth`, the deepest offset (less where the gripper would touch the
-            OoI). The reference used 2.5 cm, but the fingertip boxes' centres are 2.9 cm
-            (closed) to 4.3 cm (open) behind the grasp frame, so at 2.5 cm the closing tips
-            meet a cylinder ahead of its axis and squeeze it forward before the validator
-            holds it: on the first 40 level-0 problems by a median 1.1 cm (at most 4 cm; 4.8
-            cm on level-1 problem 100011, whose carried OoI then knocked a neighbour off the
-            shelf); at 4 cm by a median 0.5 cm (at most 2 cm).
-        gripper_clearance: with a `GraspDepth`, the distance kept between the gripper and the
-            OoI at the grasp, metres (>= 0).
-        max_standoff: with a `GraspDepth`, how far in front of the OoI's near side the grasp
-            frame may stop, metres (>= 0; the validator's grasp tolerance is 0.03).
-        height_samples: grasp heights tried (reference 20; >= 1).
-        ik_solutions: IK solutions requested per height (reference: 5 seeds; >= 1).
-        lift_height: wanted lift of the grasped object, metres (reference 0.075; > 0).
-        min_lift_height: smallest acceptable lift, metres (> 0); a grasp whose object cannot be
-            lifted this far under the shelf top is rejected.
-        top_clearance: gap kept between the lifted object's top and the shelf top, metres.
-        yaw_range: approach yaws sampled when the scene has no pre-grasp, (low, high) in rad
-            (about [-70°, 80°], the range of the benchmark's pre-grasps).
-        pregrasp_distance_range: pre-grasp distance back from the OoI centre when the scene has
-            no pre-grasp, (low, high) in metres (benchmark 0.075-0.125).
-        yaw_offsets: offsets in rad added to the approach yaw, tried in order; the first must
-            be 0 (the published yaw, `height_samples` heights), each within ±π/2.
-        offset_height_samples: heights tried at each yaw after the first (>= 1).
-        cartesian: step sizes and tolerances of the straight moves.
-    """
-
-    height_range: tuple[float, float] = field(default=(0.07, 0.10), metadata=bound(unit='m'))
-    beyond_centre: float = 0.04
-    gripper_clearance: float = field(default=0.005, metadata=bound(unit='m', min=0.0))
-    max_standoff: float = field(default=0.02, metadata=bound(unit='m', min=0.0))
-    height_samples: int = field(default=20, metadata=bound(min=1))
-    ik_solutions: int = field(default=10, metadata=bound(min=1))
-    lift_height: float = field(
-        default=0.075, metadata=bound(unit='m', min=0.0, min_exclusive=True)
-    )
-    min_lift_height: float = field(
-        default=0.004, metadata=bound(unit='m', min=0.0, min_exclusive=True)
-    )
-    top_clearance: float = field(default=0.008, metadata=bound(unit='m', min=0.0))
-    yaw_range: tuple[float, float] = field(
-        default=(math.radians(-70.0), math.radians(80.0)), metadata=bound(unit='rad')
-    )
-    pregrasp_distance_range: tuple[float, float] = field(
-        default=(0.075, 0.125), metadata=bound(unit='m', min=0.0, min_exclusive=True)
-    )
-    yaw_offsets: tuple[float, ...] = field(
-        default=tuple(math.radians(d) for d in (0.0, 10.0, -10.0, 20.0, -20.0, 30.0, -30.0)),
-        metadata=bound(unit='rad', min=-math.pi / 2, max=math.pi / 2, min_length=1),
-    )
-    offset_height_samples: int = field(default=10, metadata=bound(min=1))
-    cartesian: CartesianOptions = field(default_factory=CartesianOptions)
-
-    def __post_init__(self) -> None:
-        check_options(self)
-        # Relations between fields and elements, which per-field bounds cannot state.
-        for name in ('height_range', 'yaw_range', 'pregrasp_distance_range'):
-            low, high = getattr(self, name)
-            if not low <= high:
-                msg = f'GraspOptions.{name} must be (low, high) with low <= high, got {low, high}'
-                raise OptionsError(msg)
-        if not self.min_lift_height <= self.lift_height:
-            msg = (
-                f'GraspOptions.min_lift_height ({self.min_lift_height} m) must be <= lift_height '
-                f'({self.lift_height} m)'
-            )
-            raise OptionsError(msg)
-        if self.yaw_offsets[0] != 0.0:
-            offsets = self.yaw_offsets
-            msg = f'GraspOptions.yaw_offsets must start with 0 (the published yaw), got {offsets}'
-            raise OptionsError(msg)
-
-
-@runtime_checkable
-class BatchIKSolver(InverseKinematics, Protocol):
-    """An `InverseKinematics` port that also solves several targets in one call.
-
-    `sample_grasps` hands it the height samples of a yaw together: the first alone (a grasp
-    is often found at once), then all the others. `m4m_core.robot.ik.IKSolver.solve_many`
-    takes the damped least-squares steps of all their starts together, with the solutions of
-    one target at a time (measured on the seven final retrievals of the level-2/3 scenes
-    200000-200001 and 300000-300002 that found no grasp, which the IK dominates: 46 % of the
-    CPU time of solving one target at a time; runs of 1, 2, 4, 8, ... or 1, 4, 16 samples were
-    slower).
-    """
-
-    def solutions_many(
-        self,
-        targets: Sequence[Pose],
-        frame: str,
-        rngs: Sequence[np.random.Generator],
-        max_solutions: int,
-        seed_q: FloatArray | None = None,
-    ) -> list[Sequence[FloatArray]]:
-        """``solutions(target, frame, rng, seed_q, max_solutions)`` per target, the same values."""
-        ...
 
 
 @dataclass(frozen=True, slots=True)
@@ -269,198 +168,6 @@ class GripperOpening:
         return None
 
 
-def available_lift(scene: Scene, options: GraspOptions) -> float:
-    """The lift in metres the OoI gets: the wanted lift, capped by the room under the top.
-
-    The lifted object keeps `top_clearance` under the shelf top; where the room above the
-    object is less than twice that, the object is lifted to the middle of the room instead
-    (equal gaps above and below).
-    """
-    room = INTERIOR_MAX[2] - float(scene.ooi.world_aabb()[1][2])
-    return min(options.lift_height, max(room - options.top_clearance, room / 2))
-
-
-def approach_geometry(
-    scene: Scene, options: GraspOptions, rng: np.random.Generator, yaw_offset: float = 0.0
-) -> tuple[float, tuple[float, float]]:
-    """(approach yaw in rad, pre-grasp xy in metres): the scene's, or sampled toward the OoI.
-
-    `yaw_offset` (rad) turns the approach about the OoI centre, the pre-grasp distance kept.
-    """
-    cx, cy, _ = scene.ooi.pose.position
-    if scene.pregrasp is not None:
-        gx, gy, _ = scene.pregrasp.position
-        yaw = math.atan2(cy - gy, cx - gx)
-        if yaw_offset == 0.0:
-            return yaw, (gx, gy)
-        distance = math.hypot(cx - gx, cy - gy)
-    else:
-        yaw = float(rng.uniform(*options.yaw_range))
-        distance = float(rng.uniform(*options.pregrasp_distance_range))
-    yaw += yaw_offset
-    return yaw, (cx - distance * math.cos(yaw), cy - distance * math.sin(yaw))
-
-
-@dataclass(frozen=True, slots=True)
-class _HeightSample:
-    """The kinematics of one grasp-height sample: poses and IK solutions, no collision test."""
-
-    yaw: float
-    poses: tuple[Pose, Pose, Pose]
-    solutions: tuple[FloatArray, ...]
-
-
-class GraspMemo:
-    """Grasp kinematics per OoI placement, computed once and reused across calls.
-
-    The poses and IK solutions of height sample ``k`` at yaw offset ``j`` come from a generator
-    seeded with ``(seed, j, k)``, and the straight moves from a solution are deterministic, so
-    everything stored is a function of the OoI placement (object, pose, scene pre-grasp), the
-    options and `seed`: a memo changes how fast `sample_grasps` is, never what it yields. The
-    collision tests (which depend on the other objects) are not stored.
-
-    The straight moves of a solution are computed when first needed (the lift only for a
-    solution whose move in passed its tests).
-
-    Each yaw has a pool of ``pool_factor`` times its number of height samples; a call of
-    `sample_grasps` tries a run of consecutive samples of the pool (cyclically) starting at one
-    drawn from its generator, so calls differ in the grasps they try while sharing most of the
-    kinematics.
-
-    Args:
-        seed: seed of the grasp samples (>= 0).
-        pool_factor: size of each yaw's pool of height samples, in calls' worth (>= 1).
-        max_entries: stored height samples before the memo is emptied (>= 1).
-    """
-
-    def __init__(self, seed: int, pool_factor: int = 4, max_entries: int = 4096) -> None:
-        if seed < 0 or pool_factor < 1 or max_entries < 1:
-            msg = (
-                'need seed >= 0, pool_factor >= 1 and max_entries >= 1, got '
-                f'{seed}, {pool_factor} and {max_entries}'
-            )
-            raise ValueError(msg)
-        self.seed = seed
-        self.pool_factor = pool_factor
-        self.max_entries = max_entries
-        self._heights: dict[tuple[object, ...], _HeightSample | None] = {}
-        """Height samples by key; None for one without a grasp pose (`_height_geometry`)."""
-        self._moves: dict[tuple[object, ...], FloatArray | None] = {}
-
-    def _room(self) -> None:
-        if len(self._heights) >= self.max_entries:
-            self._heights.clear()
-            self._moves.clear()
-
-    def height_samples(
-        self,
-        scene: Scene,
-        ik: InverseKinematics,
-        options: GraspOptions,
-        space: JointSpace,
-        offset_index: int,
-        height_indices: Sequence[int],
-        lift: float,
-        depth: GraspDepth | None = None,
-        gate: GripperGate | None = None,
-    ) -> list[tuple[tuple[object, ...], _HeightSample]]:
-        """The (key, kinematics) of some height samples of one yaw, computed on first use.
-
-        `depth` sets how far past the OoI centre each grasp goes (`GraspOptions.beyond_centre`
-        without it).
-
-        The missing ones are solved together if `ik` is a `BatchIKSolver`. Those that `gate`
-        blocks (`m4m_core.planning.gripper_gate`: the obstacles of this call leave them no
-        grasp) are not solved, nor stored, and are left out.
-        """
-        keys = [
-            (
-                scene.ooi,
-                scene.immovables,
-                scene.pregrasp,
-                options,
-                offset_index,
-                height,
-                lift,
-                depth,
-            )
-            for height in height_indices
-        ]
-        missing = [
-            (key, k)
-            for key, k in zip(keys, height_indices, strict=True)
-            if key not in self._heights
-        ]
-        if missing:
-            self._room()
-            rngs = [np.random.default_rng([self.seed, offset_index, k]) for _, k in missing]
-            yaw_offset = options.yaw_offsets[offset_index]
-            drawn = [
-                _height_geometry(scene, options, rng, yaw_offset, lift, depth) for rng in rngs
-            ]
-            posed = [(k, g) for k, g in enumerate(drawn) if g is not None]
-            gated: set[int] = set()
-            if gate is not None and posed:
-                blocked = gate([poses[0] for _, (_, poses) in posed])
-                gated = {k for (k, _), hit in zip(posed, blocked.tolist(), strict=True) if hit}
-                posed = [(k, g) for k, g in posed if k not in gated]
-            targets = [poses[0] for _, (_, poses) in posed]
-            solve_rngs = [rngs[k] for k, _ in posed]
-            if isinstance(ik, BatchIKSolver):
-                solved = ik.solutions_many(targets, GRASP_FRAME, solve_rngs, options.ik_solutions)
-            else:
-                solved = [
-                    ik.solutions(target, GRASP_FRAME, rng, None, options.ik_solutions)
-                    for target, rng in zip(targets, solve_rngs, strict=True)
-                ]
-            found: dict[int, Sequence[FloatArray]] = {
-                k: sols for (k, _), sols in zip(posed, solved, strict=True)
-            }
-            for k, ((key, _), geometry) in enumerate(zip(missing, drawn, strict=True)):
-                if k in gated:
-                    continue
-                if geometry is None:
-                    self._heights[key] = None
-                    continue
-                yaw, poses = geometry
-                within = [np.asarray(q, dtype=np.float64) for q in found[k]]
-                self._heights[key] = _HeightSample(
-                    yaw, poses, tuple(q for q in within if space.within_limits(q))
-                )
-        stored = [(key, self._heights.get(key)) for key in keys]
-        return [(key, sample) for key, sample in stored if sample is not None]
-
-    def move(
-        self,
-        key: tuple[object, ...],
-        index: int,
-        to_lift: bool,
-        sample: _HeightSample,
-        kinematics: ForwardKinematics,
-        space: JointSpace,
-        options: GraspOptions,
-    ) -> FloatArray | None:
-        """A straight move of solution `index` of the height sample stored under `key`.
-
-        Returns:
-            (N, 7) states from the grasp state to the pre-grasp (`to_lift` False) or to the
-            lifted pose (`to_lift` True), in rad; None if the move is kinematically impossible.
-        """
-        move_key = (key, index, to_lift)
-        if move_key not in self._moves:
-            _, pregrasp, lifted = sample.poses
-            path = straight_line(
-                kinematics,
-                sample.solutions[index],
-                (lifted if to_lift else pregrasp).matrix(),
-                GRASP_FRAME,
-                space,
-                options.cartesian,
-            )
-            self._moves[move_key] = path.states if path.reached else None
-        return self._moves[move_key]
-
-
 def sample_grasps(
     scene: Scene,
     kinematics: ForwardKinematics,
@@ -522,7 +229,7 @@ def sample_grasps(
 
 
 def _grasps_of(
-    sample: _HeightSample,
+    sample: HeightSample,
     key: tuple[object, ...],
     memo: GraspMemo,
     tests: _Tests,
@@ -543,42 +250,6 @@ def _grasps_of(
             yield candidate
 
 
-def _height_geometry(
-    scene: Scene,
-    options: GraspOptions,
-    rng: np.random.Generator,
-    yaw_offset: float,
-    lift: float,
-    depth: GraspDepth | None,
-) -> tuple[float, tuple[Pose, Pose, Pose]] | None:
-    """(yaw, (grasp, pre-grasp, lifted poses)) of one height sample, drawn from `rng`.
-
-    With `depth`, the grasp frame goes only as deep as the gripper stays off the OoI, and the
-    sample has no grasp (None) where even the shallowest grasp touches it.
-    """
-    cx, cy, _ = scene.ooi.pose.position
-    yaw, (gx, gy) = approach_geometry(scene, options, rng, yaw_offset)
-    z = FLOOR_TOP_Z + float(rng.uniform(*options.height_range))
-    ahead: float | None = options.beyond_centre
-    if depth is not None:
-        static = [o for o in (*scene.shelf_parts, *scene.immovables) if o.id != scene.ooi_id]
-        ahead = depth.offset(
-            scene.ooi,
-            yaw,
-            z,
-            options.beyond_centre,
-            options.gripper_clearance,
-            options.max_standoff,
-            static,
-        )
-    if ahead is None:
-        return None
-    grasp = Pose.from_xyz_rpy(cx + ahead * math.cos(yaw), cy + ahead * math.sin(yaw), z, 0, 0, yaw)
-    pregrasp = grasp.with_position(gx, gy, z)
-    lifted = grasp.with_position(grasp.position[0], grasp.position[1], z + lift)
-    return yaw, (grasp, pregrasp, lifted)
-
-
 @dataclass(frozen=True, slots=True)
 class _Tests:
     """What turns one collision-free IK solution into a grasp (`_Tests.candidate`)."""
@@ -590,7 +261,7 @@ class _Tests:
     opening: GripperOpening | None
 
     def candidate(
-        self, memo: GraspMemo, key: tuple[object, ...], sample: _HeightSample, index: int
+        self, memo: GraspMemo, key: tuple[object, ...], sample: HeightSample, index: int
     ) -> GraspCandidate | None:
         """The grasp of solution `index` if its straight moves are free (and it has an opening).
 

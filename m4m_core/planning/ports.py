@@ -91,6 +91,31 @@ class InverseKinematics(Protocol):
 
 
 @runtime_checkable
+class BatchIKSolver(InverseKinematics, Protocol):
+    """An `InverseKinematics` port that also solves several targets in one call.
+
+    `m4m_core.planning.grasps.sample_grasps` hands it the height samples of a yaw together: the
+    first alone (a grasp is often found at once), then all the others.
+    `m4m_core.robot.ik.IKSolver.solve_many` takes the damped least-squares steps of all their
+    starts together, with the solutions of one target at a time (measured on the seven final
+    retrievals of the level-2/3 scenes 200000-200001 and 300000-300002 that found no grasp, which
+    the IK dominates: 46 % of the CPU time of solving one target at a time; runs of 1, 2, 4, 8, ...
+    or 1, 4, 16 samples were slower).
+    """
+
+    def solutions_many(
+        self,
+        targets: Sequence[Pose],
+        frame: str,
+        rngs: Sequence[np.random.Generator],
+        max_solutions: int,
+        seed_q: FloatArray | None = None,
+    ) -> list[Sequence[FloatArray]]:
+        """``solutions(target, frame, rng, seed_q, max_solutions)`` per target, the same values."""
+        ...
+
+
+@runtime_checkable
 class TolerantIK(Protocol):
     """An `InverseKinematics` that says how far its solutions' frames may miss their targets."""
 

@@ -14,10 +14,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from m4m_core.planning.cartesian import CartesianOptions, straight_line
-from m4m_core.planning.ports import (
-    ArmCollisionChecker,
-    CollisionWorld,
-)
+from m4m_core.planning.ports import ArmCollisionChecker, CollisionWorld
 from m4m_core.planning.push_ports import JointArray, PushPorts
 from m4m_core.robot.pr2 import TOOL_FRAME
 from m4m_core.scene.model import Scene

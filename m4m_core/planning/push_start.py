@@ -17,10 +17,10 @@ import numpy as np
 
 from m4m_core.geometry import Pose, quaternion_from_rpy
 from m4m_core.planning.cartesian import PoseJacobianKinematics
-from m4m_core.planning.grasps import BatchIKSolver
 from m4m_core.planning.gripper_gate import GripperGate
 from m4m_core.planning.ports import (
     ArmCollisionChecker,
+    BatchIKSolver,
     ForwardKinematics,
     WristReach,
 )

@@ -62,12 +62,8 @@ from m4m_core.deadline import Deadline
 from m4m_core.geometry import Pose
 from m4m_core.plan.model import JointTrajectory
 from m4m_core.planning.grasp_depth import GraspDepth, GripperGeometry
-from m4m_core.planning.grasps import (
-    GraspCandidate,
-    GraspMemo,
-    GripperOpening,
-    sample_grasps,
-)
+from m4m_core.planning.grasp_memo import GraspMemo
+from m4m_core.planning.grasps import GraspCandidate, GripperOpening, sample_grasps
 from m4m_core.planning.joint_planner import JointPlanner, JointSpace
 from m4m_core.planning.level_planner import LevelPlanner
 from m4m_core.planning.ports import (

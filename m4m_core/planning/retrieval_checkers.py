@@ -15,11 +15,7 @@ from numpy.typing import NDArray
 
 from m4m_core.collision.arm_world import Attachment
 from m4m_core.planning.joint_planner import JointSpace
-from m4m_core.planning.ports import (
-    ArmCollisionChecker,
-    BoolArray,
-    CollisionWorld,
-)
+from m4m_core.planning.ports import ArmCollisionChecker, BoolArray, CollisionWorld
 from m4m_core.scene.model import Scene
 
 FloatArray = NDArray[np.float64]

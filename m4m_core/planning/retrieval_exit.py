@@ -17,14 +17,9 @@ from numpy.typing import NDArray
 
 from m4m_core.geometry import Pose
 from m4m_core.planning.cartesian import straight_line
-from m4m_core.planning.grasps import (
-    GraspCandidate,
-)
+from m4m_core.planning.grasps import GraspCandidate
 from m4m_core.planning.joint_planner import JointSpace
-from m4m_core.planning.ports import (
-    ArmCollisionChecker,
-    ForwardKinematics,
-)
+from m4m_core.planning.ports import ArmCollisionChecker, ForwardKinematics
 from m4m_core.planning.retrieval_options import RetrievalOptions
 from m4m_core.robot.pr2 import GRASP_FRAME
 from m4m_core.scene.model import Scene

@@ -9,9 +9,7 @@ from dataclasses import dataclass, field
 
 from m4m_core.options import bound, check_options
 from m4m_core.planning.cartesian import CartesianOptions
-from m4m_core.planning.grasps import (
-    GraspOptions,
-)
+from m4m_core.planning.grasp_options import GraspOptions
 from m4m_core.planning.joint_planner import JointPlannerOptions
 from m4m_core.planning.level_planner import LevelPlannerOptions
 from m4m_core.planning.trajectory import TimingOptions
@@ -44,7 +42,7 @@ class RetrievalOptions:
             and 600 iterations found no path with any of its 20 grasps; 1200 find one.
         reuse_grasps: compute the grasp kinematics (IK solutions and straight moves) of an OoI
             placement once per planner and reuse them in later calls, from a generator seeded
-            by `grasp_seed` (`m4m_core.planning.grasps.GraspMemo`); the collision tests still
+            by `grasp_seed` (`m4m_core.planning.grasp_memo.GraspMemo`); the collision tests still
             run per call, and each call starts at a height drawn from its own generator. The
             memo only stores functions of the OoI placement, so results never depend on
             earlier calls. False (default) samples fresh grasps from each call's generator

@@ -58,9 +58,7 @@ import pybullet
 from pybullet_utils.bullet_client import BulletClient
 
 from m4m_core.geometry import Pose, Quaternion, Vector3
-from m4m_core.robot.pr2 import (
-    HOME_ARM_POSITIONS,
-)
+from m4m_core.robot.pr2 import HOME_ARM_POSITIONS
 from m4m_core.scene.model import ObjectKind, Scene
 from m4m_core.sim.world_build import (
     create_ground,

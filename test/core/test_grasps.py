@@ -11,18 +11,12 @@ import pytest
 
 from m4m_core.deadline import Deadline
 from m4m_core.geometry import Pose
-from m4m_core.planning.grasps import (
-    BatchIKSolver,
-    GraspCandidate,
-    GraspMemo,
-    GraspOptions,
-    GripperOpening,
-    approach_geometry,
-    available_lift,
-    sample_grasps,
-)
+from m4m_core.planning.grasp_memo import GraspMemo
+from m4m_core.planning.grasp_options import GraspOptions
+from m4m_core.planning.grasp_poses import approach_geometry, available_lift
+from m4m_core.planning.grasps import GraspCandidate, GripperOpening, sample_grasps
 from m4m_core.planning.joint_planner import JointSpace
-from m4m_core.planning.ports import ArmCollisionChecker
+from m4m_core.planning.ports import ArmCollisionChecker, BatchIKSolver
 from m4m_core.robot.kinematics import default_arm
 from m4m_core.robot.pr2 import GRASP_FRAME
 from m4m_core.scene.library import load_reference_scene

@@ -17,7 +17,8 @@ from numpy.typing import NDArray
 from m4m_core.collision.arm_exact import ExactArmChecker
 from m4m_core.deadline import Deadline
 from m4m_core.geometry import Pose
-from m4m_core.planning.grasps import GraspOptions, sample_grasps
+from m4m_core.planning.grasp_options import GraspOptions
+from m4m_core.planning.grasps import sample_grasps
 from m4m_core.planning.gripper_gate import gripper_gate
 from m4m_core.planning.push import PushOptions, plan_push
 from m4m_core.robot.ik import IKSolver

@@ -15,9 +15,8 @@ from numpy.typing import NDArray
 
 from m4m_core.deadline import Deadline
 from m4m_core.geometry import Pose
-from m4m_core.planning.grasps import BatchIKSolver
 from m4m_core.planning.joint_planner import JointPath, JointSpace
-from m4m_core.planning.ports import ArmCollisionChecker, WristReach
+from m4m_core.planning.ports import ArmCollisionChecker, BatchIKSolver, WristReach
 from m4m_core.planning.push import PushCandidate, PushFailure, PushOptions, plan_push
 from m4m_core.planning.push_path import (
     aabb_exit_point,
