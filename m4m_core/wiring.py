@@ -29,7 +29,7 @@ from m4m_core.sim.validator import Validator
 
 if TYPE_CHECKING:
     from m4m_core.baselines.dogar import DogarOptions, DogarPorts
-    from m4m_core.baselines.ompl_mamo import OmplMamoPorts
+    from m4m_core.baselines.ompl_mamo_types import OmplMamoPorts
     from m4m_core.baselines.selsim import SelSimOptions, SelSimPorts
     from m4m_core.planning.m4m.ports import RetrievalPort
 
@@ -44,9 +44,11 @@ from m4m_core.planning.m4m.stages import (
     ReseededPushPlanner,
     ReseededRetrieval,
 )
-from m4m_core.planning.push import FclObjectCollision, PushPlanner, PushPorts
+from m4m_core.planning.push import PushPlanner
+from m4m_core.planning.push_ports import FclObjectCollision, PushPorts
 from m4m_core.planning.push_validation import PushValidation
-from m4m_core.planning.retrieval import RetrievalOptions, RetrievalPlannerImpl
+from m4m_core.planning.retrieval import RetrievalPlannerImpl
+from m4m_core.planning.retrieval_options import RetrievalOptions
 from m4m_core.planning.simulator_pool import ProcessSimulatorPool
 from m4m_core.robot.ik import IKOptions, IKSolver
 from m4m_core.robot.kinematics import default_arm
@@ -98,7 +100,7 @@ class NumericIK:
     ) -> list[Sequence[FloatArray]]:
         """`solutions` for each target (its own generator), solved together (`solve_many`).
 
-        Makes this a `m4m_core.planning.grasps.BatchIKSolver`; the results are those of
+        Makes this a `m4m_core.planning.ports.BatchIKSolver`; the results are those of
         `solutions` target by target, every target with the seed ``seed_q``.
         """
         seeds = [seed_q] * len(targets)
@@ -283,7 +285,7 @@ def ompl_mamo_ports(
 
     The validators' PyBullet clients are closed on exit.
     """
-    from m4m_core.baselines.ompl_mamo import OmplMamoPorts
+    from m4m_core.baselines.ompl_mamo_types import OmplMamoPorts
 
     kinematics = default_arm()
     immovables = ArmCollisionWorld(kind='exact', padding=immovable_padding)

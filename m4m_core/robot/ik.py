@@ -3,7 +3,7 @@
 A numeric solver: damped least squares (Levenberg-Marquardt steps with fixed damping) on the
 geometric Jacobian, from many random starts solved together as one numpy batch, with the joints
 clipped to their limits after every step. It replaces the reference planner's KDL
-``ChainIkSolverPos_NR_JL`` with a free-angle search over the upper-arm roll (reference notes
+``ChainIkSolverPos_NR_JL`` with a free-angle search over the upper-arm roll (docs/reference.md
 §3.6): the random starts cover the redundancy the same way, and the distinct converged starts are
 the several solutions a caller may choose from. All randomness comes from the caller's generator.
 
@@ -16,7 +16,7 @@ all the starts costs about what a step of one batch did, since the kinematics ca
 each on average, in 36 % of the CPU time; solves that the first batch settles cost about the
 same as before). `IKSolver.solve_many` takes the steps of several targets' starts together.
 
-Why numeric rather than the analytic ``pr2-ikfast`` (40 µs a call, platform notes): ikfast solves
+Why numeric rather than the analytic ``pr2-ikfast`` (about 40 µs a call): ikfast solves
 only for ``r_gripper_tool_frame`` from ``base_link`` at given free joints (torso, upper-arm roll),
 its solutions are not limit-filtered, and it is a C++ extension built from an sdist on every user
 machine. This solver handles both frames, soft or hard limits and any torso height directly, has
@@ -54,7 +54,7 @@ IK_FRAMES = (GRASP_FRAME, TOOL_FRAME)
 """Frames the solver accepts targets for."""
 
 TORSO_RANGE = (0.0, 0.33)
-"""Hard limits of the torso lift in metres (reference notes §9.1)."""
+"""Hard limits of the torso lift in metres (docs/reference.md §9.1)."""
 
 
 class IKStatus(enum.Enum):

@@ -1,4 +1,4 @@
-"""Interaction constraints checked at every simulation step (design "Interaction constraints").
+"""Interaction constraints checked at every simulation step (docs/validator.md).
 
 docs/reference.md §2.4 and §12.6: an object may not tilt more than 25° from its spawn orientation,
 move faster than 1 m/s (the paper; the reference code instead bounds the angular speed about x
