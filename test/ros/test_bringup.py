@@ -102,7 +102,10 @@ def _alive(pid: int) -> bool:
 
 def _running_both(log: Path) -> bool:
     text = log.read_text()
-    return 'waiting for detections' in text and 'publishing 15 detections' in text
+    return (
+        'waiting for detections' in text
+        and re.search(r'publishing \d+ detections', text) is not None
+    )
 
 
 def test_a_dying_node_is_reported_and_the_rest_stopped(tmp_path: Path) -> None:
