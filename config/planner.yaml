@@ -15,6 +15,14 @@ planner:
     probe_directions: 8             # directions probed per failed object (0: off)
     probe_distance: 0.05            # m
     max_undone_pushes: 8            # pushes undone when CBS has no (untried) solution after them (0: never)
+    robust_worlds: 0                # perturbed worlds a push and the plan must also hold in (0: off)
+    robust_min_fraction: 1.0        # share of them that must hold
+    # the uncertainty model of the perturbed worlds (m4m_core.sim.uncertainty)
+    uncertainty.position_sigma: 0.003     # m, each of x and y
+    uncertainty.yaw_sigma: 0.03           # rad
+    uncertainty.mass_scale: [0.7, 1.3]
+    uncertainty.friction_scale: [0.8, 1.2]
+    uncertainty.max_redraws: 20
     # rad, the arm's start configuration (the home configuration, m4m_core.robot.pr2)
     start_q: [-1.68651, -0.184315, -1.67611, -1.66215, 0.285096, -0.658798, 1.41563]
     # PlannerNodeOptions (m4m_ros/nodes/planner.py): names are read at start (read-only).

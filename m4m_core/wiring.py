@@ -49,6 +49,7 @@ from m4m_core.planning.push_ports import FclObjectCollision, PushPorts
 from m4m_core.planning.push_validation import PushValidation
 from m4m_core.planning.retrieval import RetrievalPlannerImpl
 from m4m_core.planning.retrieval_options import RetrievalOptions
+from m4m_core.planning.robustness import robustness_for
 from m4m_core.planning.simulator_pool import ProcessSimulatorPool
 from m4m_core.robot.ik import IKOptions, IKSolver
 from m4m_core.robot.kinematics import default_arm
@@ -208,8 +209,19 @@ def default_ports(scene: Scene, options: M4MOptions) -> tuple[M4MPorts, PushVali
     """
     kinematics = default_arm()
     retrieval = RetrievalPlannerImpl(kinematics, NumericIK(), ArmCollisionWorld())
-    pool = ProcessSimulatorPool(functools.partial(Validator, scene), options.workers)
-    validation = PushValidation(pool, options.selection)
+    worlds, robustness = robustness_for(
+        scene,
+        options.uncertainty,
+        options.seed,
+        options.robust_worlds,
+        options.robust_min_fraction,
+    )
+    pool = ProcessSimulatorPool(
+        functools.partial(Validator, scene),
+        options.workers,
+        [functools.partial(Validator, world) for world in worlds],
+    )
+    validation = PushValidation(pool, options.selection, robustness=robustness)
     ports = M4MPorts(
         retrieval=ReseededRetrieval(retrieval),
         ngr=NgrFromRetrieval(kinematics),

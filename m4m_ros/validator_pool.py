@@ -53,6 +53,7 @@ class ValidatorNodePool:
         clients: the sim_validator clients, in preference order.
         timeout: timeout of one simulation call, seconds.
         executor: threads for the simulations of a batch side by side.
+        worlds: the perturbed worlds' initial scenes; world k is ``worlds[k - 1]``.
 
     Attributes:
         lost: the services that stopped answering (not used again by this pool).
@@ -66,6 +67,7 @@ class ValidatorNodePool:
         clients: Sequence[Client],
         timeout: float,
         executor: ThreadPoolExecutor,
+        worlds: Sequence[Scene] = (),
     ) -> None:
         self.remote = remote
         self.scene = scene
@@ -74,10 +76,10 @@ class ValidatorNodePool:
         self.lost: list[str] = []
         self.answered = {c.srv_name: 0 for c in self.clients}
         self._executor = executor
-        self._scene_msg = scene_to_msg(scene)
+        self._scene_msgs = [scene_to_msg(s) for s in (scene, *worlds)]
         self._lock = threading.Lock()
         self._submitted = 0
-        self._prefixes: dict[str, tuple[PlanStep, ...]] = {}
+        self._prefixes: dict[tuple[str, int], tuple[PlanStep, ...]] = {}
 
     @property
     def parallel(self) -> int:
@@ -88,13 +90,13 @@ class ValidatorNodePool:
         with self._lock:
             return [c for c in self.clients if c.srv_name not in self.lost]
 
-    def resumable_steps(self, steps: Sequence[PlanStep]) -> int:
+    def resumable_steps(self, steps: Sequence[PlanStep], world: int = 0) -> int:
         """See `SimulatorPool`: the committed steps the preferred instance last replayed."""
         alive = self._alive()
         if not alive:
             return 0
         with self._lock:
-            seen = self._prefixes.get(alive[0].srv_name, ())
+            seen = self._prefixes.get((alive[0].srv_name, world), ())
         shared = 0
         for mine, theirs in zip(steps[:-1], seen, strict=False):
             if mine != theirs:
@@ -113,11 +115,11 @@ class ValidatorNodePool:
             self._submitted += 1
         return self._executor.submit(self._push, task, slot)
 
-    def run(self, steps: Sequence[PlanStep]) -> SimulationReport:
+    def run(self, steps: Sequence[PlanStep], world: int = 0) -> SimulationReport:
         """See `SimulatorPool`: the whole plan on the first instance that answers."""
         *committed, last = steps
-        request = self._request(committed, last, {}, stop_at_first=False)
-        outcome = self._call(request, tuple(committed), 0)
+        request = self._request(committed, last, {}, world, stop_at_first=False)
+        outcome = self._call(request, tuple(committed), world, 0)
         return SimulationReport(
             violations=tuple(violation_from_msg(v) for v in outcome.violations),
             final_poses={p.id: pose_from_msg(p.pose) for p in outcome.final_poses},
@@ -135,9 +137,9 @@ class ValidatorNodePool:
 
     def _push(self, task: PushTask, slot: int) -> PushOutcome:
         push = PlanStep(StepKind.PUSH, task.trajectory, object_id=task.object_id)
-        request = self._request(task.committed, push, task.poses, stop_at_first=True)
+        request = self._request(task.committed, push, task.poses, task.world, stop_at_first=True)
         request.min_push_displacement = task.min_displacement
-        outcome = self._call(request, task.committed, slot)
+        outcome = self._call(request, task.committed, task.world, slot)
         poses = {p.id: pose_from_msg(p.pose) for p in outcome.final_poses}
         violations = tuple(violation_from_msg(v) for v in outcome.violations)
         if violations:
@@ -162,12 +164,13 @@ class ValidatorNodePool:
         committed: Sequence[PlanStep],
         step: PlanStep,
         poses: Any,
+        world: int,
         *,
         stop_at_first: bool,
     ) -> ValidateTrajectories.Request:
         trajectory = step.trajectory
         request = ValidateTrajectories.Request(
-            scene=self._scene_msg,
+            scene=self._scene_msgs[world],
             committed=[plan_step_to_msg(s) for s in committed],
             current_poses=[
                 ObjectPose(id=oid, pose=pose_to_msg(pose)) for oid, pose in sorted(poses.items())
@@ -188,7 +191,11 @@ class ValidatorNodePool:
         return request
 
     def _call(
-        self, request: ValidateTrajectories.Request, committed: tuple[PlanStep, ...], slot: int
+        self,
+        request: ValidateTrajectories.Request,
+        committed: tuple[PlanStep, ...],
+        world: int,
+        slot: int,
     ) -> Any:
         """The one outcome of a one-candidate request; fails over to the other instances."""
         while True:
@@ -212,6 +219,6 @@ class ValidatorNodePool:
                 msg = f'SimulatePush: {client.srv_name}: {response.error_message or "no outcome"}'
                 raise NodeUnavailableError(msg)
             with self._lock:
-                self._prefixes[client.srv_name] = committed
+                self._prefixes[client.srv_name, world] = committed
                 self.answered[client.srv_name] += 1
             return response.outcomes[0]

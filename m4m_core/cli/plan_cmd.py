@@ -23,6 +23,7 @@ from m4m_core.planning.status import PlanningStatus
 from m4m_core.render.figures import write_ngr_figure, write_sequence
 from m4m_core.scene.errors import SceneError
 from m4m_core.scene.library import load_scene
+from m4m_core.sim.uncertainty import UncertaintyOptions
 from m4m_core.wiring import plan_scene
 
 
@@ -57,6 +58,35 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         default='paper',
         help='objects tried in MAPF order (Algorithm 1) or one at random (reference code)',
     )
+    parser.add_argument(
+        '--robust-worlds',
+        type=int,
+        default=M4MOptions().robust_worlds,
+        metavar='K',
+        help='perturbed worlds every push and the final plan must also hold in (0-16; '
+        'default 0: the nominal world alone, as the paper)',
+    )
+    parser.add_argument(
+        '--robust-min-fraction',
+        type=float,
+        default=1.0,
+        metavar='F',
+        help='share of the perturbed worlds that must hold, in (0, 1] (default 1: all)',
+    )
+    parser.add_argument(
+        '--position-sigma',
+        type=float,
+        default=UncertaintyOptions().position_sigma,
+        metavar='M',
+        help="perturbed worlds: standard deviation of each object's x and y, m",
+    )
+    parser.add_argument(
+        '--yaw-sigma',
+        type=float,
+        default=UncertaintyOptions().yaw_sigma,
+        metavar='RAD',
+        help="perturbed worlds: standard deviation of each object's yaw, rad",
+    )
     parser.add_argument('--render', metavar='DIR', help='write PNG figures of the run here')
     parser.set_defaults(func=_main)
 
@@ -70,6 +100,11 @@ def _main(args: argparse.Namespace) -> int:
             object_order=args.object_order,
             candidates_per_push=args.candidates,
             workers=args.workers,
+            robust_worlds=args.robust_worlds,
+            robust_min_fraction=args.robust_min_fraction,
+            uncertainty=UncertaintyOptions(
+                position_sigma=args.position_sigma, yaw_sigma=args.yaw_sigma
+            ),
         )
         scene = load_scene(args.scene)
     except (SceneError, ValueError, OSError) as err:

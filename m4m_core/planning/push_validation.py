@@ -34,6 +34,7 @@ from m4m_core.deadline import Deadline
 from m4m_core.geometry import Pose
 from m4m_core.plan.model import PlanStep
 from m4m_core.planning.push import PushCandidate
+from m4m_core.planning.robustness import Estimate, Learn, Robustness
 from m4m_core.planning.simulator_pool import PushTask, SimulatorPool
 from m4m_core.sim.report import PushOutcome, SimulationReport
 
@@ -128,6 +129,8 @@ class PushValidation:
         pool: where the simulations run (closed with this object).
         selection: ``'first'`` or ``'closest'`` (module docstring).
         min_displacement: least displacement of the pushed object of a valid push, metres.
+        robustness: the perturbed worlds a push or plan must also hold in (robust validation,
+            `m4m_core.planning.robustness`); None: the nominal world alone (the paper).
     """
 
     def __init__(
@@ -135,6 +138,7 @@ class PushValidation:
         pool: SimulatorPool,
         selection: Selection = 'first',
         min_displacement: float = MIN_DISPLACEMENT,
+        robustness: Robustness | None = None,
     ) -> None:
         if selection not in ('first', 'closest'):
             msg = f"selection must be 'first' or 'closest', got {selection!r}"
@@ -142,6 +146,7 @@ class PushValidation:
         self.pool = pool
         self.selection: Selection = selection
         self.min_displacement = min_displacement
+        self.robustness = robustness if robustness is not None and robustness.worlds else None
         self._slowness = INITIAL_SLOWNESS
 
     def close(self) -> None:
@@ -165,7 +170,14 @@ class PushValidation:
             return None
         report = self.pool.run(steps)
         self._learn(report.simulated_time - report.resumed_time, report.wall_time)
-        return report
+        if self.robustness is None or not report.ok:
+            return report
+        return self.robustness.check_plan(self.pool, steps, report, deadline, self._cost)
+
+    @property
+    def _cost(self) -> tuple[Estimate, Learn, float]:
+        """What the robustness checks need to respect the deadline and learn the slowness."""
+        return self.expected_wall_time, self._learn, TIME_MARGIN
 
     def expected_wall_time(self, steps: Sequence[PlanStep]) -> float:
         """Wall time a simulation of ``steps`` is expected to take, seconds.
@@ -205,32 +217,82 @@ class PushValidation:
             )
             for c in candidates
         ]
+        checked: set[int] = set()
         if self.pool.parallel == 1 or len(candidates) <= 1:
-            outcomes, simulated, timed_out = self._serial(tasks, deadline)
+            outcomes, simulated, timed_out = self._serial(tasks, deadline, checked)
         else:
             outcomes, simulated, timed_out = self._parallel(tasks, deadline)
         # A 'closest' choice needs every result: a partial set would make it timing-dependent.
         complete = not (timed_out and self.selection == 'closest')
-        chosen = choose(candidates, outcomes, self.selection) if complete else None
+        chosen = None
+        if complete:
+            chosen, extra, late = self._robust_choice(
+                candidates, tasks, outcomes, checked, deadline
+            )
+            simulated, timed_out = simulated + extra, timed_out or late
         elapsed = time.perf_counter() - started
         return ValidationResult(chosen, outcomes, simulated, elapsed, timed_out and chosen is None)
 
     def _serial(
-        self, tasks: Sequence[PushTask], deadline: Deadline
+        self, tasks: Sequence[PushTask], deadline: Deadline, checked: set[int]
     ) -> tuple[dict[int, PushOutcome], int, bool]:
-        """One candidate at a time, each only if its expected time fits (`TIME_MARGIN`)."""
+        """One candidate at a time, each only if its expected time fits (`TIME_MARGIN`).
+
+        With ``'first'`` and robust validation, a nominally valid candidate is judged in the
+        perturbed worlds at once (its index joins ``checked``), and the next one is tried if
+        it does not hold there.
+        """
         outcomes: dict[int, PushOutcome] = {}
+        simulated = 0
         for index, task in enumerate(tasks):
             steps = task.steps
             expected = self.expected_wall_time(steps[self.pool.resumable_steps(steps) :])
             if deadline.expired or expected * TIME_MARGIN > deadline.remaining:
-                return outcomes, len(outcomes), True
+                return outcomes, simulated, True
             outcome = self.pool.simulate(task)
+            simulated += 1
             self._learn(outcome.simulated_time - outcome.resumed_time, outcome.wall_time)
+            if outcome.valid and self.selection == 'first' and self.robustness is not None:
+                judged, count = self.robustness.check_push(
+                    self.pool, task, outcome, deadline, self._cost
+                )
+                simulated += count
+                if judged is None:
+                    return outcomes, simulated, True
+                outcome = judged
+                checked.add(index)
             outcomes[index] = outcome
             if outcome.valid and self.selection == 'first':
                 break
-        return outcomes, len(outcomes), False
+        return outcomes, simulated, False
+
+    def _robust_choice(
+        self,
+        candidates: Sequence[PushCandidate],
+        tasks: Sequence[PushTask],
+        outcomes: dict[int, PushOutcome],
+        checked: set[int],
+        deadline: Deadline,
+    ) -> tuple[int | None, int, bool]:
+        """The choice among the outcomes, each chosen one judged in the perturbed worlds.
+
+        Returns:
+            The chosen index (None: none holds), the simulations run, and whether one would
+            not have fitted in the time left.
+        """
+        simulated = 0
+        while True:
+            index = choose(candidates, outcomes, self.selection)
+            if index is None or self.robustness is None or index in checked:
+                return index, simulated, False
+            judged, count = self.robustness.check_push(
+                self.pool, tasks[index], outcomes[index], deadline, self._cost
+            )
+            simulated += count
+            if judged is None:
+                return None, simulated, True
+            outcomes[index] = judged
+            checked.add(index)
 
     def _parallel(
         self, tasks: Sequence[PushTask], deadline: Deadline
@@ -246,7 +308,7 @@ class PushValidation:
                 except concurrent.futures.TimeoutError:
                     timed_out = True
                     break
-                if outcomes[index].valid and self.selection == 'first':
+                if outcomes[index].valid and self.selection == 'first' and not self.robustness:
                     break
         finally:
             for future in futures:

@@ -70,6 +70,8 @@ class PushTask:
         poses: every non-shelf object's pose after the committed pushes; the pushed object's
             displacement is measured from here, and a first push starts from these poses.
         min_displacement: least displacement of the pushed object of a valid push, metres.
+        world: the world simulated: 0 the nominal scene, k > 0 the k-th perturbed one
+            (`m4m_core.sim.uncertainty`).
     """
 
     committed: tuple[PlanStep, ...]
@@ -77,6 +79,7 @@ class PushTask:
     object_id: int
     poses: Mapping[int, Pose]
     min_displacement: float
+    world: int = 0
 
     @property
     def steps(self) -> tuple[PlanStep, ...]:
@@ -112,7 +115,7 @@ class SimulatorPool(Protocol):
         """How many simulations run side by side (1: `PushValidation` sends one at a time)."""
         ...
 
-    def resumable_steps(self, steps: Sequence[PlanStep]) -> int:
+    def resumable_steps(self, steps: Sequence[PlanStep], world: int = 0) -> int:
         """How many leading steps the simulator of the next `simulate` or `run` would resume."""
         ...
 
@@ -124,8 +127,8 @@ class SimulatorPool(Protocol):
         """Start one candidate's simulation beside others; cancelling the future skips it."""
         ...
 
-    def run(self, steps: Sequence[PlanStep]) -> SimulationReport:
-        """Simulate a whole plan from the scene's initial state, reporting every violation."""
+    def run(self, steps: Sequence[PlanStep], world: int = 0) -> SimulationReport:
+        """Simulate a whole plan from a world's initial state, reporting every violation."""
         ...
 
     def close(self) -> None:
@@ -137,18 +140,24 @@ class ProcessSimulatorPool:
     """`SimulatorPool` in this process, with worker processes for batches side by side.
 
     Args:
-        factory: builds a simulator: once for this process (on first use), and once per
-            worker process when a batch is first submitted.
+        factory: builds the nominal world's simulator: once for this process (on first use),
+            and once per worker process that simulates it.
         workers: simulations side by side (>= 1; 1: no worker processes).
+        worlds: builds the simulator of perturbed world k at index k - 1, the same way.
     """
 
-    def __init__(self, factory: SimulatorFactory, workers: int = 1) -> None:
+    def __init__(
+        self,
+        factory: SimulatorFactory,
+        workers: int = 1,
+        worlds: Sequence[SimulatorFactory] = (),
+    ) -> None:
         if workers < 1:
             msg = f'ProcessSimulatorPool.workers must be >= 1, got {workers}'
             raise ValueError(msg)
-        self._factory = factory
+        self._factories = (factory, *worlds)
         self._workers = workers
-        self._simulator: ResumingSimulator | None = None
+        self._simulators: dict[int, ResumingSimulator] = {}
         self._pool: concurrent.futures.ProcessPoolExecutor | None = None
 
     @property
@@ -156,18 +165,16 @@ class ProcessSimulatorPool:
         """The number of worker processes a batch is spread over."""
         return self._workers
 
-    def _local(self) -> ResumingSimulator:
-        if self._simulator is None:
-            self._simulator = self._factory()
-        return self._simulator
+    def _local(self, world: int) -> ResumingSimulator:
+        return _simulator_of(self._simulators, self._factories, world)
 
-    def resumable_steps(self, steps: Sequence[PlanStep]) -> int:
-        """See `SimulatorPool`: this process's simulator answers."""
-        return self._local().resumable_steps(steps)
+    def resumable_steps(self, steps: Sequence[PlanStep], world: int = 0) -> int:
+        """See `SimulatorPool`: this process's simulator of the world answers."""
+        return self._local(world).resumable_steps(steps)
 
     def simulate(self, task: PushTask) -> PushOutcome:
-        """See `SimulatorPool`: simulated by this process's simulator."""
-        return evaluate(self._local(), task)
+        """See `SimulatorPool`: simulated by this process's simulator of the task's world."""
+        return evaluate(self._local(task.world), task)
 
     def submit(self, task: PushTask) -> concurrent.futures.Future[PushOutcome]:
         """See `SimulatorPool`: simulated by a worker process."""
@@ -176,33 +183,48 @@ class ProcessSimulatorPool:
                 max_workers=self._workers,
                 mp_context=multiprocessing.get_context('spawn'),
                 initializer=_init_worker,
-                initargs=(self._factory,),
+                initargs=(self._factories,),
             )
         return self._pool.submit(_simulate, task)
 
-    def run(self, steps: Sequence[PlanStep]) -> SimulationReport:
-        """See `SimulatorPool`: simulated by this process's simulator."""
-        return self._local().run(steps)
+    def run(self, steps: Sequence[PlanStep], world: int = 0) -> SimulationReport:
+        """See `SimulatorPool`: simulated by this process's simulator of the world."""
+        return self._local(world).run(steps)
 
     def close(self) -> None:
         """Stop the workers: pending simulations are cancelled, running ones finish unwaited."""
         if self._pool is not None:
             self._pool.shutdown(wait=False, cancel_futures=True)
             self._pool = None
-        self._simulator = None
+        self._simulators = {}
 
 
-_worker_simulator: ResumingSimulator | None = None
-"""The simulator of this worker process (built by `_init_worker`)."""
+def _simulator_of(
+    built: dict[int, ResumingSimulator], factories: Sequence[SimulatorFactory], world: int
+) -> ResumingSimulator:
+    """The simulator of ``world`` among ``built``, built by its factory on first use."""
+    if not 0 <= world < len(factories):
+        msg = f'world {world} is not simulated here (worlds 0-{len(factories) - 1})'
+        raise ValueError(msg)
+    if world not in built:
+        built[world] = factories[world]()
+    return built[world]
 
 
-def _init_worker(factory: SimulatorFactory) -> None:
-    global _worker_simulator  # one simulator per worker process, by design
-    _worker_simulator = factory()
+_worker_factories: tuple[SimulatorFactory, ...] = ()
+"""The world factories of this worker process (set by `_init_worker`)."""
+
+_worker_simulators: dict[int, ResumingSimulator] = {}
+"""The simulators this worker process built, by world."""
+
+
+def _init_worker(factories: tuple[SimulatorFactory, ...]) -> None:
+    global _worker_factories  # one set of simulators per worker process, by design
+    _worker_factories = factories
 
 
 def _simulate(task: PushTask) -> PushOutcome:
-    if _worker_simulator is None:
+    if not _worker_factories:
         msg = 'pool worker used before its initializer ran'
         raise RuntimeError(msg)
-    return evaluate(_worker_simulator, task)
+    return evaluate(_simulator_of(_worker_simulators, _worker_factories, task.world), task)

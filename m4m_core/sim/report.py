@@ -104,6 +104,9 @@ class PushStatus(enum.Enum):
     """A constraint was violated."""
     NOT_MOVED = 'not_moved'
     """No violation, but the pushed object moved less than the minimum displacement."""
+    NOT_ROBUST = 'not_robust'
+    """Valid in the nominal world, but violated constraints in too many perturbed worlds
+    (`m4m_core.planning.push_validation`); the violations are those of one such world."""
 
 
 @dataclass(frozen=True, slots=True)

@@ -67,8 +67,10 @@ from m4m_core.planning.m4m.options import M4MOptions
 from m4m_core.planning.m4m.ports import M4MPorts
 from m4m_core.planning.m4m.results import M4MResult
 from m4m_core.planning.push_validation import PushValidation
+from m4m_core.planning.robustness import robustness_for
 from m4m_core.planning.status import PlanningStatus
 from m4m_core.scene.model import ObjectKind, Scene
+from m4m_core.sim.uncertainty import UncertaintyOptions
 from m4m_ros.action_client import LockedActionClient
 from m4m_ros.conversions import (
     MessageError,
@@ -90,10 +92,13 @@ from m4m_ros.remote_ports import (
 from m4m_ros.status_codes import planning_code
 from m4m_ros.validator_pool import ValidatorNodePool
 
-NODE_EXCLUDED_OPTIONS = frozenset({'budget', 'seed', 'algorithm', 'push', 'workers'})
+NODE_EXCLUDED_OPTIONS = frozenset(
+    {'budget', 'seed', 'algorithm', 'push', 'workers', 'uncertainty'}
+)
 """`M4MOptions` fields that are not parameters of this node: the budget, seed and algorithm come
 with each request; PlanPush's options are the arm_planner's (``push.*``); ``workers`` sizes the
-in-process simulator pool, and this node simulates on the sim_validator nodes it finds."""
+in-process simulator pool, and this node simulates on the sim_validator nodes it finds; the
+uncertainty model's fields are the parameters ``uncertainty.*``."""
 R = Retrieve.Result
 
 
@@ -161,6 +166,7 @@ class PlannerNode(Node):
         super().__init__('planner')
         self._log = self.get_logger()  # type: ignore[no-untyped-call]  # rclpy's Node.get_logger has no annotations
         declare_options(self, M4MOptions, exclude=NODE_EXCLUDED_OPTIONS)
+        declare_options(self, UncertaintyOptions, 'uncertainty.')
         wiring = declare_options(self, PlannerNodeOptions)
         self._group = ReentrantCallbackGroup()
         self._busy = threading.Lock()
@@ -351,6 +357,7 @@ class PlannerNode(Node):
             configured = options_from_params(self, M4MOptions, exclude=NODE_EXCLUDED_OPTIONS)
             return dataclasses.replace(
                 configured,
+                uncertainty=options_from_params(self, UncertaintyOptions, 'uncertainty.'),
                 budget=budget,
                 seed=request.seed,
                 algorithm=request.algorithm,  # type: ignore[arg-type]  # checked against the Literal just above
@@ -389,14 +396,22 @@ class PlannerNode(Node):
             scene = dataclasses.replace(scene, ooi_id=request.object_id, pregrasp=None)
         retrieval = RemoteRetrieval(remote, self._arm_retrieval)
         mapf = RemoteMapf(remote, self._mapf)
+        worlds, robustness = robustness_for(
+            scene,
+            options.uncertainty,
+            options.seed,
+            options.robust_worlds,
+            options.robust_min_fraction,
+        )
         pool = ValidatorNodePool(
             remote,
             scene,
             self._validators(settings.validators, settings.discovery_timeout),
             settings.validation_timeout,
             self._pool,
+            worlds,
         )
-        core = PushValidation(pool, options.selection, settings.min_push_displacement)
+        core = PushValidation(pool, options.selection, settings.min_push_displacement, robustness)
         validation = FeedbackValidation(core, progress)
         ports = M4MPorts(
             retrieval, retrieval, mapf, RemotePushPlanner(remote, self._arm_push), validation

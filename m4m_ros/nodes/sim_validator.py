@@ -53,8 +53,9 @@ from m4m_ros.nodes import run_node
 from m4m_ros.params import declare_options
 from m4m_ros.requests import RequestError, answer, request_scene, start_positions, time_budget
 
-CACHED_SCENES = 4
-"""Validators (one PyBullet world each) kept for reuse, most recently used first."""
+CACHED_SCENES = 12
+"""Validators (one PyBullet world each) kept for reuse, most recently used first: a planning
+run uses one per world, its nominal scene and each perturbed copy."""
 
 MOVED_DISTANCE = 1e-3
 """An object counts as moved if its centre ends farther than this from its scene pose, metres."""

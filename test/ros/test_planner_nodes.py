@@ -301,6 +301,11 @@ def _set_planner_parameter(client: Client, name: str, value: ParameterValue) -> 
     return result
 
 
+def zero_int() -> ParameterValue:
+    """An integer parameter value of 0."""
+    return ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=0)
+
+
 def test_planner_parameters_are_the_option_fields_and_bad_values_are_refused(
     client: Client,
 ) -> None:
@@ -337,6 +342,15 @@ def test_planner_parameters_are_the_option_fields_and_bad_values_are_refused(
     rejected = _set_planner_parameter(client, 'discovery_timeout', zero)
     assert not rejected.successful
     assert rejected.reason == 'PlannerNodeOptions.discovery_timeout must be > 0 s, got 0.0'
+    # Robust validation: K and the uncertainty model are parameters, bounded like the options.
+    many = ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=17)
+    assert not _set_planner_parameter(client, 'robust_worlds', many).successful
+    negative_sigma = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=-0.001)
+    rejected = _set_planner_parameter(client, 'uncertainty.position_sigma', negative_sigma)
+    assert not rejected.successful and 'position_sigma' in rejected.reason
+    two = ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=2)
+    assert _set_planner_parameter(client, 'robust_worlds', two).successful
+    assert _set_planner_parameter(client, 'robust_worlds', zero_int()).successful
     read_only = _set_planner_parameter(client, 'scene_topic', string('/elsewhere'))
     assert not read_only.successful  # read at start: changing it later would do nothing
     assert _set_planner_parameter(client, 'object_order', string('paper')).successful

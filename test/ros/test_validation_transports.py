@@ -3,8 +3,10 @@
 `PushValidation` decides what is simulated and what is chosen; only the `SimulatorPool` differs:
 `ProcessSimulatorPool` in this process, `ValidatorNodePool` over two sim_validator processes on
 real DDS. Level-3 problem 300004 (three pushes with seed 0) is planned with both, and the plan
-files must be identical byte for byte. A second test sends a batch of two candidates side by side
-to both instances, after a committed push, and checks the outcomes equal the in-process ones.
+files must be identical byte for byte; so must 100000's with robust validation in two perturbed
+worlds, simulated by the sim_validators as scenes of their own. A further test sends a batch of
+two candidates side by side to both instances, after a committed push, and checks the outcomes
+equal the in-process ones.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ from m4m_core.planning.m4m.loop import plan_m4m
 from m4m_core.planning.m4m.options import M4MOptions
 from m4m_core.planning.push import PushCandidate
 from m4m_core.planning.push_validation import PushValidation
+from m4m_core.planning.robustness import robustness_for
 from m4m_core.planning.simulator_pool import ProcessSimulatorPool
 from m4m_core.robot.pr2 import HOME_ARM_POSITIONS
 from m4m_core.scene.library import load_reference_scene
@@ -97,6 +100,39 @@ def test_a_level_3_plan_is_the_same_byte_for_byte_on_both_transports(
     (tmp_path / 'local.json').write_text(plan_to_json(local.plan))
     (tmp_path / 'ros.json').write_text(plan_to_json(over_ros.plan))
     assert (tmp_path / 'ros.json').read_bytes() == (tmp_path / 'local.json').read_bytes()
+
+
+def test_robust_validation_over_ros_gives_the_in_process_plan(
+    client: tuple[SpinningNode, list[Any]], tmp_path: Path
+) -> None:
+    scene = load_reference_scene('100000')
+    options = M4MOptions(budget=120.0, seed=0, robust_worlds=2)
+    ports, validation = default_ports(scene, options)
+    assert validation.robustness is not None
+    with validation:
+        local = plan_m4m(scene, ports, options)
+    assert local.succeeded, local.message
+
+    worlds, robustness = robustness_for(scene, options.uncertainty, 0, 2, 1.0)
+    ports, unused = default_ports(scene, options)
+    unused.close()
+    with ThreadPoolExecutor(4) as executor:
+        node, clients = client
+        remote = Remote(node.node, Progress(), margin=10.0, discovery=30.0)
+        pool = ValidatorNodePool(remote, scene, clients, 120.0, executor, worlds)
+        over_ros = plan_m4m(
+            scene,
+            dataclasses.replace(
+                ports, push_validation=PushValidation(pool, 'first', robustness=robustness)
+            ),
+            options,
+        )
+    assert over_ros.succeeded, over_ros.message
+    # Each push and the final plan went to the two perturbed worlds as well.
+    assert over_ros.stats.pushes_simulated > 2 * sum(
+        1 for s in over_ros.plan.steps if s.kind is StepKind.PUSH
+    )
+    assert plan_to_json(over_ros.plan) == plan_to_json(local.plan)
 
 
 def _pushes(scene: Scene, q: np.ndarray, count: int) -> list[PushCandidate]:

@@ -10,6 +10,7 @@ from m4m_core.options import bound, check_options
 from m4m_core.planning.push import PushOptions
 from m4m_core.planning.push_validation import Selection
 from m4m_core.robot.pr2 import HOME_ARM_POSITIONS
+from m4m_core.sim.uncertainty import UncertaintyOptions
 
 Algorithm = Literal['m4m', 'm4m_hat']
 ObjectOrder = Literal['paper', 'random']
@@ -75,6 +76,11 @@ class M4MOptions:
             rounds, 4 pushes committed); with it the problem was solved in 89-92 s.)
         push: PlanPush parameters.
         start_q: the arm's start configuration, radians (default the home configuration).
+        robust_worlds: perturbed worlds a push and the final plan must also hold in (robust
+            validation, `m4m_core.planning.robustness`; 0-16, 0 off: the paper's one nominal
+            world). The worlds are drawn from ``seed`` with `uncertainty`. Our addition.
+        robust_min_fraction: the share of the perturbed worlds that must hold, in (0, 1].
+        uncertainty: the uncertainty model the perturbed worlds are drawn from.
     """
 
     budget: float = field(default=120.0, metadata=bound(unit='s', min=0.0, min_exclusive=True))
@@ -99,6 +105,11 @@ class M4MOptions:
     )
     max_undone_pushes: int = field(default=8, metadata=bound(min=0))
     push: PushOptions = field(default_factory=PushOptions)
+    robust_worlds: int = field(default=0, metadata=bound(min=0, max=16))
+    robust_min_fraction: float = field(
+        default=1.0, metadata=bound(min=0.0, min_exclusive=True, max=1.0)
+    )
+    uncertainty: UncertaintyOptions = field(default_factory=UncertaintyOptions)
     start_q: tuple[float, ...] = field(
         default=HOME_ARM_POSITIONS, metadata=bound(unit='rad', length=len(HOME_ARM_POSITIONS))
     )
