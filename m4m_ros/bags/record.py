@@ -5,8 +5,11 @@
 
 Waits until every topic has a publisher (its type comes from the graph), then records raw CDR
 from ``raw=True`` subscriptions, stamped with the receive time, until ``--duration`` has passed
-or SIGINT/SIGTERM. The subscription matches the publishers: reliable unless one is best effort,
-transient local (so latched messages are recorded too) if all are. Types are registered from
+or SIGINT/SIGTERM. Received messages reach the disk at least every `FLUSH_PERIOD` (0.5 s), so a
+recorder killed outright (SIGKILL) loses only the last moments: ``m4m_bag_reindex OUTPUT`` then
+writes the missing ``metadata.yaml`` (and closes the MCAP file). The subscription matches the
+publishers: reliable unless one is best effort, transient local (so latched messages are
+recorded too) if all are. Types are registered from
 the standard Jazzy typestore and our ``.msg`` files (`m4m_ros.bags.typestore_for`).
 """
 
@@ -25,6 +28,8 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.utilities import remove_ros_args, try_shutdown
 from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.rosbag2.storage_mcap import McapWriter
+from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
 
 from m4m_ros.bags import BagError, bag_qos, message_class, typestore_for
 from m4m_ros.shutdown import STOP_POLL, init_ros, running
@@ -32,6 +37,24 @@ from m4m_ros.shutdown import STOP_POLL, init_ros, running
 STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
 BAG_VERSION: Literal[9] = 9
 """rosbag2 metadata version written (Jazzy's)."""
+FLUSH_PERIOD = 0.5
+"""Seconds between flushes of the received messages to disk (what a SIGKILL can lose)."""
+
+
+def flush(writer: Writer) -> None:
+    """Put every message written so far on disk, readable after a kill of the process.
+
+    MCAP: the pending chunk is closed (with its message indexes) and the file flushed; sqlite3:
+    the transaction is committed. `rosbags`' Writer only does this when it closes, so its
+    storage writer is reached directly. ``m4m_bag_reindex`` makes a killed bag whole again.
+    """
+    storage = writer.storage
+    if isinstance(storage, McapWriter):
+        if storage.chunk.msgs:
+            storage.close_chunk()
+        storage.bio.flush()
+    elif isinstance(storage, Sqlite3Writer):
+        storage.conn.commit()
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -145,9 +168,14 @@ def record(
             node.record(writer, types, store)
             log.info(f'recording {sorted(types)} into {output} ({storage})')
             end = time.monotonic() + duration if duration > 0 else None
+            flushed = time.monotonic()
+            flush(writer)
             try:
                 while running() and (end is None or time.monotonic() < end):
                     executor.spin_once(timeout_sec=STOP_POLL)
+                    if time.monotonic() - flushed >= FLUSH_PERIOD:
+                        flush(writer)
+                        flushed = time.monotonic()
             except (KeyboardInterrupt, ExternalShutdownException):
                 pass
         log.info(f'wrote {output}: {node.counts}')
