@@ -1,4 +1,4 @@
-"""m4m_bag_reindex: rebuild a bag's metadata.yaml from its storage files (after a killed recording).
+"""m4m_bag_reindex: rebuild a killed bag's metadata.yaml from its storage files.
 
     m4m_bag_reindex BAG
 
@@ -112,7 +112,9 @@ def reindex(bag: Path) -> dict[str, int]:
             raise BagError(msg) from None
         count = meta.message_count
         start = meta.start_time if count else 0
-        entries.append((start, path.name, max(0, meta.end_time - 1 - start) if count else 0, count))
+        entries.append(
+            (start, path.name, max(0, meta.end_time - 1 - start) if count else 0, count)
+        )
         for connection in connections:
             key = (connection.topic, connection.msgtype)
             if key not in topics:

@@ -43,7 +43,10 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument('--loop', action='store_true', help='replay until SIGINT')
     parser.add_argument('--topics', nargs='+', default=None, help='only these topics')
     parser.add_argument(
-        '--start-offset', type=float, default=0.0, help='skip this many seconds after the first message'
+        '--start-offset',
+        type=float,
+        default=0.0,
+        help='skip this many seconds after the first message',
     )
     parser.add_argument(
         '--delay', type=float, default=1.0, help='seconds to wait before the first message'

@@ -14,7 +14,7 @@ import heapq
 import sqlite3
 import struct
 import sys
-from collections.abc import Iterable, Iterator
+from collections.abc import Generator, Iterable, Iterator
 from contextlib import ExitStack
 from pathlib import Path
 from types import TracebackType
@@ -142,7 +142,7 @@ class BagSource:
 
     def messages(
         self, keys: Iterable[TopicKey], start: int | None = None
-    ) -> Iterator[tuple[int, TopicKey, bytes]]:
+    ) -> Generator[tuple[int, TopicKey, bytes], None, None]:
         """Timestamp [ns], topic and raw CDR of every message on ``keys``, in time order.
 
         Args:

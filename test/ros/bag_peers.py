@@ -3,16 +3,17 @@
     python bag_peers.py listen OUT.jsonl --topics /topic /rosout [--idle 3]
     python bag_peers.py talk --topic /chatter --rate 20
 
-``listen`` writes one JSON line per message (topic, receive time [s since the epoch], and for ``std_msgs/String`` its data, for
-``rcl_interfaces/Log`` the logger name and text) and flushes it at once; after its first message
-it exits 0 once no message came for ``--idle`` seconds, or on SIGINT/SIGTERM. It prints
-``ready`` when its subscriptions exist. ``talk`` publishes ``String`` messages ``0``, ``1``, ...
-at ``--rate`` Hz until stopped.
+``listen`` writes one JSON line per message (topic, receive time [s since the epoch], and for
+``std_msgs/String`` its data, for ``rcl_interfaces/Log`` the logger name and text) and flushes
+it at once; after its first message it exits 0 once no message came for ``--idle`` seconds, or
+on SIGINT/SIGTERM. It prints ``ready`` when its subscriptions exist. ``talk`` publishes
+``String`` messages ``0``, ``1``, ... at ``--rate`` Hz until stopped.
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import signal
 import sys
@@ -21,11 +22,12 @@ from pathlib import Path
 from typing import Any
 
 import rclpy
+import rclpy.utilities
 from rcl_interfaces.msg import Log
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 
-STOP = []
+STOP: list[bool] = []
 
 
 def _stop(*_: Any) -> None:
@@ -34,7 +36,7 @@ def _stop(*_: Any) -> None:
 
 def listen(out: Path, topics: list[str], idle: float) -> None:
     node = rclpy.create_node('m4m_bag_listener')
-    qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+    qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)  # type: ignore[no-untyped-call]  # rclpy's QoSProfile.__init__ has no annotations
     last = [0.0]
     with out.open('w', encoding='utf-8') as file:
 
@@ -50,11 +52,11 @@ def listen(out: Path, topics: list[str], idle: float) -> None:
 
         for topic in topics:
             msg_type = Log if topic == '/rosout' else String
-            node.create_subscription(msg_type, topic, lambda m, t=topic: write(t, m), qos)
+            node.create_subscription(msg_type, topic, functools.partial(write, topic), qos)
         print('ready', flush=True)
         while not STOP and not (last[0] and time.monotonic() - last[0] > idle):
             rclpy.spin_once(node, timeout_sec=0.05)
-    node.destroy_node()
+    node.destroy_node()  # type: ignore[no-untyped-call]  # rclpy's Node.destroy_node has no annotations
 
 
 def talk(topic: str, rate: float) -> None:
@@ -68,7 +70,7 @@ def talk(topic: str, rate: float) -> None:
         next_time += 1.0 / rate
         while not STOP and time.monotonic() < next_time:
             rclpy.spin_once(node, timeout_sec=max(0.0, min(0.01, next_time - time.monotonic())))
-    node.destroy_node()
+    node.destroy_node()  # type: ignore[no-untyped-call]  # rclpy's Node.destroy_node has no annotations
 
 
 def main() -> int:
@@ -91,7 +93,7 @@ def main() -> int:
         else:
             talk(options.topic, options.rate)
     finally:
-        rclpy.try_shutdown()
+        rclpy.utilities.try_shutdown()
     return 0
 
 

@@ -12,7 +12,6 @@ import shutil
 import struct
 import subprocess
 import sys
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -20,11 +19,11 @@ import pytest
 
 pytest.importorskip('rclpy')
 
-from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer  # noqa: E402
-from rosbags.typesys import Stores, get_typestore  # noqa: E402
-from ruamel.yaml import YAML  # noqa: E402
+from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
+from rosbags.typesys import Stores, get_typestore
+from ruamel.yaml import YAML
 
-from m4m_ros.bags.source import BagSource, TopicKey  # noqa: E402
+from m4m_ros.bags.source import BagSource, TopicKey
 
 REPO = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
@@ -38,7 +37,7 @@ T0 = 1_700_000_000_000_000_000
 
 
 @pytest.fixture(scope='module')
-def env(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, str]]:
+def env(tmp_path_factory: pytest.TempPathFactory) -> dict[str, str]:
     environment = dict(os.environ)
     environment.update(
         ROS_DOMAIN_ID=str(DOMAIN),
@@ -86,10 +85,11 @@ def test_rosbag2_talker_bag_plays_every_message_in_order(
     bag = TALKER_BAGS / f'talker_{storage}'
     with BagSource(bag) as source:
         stored = list(source.messages(source.topics))
-    deserialize = STORE.deserialize_cdr
-    expected_topic = [
-        deserialize(d, k.msgtype).data for _, k, d in stored if k.topic == '/topic'
-    ]
+
+    def deserialize(data: bytes, msgtype: str) -> Any:
+        return STORE.deserialize_cdr(data, msgtype)
+
+    expected_topic = [deserialize(d, k.msgtype).data for _, k, d in stored if k.topic == '/topic']
     logs = [deserialize(d, k.msgtype) for _, k, d in stored if k.topic == '/rosout']
     assert len(expected_topic) == 10
     assert len(logs) == 10
@@ -109,9 +109,10 @@ def _string(text: str) -> bytes:
 
 
 def _write(path: Path, stamps: dict[int, str], storage: StoragePlugin, **compression: Any) -> None:
-    with Writer(path, version=9, storage_plugin=storage) as writer:
-        if compression:
-            writer.set_compression(compression['mode'], CompressionFormat.ZSTD)
+    writer = Writer(path, version=9, storage_plugin=storage)
+    if compression:
+        writer.set_compression(compression['mode'], CompressionFormat.ZSTD)
+    with writer:
         chatter = writer.add_connection('/chatter', STRING, typestore=STORE)
         for stamp, text in sorted(stamps.items()):
             writer.write(chatter, stamp, _string(text))
@@ -147,8 +148,12 @@ def test_multi_file_bag_plays_messages_before_the_metadata_start(
     assert _strings(rows, '/chatter') == [str(i) for i in range(10, 20)]
 
 
-@pytest.mark.parametrize('storage', [StoragePlugin.MCAP, StoragePlugin.SQLITE3])
-@pytest.mark.parametrize('mode', [CompressionMode.FILE, CompressionMode.MESSAGE])
+@pytest.mark.parametrize(
+    'storage', [StoragePlugin.MCAP, StoragePlugin.SQLITE3], ids=['mcap', 'sqlite3']
+)
+@pytest.mark.parametrize(
+    'mode', [CompressionMode.FILE, CompressionMode.MESSAGE], ids=['file', 'message']
+)
 def test_zstd_compressed_bag_plays_every_message(
     env: dict[str, str], tmp_path: Path, storage: StoragePlugin, mode: CompressionMode
 ) -> None:
@@ -174,7 +179,10 @@ def test_service_events_and_unknown_types_are_named_and_skipped(
     with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
         chatter = writer.add_connection('/chatter', STRING, typestore=STORE)
         event = writer.add_connection(
-            '/basic/_service_event', 'test_msgs/srv/BasicTypes_Event', msgdef=event_def, rihs01=rihs
+            '/basic/_service_event',
+            'test_msgs/srv/BasicTypes_Event',
+            msgdef=event_def,
+            rihs01=rihs,
         )
         unknown = writer.add_connection(
             '/thing', 'no_such_pkg/msg/Thing', msgdef='int32 x\n', rihs01=rihs

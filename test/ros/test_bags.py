@@ -1,10 +1,12 @@
 """Bag record and replay over real DDS: m4m_bag_record (MCAP, sqlite3), m4m_bag_play into
-scene_ingestion (the shipped demo bag and a recorded one), and a foreign std_msgs bag.
+scene_ingestion (the shipped demo bag and a recorded one), a foreign std_msgs bag, and a
+recorder killed with SIGKILL whose bag m4m_bag_reindex makes whole again.
 """
 
 from __future__ import annotations
 
 import itertools
+import json
 import os
 import subprocess
 import sys
@@ -218,3 +220,66 @@ def test_foreign_std_msgs_bag_replays_with_rate_offset_and_topic_filter(
     assert received['/noise'] == []
     span = received['/chatter'][-1][0] - received['/chatter'][0][0]
     assert 0.15 < span < 0.6  # 0.5 s of bag at rate 2
+
+
+PEERS = Path(__file__).resolve().parent / 'bag_peers.py'
+TALK_RATE = 20.0
+"""Hz of the talker whose stream the killed recorder records."""
+
+
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_recorder_killed_with_sigkill_keeps_all_but_the_last_moments(
+    ros_env: dict[str, str], tmp_path: Path, storage: str
+) -> None:
+    """A 20 Hz talker; a listener process tells which message was the last one out at the kill."""
+    talker = _start(
+        [sys.executable, str(PEERS), 'talk', '--topic', '/chatter'],
+        ros_env,
+        tmp_path / 'talker.log',
+    )
+    received = tmp_path / 'received.jsonl'
+    listen = [sys.executable, str(PEERS), 'listen', str(received), '--topics', '/chatter']
+    listener = _start([*listen, '--idle', '60'], ros_env, tmp_path / 'listener.log')
+    bag = tmp_path / 'killed'
+    log = tmp_path / 'record.log'
+    try:
+        command = [str(BIN / 'm4m_bag_record'), str(bag), '--topics', '/chatter']
+        recorder = _start([*command, '--storage', storage], ros_env, log)
+        deadline = time.monotonic() + 30
+        while 'recording' not in log.read_text() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert 'recording' in log.read_text(), log.read_text()
+        time.sleep(4.0)
+        recorder.kill()
+        recorder.wait(timeout=10)
+        last_out = int(json.loads(received.read_text().splitlines()[-1])['data'])
+    finally:
+        for process in (talker, listener):
+            process.terminate()
+            process.wait(timeout=10)
+    assert not (bag / 'metadata.yaml').exists()
+    reindex = subprocess.run(
+        [str(BIN / 'm4m_bag_reindex'), str(bag)], capture_output=True, text=True, check=False
+    )
+    assert reindex.returncode == 0, reindex.stderr
+    _, stamps, messages = _read(bag)
+    numbers = [int(m.data) for m in messages]
+    print(
+        f'{storage}: recovered {len(numbers)} messages {numbers[0]}..{numbers[-1]}, '
+        f'last published before the kill {last_out}'
+    )
+    assert numbers == list(range(numbers[0], numbers[0] + len(numbers)))  # none lost between
+    assert numbers[-1] >= last_out - 1.5 * TALK_RATE
+    assert len(numbers) >= 2.0 * TALK_RATE  # 4 s recorded, at most 1.5 s lost
+    assert stamps == sorted(stamps)
+
+    replay_listener = _Listener({'/chatter': (String, RELIABLE_STREAM)})
+    try:
+        play = [str(BIN / 'm4m_bag_play'), str(bag), '--wait-for-subscribers', '10']
+        player = _start([*play, '--delay', '0.3', '--rate', '4'], ros_env, tmp_path / 'play.log')
+        replay_listener.spin_while(player)
+        _finish(player, tmp_path / 'play.log')
+    finally:
+        replayed = [int(m.data) for _, m in replay_listener.received['/chatter']]
+        replay_listener.close()
+    assert replayed == numbers
