@@ -20,6 +20,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     'm4m_core.cli.bench_cbs_cmd',
     'm4m_core.cli.plan_cmd',
     'm4m_core.cli.bench_cmd',
+    'm4m_core.cli.bench_robustness_cmd',
     'm4m_core.cli.demo_cmd',
 )
 
