@@ -21,8 +21,11 @@ $(ROS_STAMP): requirements-ros.txt $(STAMP)
 
 ros: $(ROS_STAMP)
 
-# Builds the m4m_msgs interfaces into the virtualenv (a no-op when the sources are unchanged).
+# Builds the m4m_msgs interfaces, and the subsets of tf2_msgs and control_msgs that PyPI lacks
+# (third_party_msgs/), into the virtualenv (each a no-op when its sources are unchanged).
 msgs: ros
+	$(PY) m4m_msgs_py/build_interfaces.py --package third_party_msgs/tf2_msgs
+	$(PY) m4m_msgs_py/build_interfaces.py --package third_party_msgs/control_msgs
 	$(PY) m4m_msgs_py/build_interfaces.py
 
 # The ament index layout (marker, lib/m4m_ros launchers, share/m4m_ros) so `ros2 run` finds us.

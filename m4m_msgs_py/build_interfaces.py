@@ -1,14 +1,15 @@
-"""Build the m4m_msgs interfaces and install them into the active virtual environment.
+"""Build an interface package (default m4m_msgs) and install it into the active virtualenv.
 
 The ROS 2 Jazzy wheels from PyPI (requirements-ros.txt) carry ament_cmake and the rosidl
 generators; with the system cmake and a C++ compiler this script configures, builds and installs
-`m4m_msgs_py/` with install prefix = `sys.prefix`, after which `import m4m_msgs.msg` works with
-no further environment variables. A stamp holding the SHA-256 of the interface sources is
+an interface package folder (`m4m_msgs_py/`, or one of `third_party_msgs/`) with install prefix
+= `sys.prefix`, after which e.g. `import m4m_msgs.msg` works with no further environment
+variables. A stamp holding the SHA-256 of the interface sources is
 installed next to the package; when it matches, the script does nothing (idempotent).
 
 Usage:
-    .venv/bin/python m4m_msgs_py/build_interfaces.py [--check] [--force] [--jobs N]
-        [--build-dir DIR]
+    .venv/bin/python m4m_msgs_py/build_interfaces.py [--package DIR] [--check] [--force]
+        [--jobs N] [--build-dir DIR]
 
 Exit status: 0 when the installed interfaces match the sources (built now or before); 1 with
 --check when they are missing or stale; 2 when the environment or the build fails.
@@ -25,14 +26,14 @@ import shutil
 import subprocess
 import sys
 import time
+import xml.etree.ElementTree as ET
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
-PACKAGE_NAME = 'm4m_msgs'
-PACKAGE_DIR = Path(__file__).resolve().parent
-DEFAULT_BUILD_DIR = PACKAGE_DIR.parent / 'build' / 'msgs'
+DEFAULT_PACKAGE_DIR = Path(__file__).resolve().parent
+BUILD_ROOT = DEFAULT_PACKAGE_DIR.parent / 'build'
 SOURCE_PATTERNS = ('package.xml', 'CMakeLists.txt', 'msg/*.msg', 'srv/*.srv', 'action/*.action')
-STAMP_RELATIVE_PATH = Path('share') / PACKAGE_NAME / 'm4m_msgs_sources.sha256'
+INTERFACE_KINDS = ('msg', 'srv', 'action')
 LOCK_NAME = '.m4m_msgs_build.lock'
 
 
@@ -61,10 +62,29 @@ def source_digest(package_dir: Path) -> str:
     return digest.hexdigest()
 
 
-def installed_digest(prefix: Path) -> str | None:
-    """The source digest stamped at the last install into `prefix`, if that install is intact."""
-    stamp = prefix / STAMP_RELATIVE_PATH
-    package = next(prefix.glob(f'lib/python3*/site-packages/{PACKAGE_NAME}/__init__.py'), None)
+def package_name(package_dir: Path) -> str:
+    """The ``<name>`` of the package.xml in `package_dir`; `BuildError` if there is none."""
+    manifest = package_dir / 'package.xml'
+    try:
+        name = ET.parse(manifest).getroot().findtext('name')
+    except (OSError, ET.ParseError) as err:
+        msg = f'{manifest}: cannot read the package name ({err})'
+        raise BuildError(msg) from err
+    if not name:
+        msg = f'{manifest}: no <name>'
+        raise BuildError(msg)
+    return name.strip()
+
+
+def stamp_path(prefix: Path, name: str) -> Path:
+    """Where the source digest of package `name` is stamped under `prefix`."""
+    return prefix / 'share' / name / f'{name}_sources.sha256'
+
+
+def installed_digest(prefix: Path, name: str) -> str | None:
+    """The source digest stamped at the last install of `name` into `prefix`, if intact."""
+    stamp = stamp_path(prefix, name)
+    package = next(prefix.glob(f'lib/python3*/site-packages/{name}/__init__.py'), None)
     if package is None or not stamp.is_file():
         return None
     return stamp.read_text(encoding='utf-8').strip()
@@ -125,18 +145,19 @@ def run(command: Sequence[str], env: dict[str, str]) -> None:
         raise BuildError(msg)
 
 
-def build_and_install(prefix: Path, build_dir: Path, jobs: int) -> None:
+def build_and_install(prefix: Path, package_dir: Path, build_dir: Path, jobs: int) -> None:
     """Configure, build and install the package into `prefix`, then stamp the install."""
     check_tools(prefix)
     env = build_environment(prefix)
-    discard_foreign_build_dir(build_dir, PACKAGE_DIR)
-    digest = source_digest(PACKAGE_DIR)
+    discard_foreign_build_dir(build_dir, package_dir)
+    digest = source_digest(package_dir)
+    name = package_name(package_dir)
     python = prefix / 'bin' / 'python'
     run(
         [
             'cmake',
             '-S',
-            str(PACKAGE_DIR),
+            str(package_dir),
             '-B',
             str(build_dir),
             f'-DCMAKE_INSTALL_PREFIX={prefix}',
@@ -147,9 +168,10 @@ def build_and_install(prefix: Path, build_dir: Path, jobs: int) -> None:
     )
     run(['cmake', '--build', str(build_dir), f'-j{jobs}'], env)
     run(['cmake', '--install', str(build_dir)], env)
-    probe = f'import {PACKAGE_NAME}.msg, {PACKAGE_NAME}.srv, {PACKAGE_NAME}.action'
+    kinds = [kind for kind in INTERFACE_KINDS if (package_dir / kind).is_dir()]
+    probe = 'import ' + ', '.join(f'{name}.{kind}' for kind in kinds)
     run([str(python), '-c', probe], env)
-    stamp = prefix / STAMP_RELATIVE_PATH
+    stamp = stamp_path(prefix, name)
     stamp.parent.mkdir(parents=True, exist_ok=True)
     stamp.write_text(digest + '\n', encoding='utf-8')
 
@@ -169,6 +191,12 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     """Command-line options."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument(
+        '--package',
+        type=Path,
+        default=DEFAULT_PACKAGE_DIR,
+        help=f'the interface package folder (default {DEFAULT_PACKAGE_DIR})',
+    )
+    parser.add_argument(
         '--check', action='store_true', help='only report whether the install is up to date'
     )
     parser.add_argument('--force', action='store_true', help='rebuild even if up to date')
@@ -176,8 +204,9 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument(
         '--build-dir',
         type=Path,
-        default=DEFAULT_BUILD_DIR,
-        help=f'CMake build folder (default {DEFAULT_BUILD_DIR})',
+        default=None,
+        help=f'CMake build folder (default {BUILD_ROOT}/msgs for m4m_msgs, else '
+        f'{BUILD_ROOT}/<package>)',
     )
     args = parser.parse_args(argv)
     if args.jobs < 1:
@@ -186,27 +215,31 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Build and install m4m_msgs unless the installed stamp matches the sources."""
+    """Build and install the package unless the installed stamp matches the sources."""
     args = parse_args(argv)
+    package_dir = args.package.resolve()
+    name = package_dir.name
     try:
+        name = package_name(package_dir)
+        build_dir = args.build_dir or BUILD_ROOT / ('msgs' if name == 'm4m_msgs' else name)
         prefix = active_prefix()
-        wanted = source_digest(PACKAGE_DIR)
+        wanted = source_digest(package_dir)
         if args.check:
-            up_to_date = installed_digest(prefix) == wanted
+            up_to_date = installed_digest(prefix, name) == wanted
             state = 'up to date' if up_to_date else 'missing or stale'
-            print(f'{PACKAGE_NAME}: {state} in {prefix}')
+            print(f'{name}: {state} in {prefix}')
             return 0 if up_to_date else 1
         with exclusive_lock(prefix):
-            if installed_digest(prefix) == wanted and not args.force:
-                print(f'{PACKAGE_NAME}: up to date in {prefix} (sources {wanted[:12]})')
+            if installed_digest(prefix, name) == wanted and not args.force:
+                print(f'{name}: up to date in {prefix} (sources {wanted[:12]})')
                 return 0
             started = time.monotonic()
-            build_and_install(prefix, args.build_dir.resolve(), args.jobs)
+            build_and_install(prefix, package_dir, build_dir.resolve(), args.jobs)
     except BuildError as error:
-        print(f'{PACKAGE_NAME}: {error}', file=sys.stderr)
+        print(f'{name}: {error}', file=sys.stderr)
         return 2
     elapsed = time.monotonic() - started
-    print(f'{PACKAGE_NAME}: built and installed into {prefix} in {elapsed:.1f} s')
+    print(f'{name}: built and installed into {prefix} in {elapsed:.1f} s')
     return 0
 
 
