@@ -57,6 +57,7 @@ DEFAULT_SUITE = (
     'planner',
     'executor',
     'sim_pr2',
+    'robot_state',
 )
 """The full suite (``--nodes`` syntax); nodes whose module does not exist yet are left out."""
 

@@ -52,6 +52,7 @@ SUITE = (
     'planner',
     'executor',
     'sim_pr2',
+    'robot_state',
 )
 RECORDED = (
     '/detections',
