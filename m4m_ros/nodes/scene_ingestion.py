@@ -6,9 +6,10 @@ movability from the object database (a non-zero ``size`` overrides the database 
 reference shelf (parts 1-5) is added, and the scene is checked with
 `m4m_core.scene.validation.validate_scene`. A valid scene that differs from the last one is
 published on ``~/scene`` (latched: TRANSIENT_LOCAL, RELIABLE, KEEP_LAST 1) with RViz markers on
-``~/markers``; ``~/get_scene`` serves the last valid scene. A rejected message (NaN, a
-non-unit quaternion, an unknown class, a duplicate id, an object below the shelf, ...) is logged
-with its reason, the reason is published on ``~/errors`` (``std_msgs/String``), and the last
+``~/markers`` (latched, and republished every second for volatile subscribers such as RViz:
+`m4m_ros.marker_topic`); ``~/get_scene`` serves the last valid scene. A rejected message (NaN,
+a non-unit quaternion, an unknown class, a duplicate id, an object below the shelf, ...) is
+logged with its reason, the reason is published on ``~/errors`` (``std_msgs/String``), and the last
 valid scene stays in service.
 """
 
@@ -44,6 +45,7 @@ from m4m_ros.conversions import (
     pose_to_msg,
     scene_to_msg,
 )
+from m4m_ros.marker_topic import MarkerTopic
 from m4m_ros.nodes import run_node
 from m4m_ros.object_database import (
     DEFAULT_DATABASE,
@@ -268,7 +270,7 @@ class SceneIngestion(Node):
         self._scene: Scene | None = None
         self._last_error = ''
         self._scene_publisher = self.create_publisher(SceneMsg, '~/scene', LATCHED)
-        self._marker_publisher = self.create_publisher(MarkerArray, '~/markers', LATCHED)
+        self._marker_publisher = MarkerTopic(self, '~/markers')  # latched and republished
         self._error_publisher = self.create_publisher(String, '~/errors', RELIABLE_STREAM)
         self.create_subscription(
             ObjectDetectionArray, 'detections', self._on_detections, RELIABLE_STREAM
