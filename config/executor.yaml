@@ -17,3 +17,4 @@ executor:
     collect_violations: true
     violations_topic: /sim_pr2/violations
     status_topic: /sim_pr2/status
+    trajectory_interface: topic          # topic: /<controller>/joint_trajectory; action: FollowJointTrajectory

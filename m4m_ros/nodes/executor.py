@@ -28,6 +28,7 @@ import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 from m4m_msgs.action import ExecutePlan
@@ -51,6 +52,7 @@ from m4m_ros.conversions import MessageError, duration_to_msg, plan_from_msg, tr
 from m4m_ros.nodes import run_node
 from m4m_ros.params import declare_options
 from m4m_ros.qos import LATCHED, RELIABLE_STREAM
+from m4m_ros.trajectory_action_client import ControllerUnavailableError, TrajectoryActionClient
 
 POLL = 0.005
 """Wall-clock polling period of the execution loop, seconds."""
@@ -83,6 +85,10 @@ class ExecutorOptions:
         collect_violations: collect the simulator's violations and status during a goal.
         violations_topic: the ``m4m_msgs/Violation`` topic collected.
         status_topic: the simulator's status topic (``std_msgs/String``, JSON).
+        trajectory_interface: how arm trajectories reach the controller: 'topic'
+            (``/<controller_name>/joint_trajectory``, tracked on the joint states) or 'action'
+            (``/<controller_name>/follow_joint_trajectory``, judged by the controller with
+            `goal_tolerance` and `goal_time_tolerance`).
     """
 
     controller_name: str = field(default='r_arm_controller', metadata=READ_ONLY)
@@ -109,6 +115,7 @@ class ExecutorOptions:
     collect_violations: bool = field(default=True, metadata=READ_ONLY)
     violations_topic: str = field(default='/sim_pr2/violations', metadata=READ_ONLY)
     status_topic: str = field(default='/sim_pr2/status', metadata=READ_ONLY)
+    trajectory_interface: Literal['topic', 'action'] = field(default='topic', metadata=READ_ONLY)
 
     def __post_init__(self) -> None:
         check_options(self)
@@ -212,6 +219,12 @@ class ExecutorNode(Node):
         )
         self._gripper_pub = self.create_publisher(
             JointTrajectoryMsg, f'/{options.gripper_controller_name}/joint_trajectory', 10
+        )
+        # FollowJointTrajectory (trajectory_interface 'action'), see _track_action.
+        self._follow = (
+            TrajectoryActionClient(self, options.controller_name, group)
+            if options.trajectory_interface == 'action'
+            else None
         )
         self.create_subscription(
             JointState,
@@ -445,6 +458,9 @@ class ExecutorNode(Node):
         done: float,
         total: float,
     ) -> None:
+        if self._follow is not None:
+            self._track_action(goal_handle, action, self._follow)
+            return
         options = self._options
         trajectory = action.trajectory
         final = trajectory.arm_positions(len(trajectory.points) - 1)
@@ -475,6 +491,36 @@ class ExecutorNode(Node):
                 self._feedback(goal_handle, index, steps_total, (done + elapsed) / total)
                 next_feedback = time.monotonic() + FEEDBACK_PERIOD
             time.sleep(POLL)
+
+    # -- FollowJointTrajectory (trajectory_interface 'action') ---------------------------------
+
+    def _track_action(
+        self, goal_handle: ServerGoalHandle, action: _Arm, client: TrajectoryActionClient
+    ) -> None:
+        """Run one trajectory through the controller's action; raise on its failure codes."""
+        options = self._options
+        codes = ExecutePlan.Result
+        try:
+            outcome = client.run(
+                action.trajectory,
+                options.goal_tolerance,
+                options.goal_time_tolerance,
+                options.joint_states_timeout,
+                lambda: self._check(goal_handle),
+            )
+        except ControllerUnavailableError as err:
+            raise ExecutionError(codes.CONTROLLER_TIMEOUT, f'{action.what}: {err}') from err
+        follow = type(outcome)
+        mapped = {
+            follow.INVALID_GOAL: codes.INVALID_PLAN,
+            follow.INVALID_JOINTS: codes.INVALID_JOINTS,
+            follow.PATH_TOLERANCE_VIOLATED: codes.PATH_TOLERANCE_VIOLATED,
+            follow.GOAL_TOLERANCE_VIOLATED: codes.CONTROLLER_TIMEOUT,
+        }
+        if outcome.error_code != follow.SUCCESSFUL:
+            code = mapped.get(outcome.error_code, codes.INTERNAL_ERROR)
+            text = f'{action.what}: controller error {outcome.error_code}: {outcome.error_string}'
+            raise ExecutionError(code, text)
 
     @staticmethod
     def _error(target: Sequence[float], current: Sequence[float]) -> np.ndarray:

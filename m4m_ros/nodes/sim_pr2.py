@@ -54,6 +54,7 @@ from m4m_ros.conversions import (
     trajectory_from_msg,
     violation_to_msg,
 )
+from m4m_ros.follow_joint_trajectory import FollowJointTrajectoryServer
 from m4m_ros.nodes import run_node
 from m4m_ros.params import declare_options
 from m4m_ros.qos import LATCHED, RELIABLE_STREAM
@@ -157,6 +158,10 @@ class SimPr2Node(Node):
             callback_group=group,
         )
         self.create_service(Trigger, '~/reset', self._on_reset, callback_group=group)
+        # The controller's action interface beside its topic (m4m_ros/follow_joint_trajectory.py).
+        self._follow_server = FollowJointTrajectoryServer(
+            self, controller, lambda trajectory: self._commands.put(_Follow(trajectory)), group
+        )
         if self._scene_spec:
             self._set_scene(load_scene(self._scene_spec))
         else:
@@ -436,7 +441,7 @@ class SimPr2Node(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Run the node until SIGINT; returns the process exit code."""
-    return run_node(SimPr2Node, 'sim_pr2', args, threads=2)
+    return run_node(SimPr2Node, 'sim_pr2', args, threads=3)
 
 
 if __name__ == '__main__':
