@@ -2,10 +2,10 @@
 
 Like ``robot_state_publisher``, every URDF joint gives one transform from its parent link to its
 child link: fixed joints once on ``/tf_static``, moving joints (and the joints that mimic them)
-on ``/tf`` for each joint state. The link poses come from `m4m_core`'s kinematics of the URDF
-(`ArmKinematics.tree_transforms`); a joint's transform is its child's pose relative to its
-parent's. Scene objects get the frames ``shelf_<id>`` (shelf parts, static) and ``object_<id>``
-(every other object, moving), children of the planning frame. Lengths in metres.
+on ``/tf`` for each joint state. The transforms come from `m4m_core`'s kinematics of the URDF
+(`ArmKinematics.joint_transforms`, the per-joint form of its `tree_transforms`). Scene objects
+get the frames ``shelf_<id>`` (shelf parts, static) and ``object_<id>`` (every other object,
+moving), children of the planning frame. Lengths in metres.
 """
 
 from __future__ import annotations
@@ -13,7 +13,6 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
-import numpy as np
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Quaternion, Transform, TransformStamped, Vector3
 from std_msgs.msg import Header
@@ -54,15 +53,12 @@ def joint_frames(
             defaults; mimic joints follow their leaders).
         moving: False for the fixed joints, True for the others.
     """
-    links = kinematics.tree_transforms(positions)
+    transforms = kinematics.joint_transforms(positions, moving_only=moving)
     frames = []
     for joint in kinematics.model.joints:
-        if joint.moves != moving:
-            continue
-        relative = np.asarray(
-            np.linalg.solve(links[joint.parent], links[joint.child]), dtype=np.float64
-        )
-        frames.append(Frame(joint.parent, joint.child, Pose.from_matrix(relative)))
+        if joint.moves == moving:
+            pose = Pose.from_matrix(transforms[joint.name])
+            frames.append(Frame(joint.parent, joint.child, pose))
     return frames
 
 

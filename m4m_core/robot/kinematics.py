@@ -329,9 +329,7 @@ class ArmKinematics:
                 defaults: torso `TORSO_POSITION`, left arm `LEFT_ARM_REST`, others 0. Mimic joints
                 follow their leader.
         """
-        values: dict[str, float] = {TORSO_JOINT: TORSO_POSITION}
-        values.update(zip(LEFT_ARM_JOINTS, LEFT_ARM_REST, strict=True))
-        values.update(joint_positions or {})
+        local = self.joint_transforms(joint_positions)
         out = {self.model.root: np.eye(4)}
         pending = list(self.model.joints)
         while pending:
@@ -340,13 +338,35 @@ class ArmKinematics:
                 if joint.parent not in out:
                     remaining.append(joint)
                     continue
-                if joint.mimic is not None:
-                    leader = values.get(joint.mimic.joint, 0.0)
-                    value = joint.mimic.multiplier * leader + joint.mimic.offset
-                else:
-                    value = values.get(joint.name, 0.0)
-                out[joint.child] = out[joint.parent] @ _joint_transform(joint, value)
+                out[joint.child] = out[joint.parent] @ local[joint.name]
             pending = remaining
+        return out
+
+    def joint_transforms(
+        self, joint_positions: Mapping[str, float] | None = None, *, moving_only: bool = False
+    ) -> dict[str, FloatArray]:
+        """Each joint's 4x4 transform from its parent link to its child link, by joint name.
+
+        The per-joint counterpart of `tree_transforms` (what a tf tree publishes), with the same
+        defaults for missing joints and the same mimic relations.
+
+        Args:
+            joint_positions: joint name -> position (rad or m).
+            moving_only: only the joints with a degree of freedom.
+        """
+        values: dict[str, float] = {TORSO_JOINT: TORSO_POSITION}
+        values.update(zip(LEFT_ARM_JOINTS, LEFT_ARM_REST, strict=True))
+        values.update(joint_positions or {})
+        out = {}
+        for joint in self.model.joints:
+            if moving_only and not joint.moves:
+                continue
+            if joint.mimic is not None:
+                leader = values.get(joint.mimic.joint, 0.0)
+                value = joint.mimic.multiplier * leader + joint.mimic.offset
+            else:
+                value = values.get(joint.name, 0.0)
+            out[joint.name] = _joint_transform(joint, value)
         return out
 
     # ------------------------------------------------------------------------- internals
