@@ -138,13 +138,15 @@ class RobotStateNode(Node):
             self._log.error(f'scene skipped: {err}')
             return
         frame_id = self._options.frame_id
-        self._shelf = scene_frames(scene, frame_id, shelf=True)
-        self._publish_static()
         objects = scene_frames(scene, frame_id, shelf=False)
         self._tf_pub.publish(TFMessage(transforms=transforms_to_msgs(objects, msg.header.stamp)))
-        self._log.info(
-            f'scene {scene.name!r}: {len(self._shelf)} shelf and {len(objects)} object frames'
-        )
+        shelf = scene_frames(scene, frame_id, shelf=True)
+        if shelf != self._shelf:  # the scene's updates move objects, rarely the shelf
+            self._shelf = shelf
+            self._publish_static()
+            self._log.info(
+                f'scene {scene.name!r}: {len(shelf)} shelf and {len(objects)} object frames'
+            )
 
     def _on_detections(self, msg: ObjectDetectionArray) -> None:
         frames = []
