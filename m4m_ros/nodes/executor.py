@@ -9,8 +9,10 @@ tracked: as the PR2's controller, a trajectory succeeds once every arm joint is 
 to ``/<gripper_controller_name>/joint_trajectory``. A retrieve step runs as the validator runs it
 (docs/reference.md §2.3): fingers closed, the trajectory up to the waypoint ``grasp_point_index -
 1``, gripper open, on to waypoint ``grasp_point_index``, gripper closed (the grasp), then the
-rest. After each step the executor waits ``settle_duration``. All waits use the node clock, so
-with ``use_sim_time:=true`` they follow ``sim_pr2``'s ``/clock``.
+rest. With ``trajectory_interface: action`` the arm trajectories go as FollowJointTrajectory goals
+instead, and the controller's result decides (`_track_action`). After each step the executor
+waits ``settle_duration``. All waits use the node clock, so with ``use_sim_time:=true`` they
+follow ``sim_pr2``'s ``/clock``.
 
 One goal at a time: a goal arriving while another runs is rejected (ExecutePlan has no BUSY
 code). Cancelling publishes an empty trajectory (the controller holds the arm where it is) and

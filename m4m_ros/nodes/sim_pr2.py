@@ -7,7 +7,9 @@ validator's control law at 240 Hz) runs in its own thread at ``real_time_factor`
 time. The node publishes ``/joint_states``, the objects' poses on ``detections`` as perception
 would, constraint violations on ``~/violations`` as they happen, a JSON status on ``~/status``
 (retrieved, OoI attached, violation count) and, when ``publish_clock`` is set, the simulated
-time on ``/clock`` (run other nodes with ``use_sim_time:=true`` to follow it).
+time on ``/clock`` (run other nodes with ``use_sim_time:=true`` to follow it). The controller's
+action interface, ``/<controller_name>/follow_joint_trajectory``, is served too
+(m4m_ros/follow_joint_trajectory.py).
 """
 
 from __future__ import annotations
