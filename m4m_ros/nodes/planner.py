@@ -58,7 +58,6 @@ from rclpy.action.server import ServerGoalHandle
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.client import Client
 from rclpy.node import Node
-from visualization_msgs.msg import MarkerArray
 
 from m4m_core.deadline import Deadline
 from m4m_core.options import bound, check_options
@@ -78,6 +77,7 @@ from m4m_ros.conversions import (
     scene_from_msg,
     statistics_to_msg,
 )
+from m4m_ros.marker_topic import MarkerTopic
 from m4m_ros.markers import plan_markers
 from m4m_ros.nodes import run_node
 from m4m_ros.params import declare_options, options_from_params
@@ -196,7 +196,7 @@ class PlannerNode(Node):
             LATCHED,
             callback_group=self._group,
         )
-        self._markers = self.create_publisher(MarkerArray, '~/markers', LATCHED)
+        self._markers = MarkerTopic(self, '~/markers')
         self._execute = LockedActionClient(
             self, ExecutePlan, wiring.execute_action, callback_group=self._group
         )
