@@ -1,7 +1,9 @@
-"""m4m_bringup: start the node suite as separate processes, watch them, stop them cleanly.
+"""m4m_bringup: start the node suite as separate processes, watch them, restart or stop them.
 
     m4m_bringup [--nodes scene_ingestion,sim_validator*2,...] [--suite suite.yaml]
-                [--config-dir DIR] [--startup-grace S] [--shutdown-timeout S] [--list]
+                [--config-dir DIR] [--startup-grace S] [--shutdown-timeout S]
+                [--restart NAMES] [--no-restart NAMES] [--max-restarts N] [--restart-delay S]
+                [--list]
 
 ``launch`` is not on PyPI, so this is the project's own process runner. Each node instance runs
 ``main()`` of ``m4m_ros.nodes.<name>`` in its own process with ``--ros-args --params-file
@@ -10,7 +12,8 @@
 instance). Without ``--nodes`` or ``--suite``, the full suite is started: the nodes of
 `DEFAULT_SUITE` whose module exists.
 
-A suite file lists nodes with optional instance counts, extra arguments and parameter files::
+A suite file lists nodes with optional instance counts, extra arguments, parameter files and
+restart policies::
 
     nodes:
       - name: scene_ingestion
@@ -18,36 +21,36 @@ A suite file lists nodes with optional instance counts, extra arguments and para
         count: 2
         args: [--ros-args, -p, 'time_step:=0.004']
         params_file: sim_validator.yaml   # relative to --config-dir
+        restart: true                     # default: true for RESTARTED_BY_DEFAULT only
+        max_restarts: 5                   # per instance, over the run
+        restart_delay: 1.0                # s before the first restart, doubled at each one
 
-Every line a node prints is echoed to stderr prefixed with ``[instance]``. If a node exits, the
-runner reports which one (name, exit code, its last output lines) — "failed to start" within
-``--startup-grace`` seconds, else "died" — stops the others and exits 1. On SIGINT (Ctrl-C) or
-SIGTERM it sends SIGINT to every node, waits ``--shutdown-timeout`` seconds, then SIGTERM, then
-SIGKILL; it exits 0 if every node exited with code 0.
+A node that dies is reported; by its policy it is restarted after the back-off (the
+sim_validator instances, by default: the planner fails over to the others meanwhile) or the
+suite stops (every other node, by default) — see `m4m_ros.supervisor`. On the command line,
+``--restart`` and ``--no-restart`` (node names, comma-separated, or ``all``) and
+``--max-restarts`` / ``--restart-delay`` override the suite file. A node that fails at its first
+start, within ``--startup-grace`` seconds, always stops the suite: a restart would not fix its
+parameters.
 """
 
 from __future__ import annotations
 
 import argparse
-import collections
-import contextlib
+import dataclasses
 import importlib.util
-import signal
-import subprocess
+import math
 import sys
 import tempfile
-import threading
-import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from types import FrameType
-from typing import IO
 
 import yaml
 
 from m4m_core.errors import M4MError
 from m4m_ros.object_database import config_directories
+from m4m_ros.supervisor import Launch, RestartPolicy, run, say
 
 DEFAULT_SUITE = (
     'scene_ingestion',
@@ -60,15 +63,32 @@ DEFAULT_SUITE = (
 )
 """The full suite (``--nodes`` syntax); nodes whose module does not exist yet are left out."""
 
-TAIL_LINES = 20
-"""Output lines kept per node for failure reports."""
+RESTARTED_BY_DEFAULT = frozenset({'sim_validator'})
+"""Nodes restarted when they die unless the suite file or command line says otherwise."""
 
-KILL_TIMEOUT = 3.0
-"""Seconds to wait after SIGTERM before SIGKILL."""
+POLICY_FIELDS = ('restart', 'max_restarts', 'restart_delay')
+"""The suite file's restart policy fields of a node entry."""
 
 
 class SuiteError(M4MError, ValueError):
     """A bad ``--nodes`` list or suite file (the text names the entry and field)."""
+
+
+@dataclass(frozen=True, slots=True)
+class PolicyOverrides:
+    """The command line's restart options (they beat the suite file).
+
+    Attributes:
+        restart_on: nodes to restart (``'all'``: every node).
+        restart_off: nodes not to restart (``'all'``: none); beats ``restart_on``.
+        max_restarts: restarts per instance for every node; None: the suite's.
+        delay: first back-off for every node, seconds; None: the suite's.
+    """
+
+    restart_on: frozenset[str] = frozenset()
+    restart_off: frozenset[str] = frozenset()
+    max_restarts: int | None = None
+    delay: float | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -81,12 +101,19 @@ class NodeSpec:
         args: extra command-line arguments for every instance.
         params_file: parameter file, relative to the config folder or absolute; '' = the
             default ``<name>.yaml`` if it exists.
+        restart: restart a dying instance; None: only if the node is in
+            `RESTARTED_BY_DEFAULT`.
+        max_restarts: restarts per instance (>= 0); None: `RestartPolicy`'s default.
+        restart_delay: back-off before the first restart, seconds (>= 0); None: the default.
     """
 
     name: str
     count: int = 1
     args: tuple[str, ...] = ()
     params_file: str = ''
+    restart: bool | None = None
+    max_restarts: int | None = None
+    restart_delay: float | None = None
 
     def __post_init__(self) -> None:
         if not self.name.isidentifier():
@@ -95,6 +122,30 @@ class NodeSpec:
         if self.count < 1:
             msg = f'node {self.name}: count must be >= 1, got {self.count}'
             raise SuiteError(msg)
+        if self.max_restarts is not None and self.max_restarts < 0:
+            msg = f'node {self.name}: max_restarts must be >= 0, got {self.max_restarts}'
+            raise SuiteError(msg)
+        delay = self.restart_delay
+        if delay is not None and not (math.isfinite(delay) and delay >= 0):
+            msg = f'node {self.name}: restart_delay must be a number of seconds >= 0, got {delay}'
+            raise SuiteError(msg)
+
+    def policy(self, overrides: PolicyOverrides | None = None) -> RestartPolicy:
+        """The restart policy: the command line's, else the suite file's, else the default."""
+        given = overrides or PolicyOverrides()
+        restart = self.name in RESTARTED_BY_DEFAULT if self.restart is None else self.restart
+        if given.restart_on & {self.name, 'all'}:
+            restart = True
+        if given.restart_off & {self.name, 'all'}:
+            restart = False
+        default = RestartPolicy()
+        limit = next(
+            v
+            for v in (given.max_restarts, self.max_restarts, default.max_restarts)
+            if v is not None
+        )
+        delay = next(v for v in (given.delay, self.restart_delay, default.delay) if v is not None)
+        return RestartPolicy(restart, limit, delay)
 
     @property
     def module(self) -> str:
@@ -153,7 +204,7 @@ def load_suite(path: Path) -> list[NodeSpec]:
         if not isinstance(entry, dict) or not isinstance(entry.get('name'), str):
             msg = f'{where}: needs a name'
             raise SuiteError(msg)
-        unknown = sorted(set(entry) - {'name', 'count', 'args', 'params_file'})
+        unknown = sorted(set(entry) - {'name', 'count', 'args', 'params_file', *POLICY_FIELDS})
         if unknown:
             msg = f'{where}: unknown fields {unknown}'
             raise SuiteError(msg)
@@ -165,14 +216,42 @@ def load_suite(path: Path) -> list[NodeSpec]:
         if not isinstance(count, int) or isinstance(count, bool):
             msg = f'{where} field count: must be an integer, got {count!r}'
             raise SuiteError(msg)
+        restart, limit, delay = _policy_fields(entry, where)
         try:
             specs.append(
-                NodeSpec(entry['name'], count, tuple(args), str(entry.get('params_file', '')))
+                NodeSpec(
+                    entry['name'],
+                    count,
+                    tuple(args),
+                    str(entry.get('params_file', '')),
+                    restart,
+                    limit,
+                    delay,
+                )
             )
         except SuiteError as err:
             msg = f'{where}: {err}'
             raise SuiteError(msg) from err
     return specs
+
+
+def _policy_fields(
+    entry: dict[str, object], where: str
+) -> tuple[bool | None, int | None, float | None]:
+    """The restart fields of a suite entry (None where absent), type-checked."""
+    restart = entry.get('restart')
+    if restart is not None and not isinstance(restart, bool):
+        msg = f'{where} field restart: must be true or false, got {restart!r}'
+        raise SuiteError(msg)
+    limit = entry.get('max_restarts')
+    if limit is not None and (not isinstance(limit, int) or isinstance(limit, bool)):
+        msg = f'{where} field max_restarts: must be an integer, got {limit!r}'
+        raise SuiteError(msg)
+    delay = entry.get('restart_delay')
+    if delay is not None and (not isinstance(delay, int | float) or isinstance(delay, bool)):
+        msg = f'{where} field restart_delay: must be a number of seconds, got {delay!r}'
+        raise SuiteError(msg)
+    return restart, limit, None if delay is None else float(delay)
 
 
 def default_config_dir() -> Path:
@@ -184,14 +263,6 @@ def default_config_dir() -> Path:
     return folders[0]
 
 
-@dataclass(frozen=True, slots=True)
-class Launch:
-    """One process to start."""
-
-    instance: str
-    command: tuple[str, ...]
-
-
 def _instance_params(source: Path, node: str, instance: str, folder: Path) -> Path:
     """A copy of ``node``'s parameters keyed for any node name (``/**``), for a renamed one."""
     document = yaml.safe_load(source.read_text(encoding='utf-8')) or {}
@@ -201,8 +272,13 @@ def _instance_params(source: Path, node: str, instance: str, folder: Path) -> Pa
     return target
 
 
-def plan_launches(specs: Sequence[NodeSpec], config_dir: Path, scratch: Path) -> list[Launch]:
-    """The processes to start for ``specs``.
+def plan_launches(
+    specs: Sequence[NodeSpec],
+    config_dir: Path,
+    scratch: Path,
+    overrides: PolicyOverrides | None = None,
+) -> list[Launch]:
+    """The processes to start for ``specs``, with their restart policies.
 
     Raises:
         SuiteError: for a node module that does not exist or a missing parameter file.
@@ -230,112 +306,8 @@ def plan_launches(specs: Sequence[NodeSpec], config_dir: Path, scratch: Path) ->
                     command += ['--params-file', str(params)]
             # The suite's own arguments come last, so that its `-p` beat the parameter file.
             command += ['--', *spec.args]
-            launches.append(Launch(instance, tuple(command)))
+            launches.append(Launch(instance, tuple(command), spec.policy(overrides)))
     return launches
-
-
-class _Child:
-    """A running node process and the tail of its output."""
-
-    def __init__(self, launch: Launch) -> None:
-        self.launch = launch
-        self.started = time.monotonic()
-        self.process = subprocess.Popen(
-            launch.command,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-            stdin=subprocess.DEVNULL,
-            text=True,
-            start_new_session=True,
-        )
-        self.tail: collections.deque[str] = collections.deque(maxlen=TAIL_LINES)
-        self._reader = threading.Thread(target=self._read, args=(self.process.stdout,))
-        self._reader.daemon = True
-        self._reader.start()
-
-    def _read(self, stream: IO[str] | None) -> None:
-        if stream is None:
-            return
-        for line in stream:
-            text = line.rstrip('\n')
-            self.tail.append(text)
-            _say(f'[{self.launch.instance}] {text}')
-
-    def finish_reading(self) -> None:
-        """Wait (briefly) until the output is read to the end."""
-        self._reader.join(timeout=2.0)
-
-
-def _say(text: str) -> None:
-    print(text, file=sys.stderr, flush=True)
-
-
-def _report_exit(child: _Child, grace: float) -> None:
-    child.finish_reading()
-    code = child.process.returncode
-    uptime = time.monotonic() - child.started
-    what = 'failed to start' if uptime < grace else f'died after {uptime:.1f} s'
-    lines = '\n'.join(f'    {line}' for line in child.tail) or '    (no output)'
-    _say(f'm4m_bringup: {child.launch.instance} {what} (exit code {code}); last output:\n{lines}')
-
-
-def _stop_all(children: Sequence[_Child], timeout: float) -> bool:
-    """SIGINT, then SIGTERM, then SIGKILL; True if every node exited with code 0."""
-    steps = ((signal.SIGINT, timeout), (signal.SIGTERM, KILL_TIMEOUT), (signal.SIGKILL, 1.0))
-    for signum, wait in steps:
-        alive = [c for c in children if c.process.poll() is None]
-        if not alive:
-            break
-        if signum is not signal.SIGINT:
-            names = [c.launch.instance for c in alive]
-            _say(f'm4m_bringup: {names} still running, sending {signum.name}')
-        for child in alive:
-            child.process.send_signal(signum)
-        deadline = time.monotonic() + wait
-        for child in alive:
-            with contextlib.suppress(subprocess.TimeoutExpired):
-                child.process.wait(timeout=max(deadline - time.monotonic(), 0.01))
-    clean = True
-    for child in children:
-        child.finish_reading()
-        code = child.process.wait()
-        if code != 0:
-            clean = False
-            _say(f'm4m_bringup: {child.launch.instance} exited with code {code}')
-    return clean
-
-
-def run(launches: Sequence[Launch], *, startup_grace: float, shutdown_timeout: float) -> int:
-    """Start, watch and stop the processes; the exit code (see the module docstring)."""
-    stop = threading.Event()
-
-    def request_stop(signum: int, frame: FrameType | None) -> None:
-        stop.set()
-
-    previous = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
-    children: list[_Child] = []
-    try:
-        for launch in launches:
-            child = _Child(launch)
-            children.append(child)
-            _say(f'm4m_bringup: started {launch.instance} (pid {child.process.pid})')
-        _say(f'm4m_bringup: {len(children)} nodes running; Ctrl-C stops them')
-        while not stop.is_set():
-            exited = [c for c in children if c.process.poll() is not None]
-            if exited:
-                for child in exited:
-                    _report_exit(child, startup_grace)
-                _stop_all([c for c in children if c not in exited], shutdown_timeout)
-                return 1
-            stop.wait(0.1)
-        _say('m4m_bringup: shutting down')
-        return 0 if _stop_all(children, shutdown_timeout) else 1
-    finally:
-        for child in children:
-            if child.process.poll() is None:
-                child.process.kill()
-        for signum, handler in previous.items():
-            signal.signal(signum, handler)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -355,8 +327,49 @@ def _parser() -> argparse.ArgumentParser:
         default=10.0,
         help='seconds between SIGINT and SIGTERM on shutdown',
     )
+    parser.add_argument(
+        '--restart',
+        default='',
+        help="nodes restarted when they die (comma-separated names, or 'all')",
+    )
+    parser.add_argument(
+        '--no-restart',
+        default='',
+        help="nodes whose death stops the suite (comma-separated names, or 'all')",
+    )
+    parser.add_argument(
+        '--max-restarts', type=int, default=None, help='restarts per instance (default 5)'
+    )
+    parser.add_argument(
+        '--restart-delay',
+        type=float,
+        default=None,
+        help='seconds before the first restart, doubled at each one (default 1.0)',
+    )
     parser.add_argument('--list', action='store_true', help='print the commands and exit')
     return parser
+
+
+def overrides_from(options: argparse.Namespace) -> PolicyOverrides:
+    """The command line's restart options.
+
+    Raises:
+        SuiteError: for a negative count or delay.
+    """
+
+    def names(text: str) -> frozenset[str]:
+        return frozenset(n.strip() for n in text.split(',') if n.strip())
+
+    if options.max_restarts is not None and options.max_restarts < 0:
+        msg = f'--max-restarts must be >= 0, got {options.max_restarts}'
+        raise SuiteError(msg)
+    delay = options.restart_delay
+    if delay is not None and not (math.isfinite(delay) and delay >= 0):
+        msg = f'--restart-delay must be a number of seconds >= 0, got {delay}'
+        raise SuiteError(msg)
+    return PolicyOverrides(
+        names(options.restart), names(options.no_restart), options.max_restarts, delay
+    )
 
 
 def select_specs(nodes: str | None, suite: Path | None) -> list[NodeSpec]:
@@ -374,7 +387,7 @@ def select_specs(nodes: str | None, suite: Path | None) -> list[NodeSpec]:
                 chosen.append(spec)
             else:
                 count = spec.count if '*' in item else base.count
-                chosen.append(NodeSpec(spec.name, count, base.args, base.params_file))
+                chosen.append(dataclasses.replace(base, count=count))
         return chosen
     if suite:
         return list(from_suite.values())
@@ -387,14 +400,27 @@ def main(args: Sequence[str] | None = None) -> int:
     try:
         specs = select_specs(options.nodes, options.suite)
         if not specs:
-            _say('m4m_bringup: no node to start')
+            say('m4m_bringup: no node to start')
             return 2
+        overrides = overrides_from(options)
+        unknown = sorted(
+            (overrides.restart_on | overrides.restart_off) - {'all', *(s.name for s in specs)}
+        )
+        if unknown:
+            msg = f'--restart/--no-restart name nodes that are not started: {unknown}'
+            raise SuiteError(msg)
         config_dir = options.config_dir or default_config_dir()
         with tempfile.TemporaryDirectory(prefix='m4m_bringup_') as scratch:
-            launches = plan_launches(specs, config_dir, Path(scratch))
+            launches = plan_launches(specs, config_dir, Path(scratch), overrides)
             if options.list:
                 for launch in launches:
-                    print(f'{launch.instance}: {" ".join(launch.command)}')
+                    policy = launch.policy
+                    restarts = (
+                        f'restart up to {policy.max_restarts}x, first after {policy.delay:g} s'
+                        if policy.restart
+                        else 'no restart'
+                    )
+                    print(f'{launch.instance} ({restarts}): {" ".join(launch.command)}')
                 return 0
             return run(
                 launches,
@@ -402,7 +428,7 @@ def main(args: Sequence[str] | None = None) -> int:
                 shutdown_timeout=options.shutdown_timeout,
             )
     except SuiteError as err:
-        _say(f'm4m_bringup: {err}')
+        say(f'm4m_bringup: {err}')
         return 2
 
 

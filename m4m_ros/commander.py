@@ -21,7 +21,10 @@ was not found (NODE_UNAVAILABLE).
 The result is asked for once the goal is accepted. Should that answer never come although the
 goal's status says it has ended (seen on a 2-core machine under a load of 9: the planner
 finished, the commander waited for minutes), `wait` and `is_task_complete` ask again every
-`RESULT_RETRY` seconds; the server keeps finished goals' results for 15 minutes.
+`RESULT_RETRY` seconds; the server keeps finished goals' results for 15 minutes. Should the
+action server disappear while the goal runs (its process died) and stay away `SERVER_LOST`
+seconds, the goal ends with NODE_UNAVAILABLE instead of waiting for ever; DDS notices a killed
+process only when its lease runs out, which can take tens of seconds.
 """
 
 from __future__ import annotations
@@ -42,6 +45,8 @@ DEFAULT_ACTION = '/retrieve'
 """The planner's Retrieve action."""
 RESULT_RETRY = 5.0
 """Seconds a goal may have ended without its result arriving before it is asked for again."""
+SERVER_LOST = 2.0
+"""Seconds the action server may be missing during a goal before the goal fails, seconds."""
 _ENDED = (GoalStatus.STATUS_SUCCEEDED, GoalStatus.STATUS_CANCELED, GoalStatus.STATUS_ABORTED)
 
 
@@ -75,6 +80,8 @@ class M4MCommander:
         self._done.set()
         self._ended_at: float | None = None
         """When the running goal's status was first seen ended without a result (monotonic s)."""
+        self._lost_at: float | None = None
+        """When the action server was first seen missing during the running goal (monotonic s)."""
 
     @property
     def node(self) -> Node:
@@ -107,6 +114,7 @@ class M4MCommander:
         with self._lock:
             self._feedback, self._result, self._handle = None, None, None
             self._ended_at = None
+            self._lost_at = None
             self._done.clear()
         if not self.wait_until_ready(timeout):
             return self._fail(
@@ -156,22 +164,29 @@ class M4MCommander:
         """True when no goal runs (the last one finished, failed or was never sent)."""
         if self._done.is_set():
             return True
-        self._ask_again_if_ended()
+        self._check_running_goal()
         return self._done.is_set()
 
     def wait(self, timeout: float | None = None) -> bool:
         """Wait for the running goal to finish; True if it did within ``timeout`` seconds."""
         deadline = None if timeout is None else time.monotonic() + timeout
         while True:
-            left = RESULT_RETRY if deadline is None else deadline - time.monotonic()
-            if self._done.wait(max(min(left, RESULT_RETRY), 0.0)):
+            left = SERVER_LOST if deadline is None else deadline - time.monotonic()
+            if self._done.wait(max(min(left, SERVER_LOST / 2), 0.0)):
                 return True
-            self._ask_again_if_ended()
+            self._check_running_goal()
             if deadline is not None and time.monotonic() >= deadline:
                 return self._done.is_set()
 
-    def _ask_again_if_ended(self) -> None:
-        """Ask for the result again if the goal ended `RESULT_RETRY` s ago without one."""
+    def _check_running_goal(self) -> None:
+        """Fail the goal if its server is gone; ask for its result again if it ended without."""
+        if self._server_lost():
+            self._fail(
+                Retrieve.Result.NODE_UNAVAILABLE,
+                f'the Retrieve action server went away while the goal ran (gone for more '
+                f'than {SERVER_LOST:.0f} s)',
+            )
+            return
         with self._lock:
             handle = self._handle
             if handle is None or self._done.is_set() or handle.status not in _ENDED:
@@ -187,6 +202,19 @@ class M4MCommander:
             'the Retrieve goal ended but its result did not arrive; asking again'
         )
         handle.get_result_async().add_done_callback(self._on_result)
+
+    def _server_lost(self) -> bool:
+        """True once the action server has been missing `SERVER_LOST` s during a goal."""
+        with self._lock:
+            if self._handle is None or self._done.is_set():
+                return False
+        now = time.monotonic()
+        if self._client.server_is_ready():  # type: ignore[no-untyped-call]  # rclpy's ActionClient has no annotations
+            self._lost_at = None
+            return False
+        if self._lost_at is None:
+            self._lost_at = now
+        return now - self._lost_at >= SERVER_LOST
 
     def feedback(self) -> Retrieve.Feedback | None:
         """The latest feedback of the running (or last) goal."""

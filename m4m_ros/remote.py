@@ -2,12 +2,16 @@
 
 The planner node runs the M4M loop in a worker thread while its executor spins in others; the
 loop's remote ports (`m4m_ros.nodes.planner`, `m4m_ros.validator_pool`) call the planning nodes
-through `Remote`, which gives up on a server that is gone or silent (`NodeUnavailableError`)
-and stops within `POLL` seconds when the goal is cancelled (`GoalCancelledError`).
+through `Remote`, which gives up on a server that is gone or silent (`NodeUnavailableError`),
+and stops within `POLL` seconds when the goal is cancelled (`GoalCancelledError`) or the node
+shuts down (`NodeStoppingError`). No call outlasts the goal's budget plus the call margin: a
+server killed during a call may look alive to DDS for a while (until its lease runs out, or for
+good when a restarted instance takes its name), and its answer never comes.
 """
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from collections.abc import Callable
@@ -33,6 +37,10 @@ class NodeUnavailableError(M4MError):
     """A planning node did not answer (the text names it and the call)."""
 
 
+class NodeStoppingError(M4MError):
+    """The node serving the goal is shutting down."""
+
+
 @dataclass
 class Progress:
     """Feedback state and the cancel flag of the running goal."""
@@ -43,6 +51,8 @@ class Progress:
     pushes: int = 0
     cancel: threading.Event = field(default_factory=threading.Event)
     publish: Callable[[Progress], None] | None = None
+    stopping: threading.Event = field(default_factory=threading.Event)
+    """Set when the node shuts down (shared by the node's goals)."""
 
     def enter(self, phase: str) -> None:
         """Note the phase, send feedback; raise `GoalCancelledError` if the goal was cancelled."""
@@ -52,7 +62,10 @@ class Progress:
             self.publish(self)
 
     def check(self) -> None:
-        """Raise `GoalCancelledError` if the goal was cancelled."""
+        """Raise `NodeStoppingError` on shutdown, `GoalCancelledError` once cancelled."""
+        if self.stopping.is_set():
+            msg = 'the planner node is shutting down'
+            raise NodeStoppingError(msg)
         if self.cancel.is_set():
             raise GoalCancelledError
 
@@ -70,17 +83,31 @@ class Remote:
         progress: the goal's feedback and cancel flag.
         margin: added to a stage's remaining budget as its call timeout, seconds.
         discovery: how long to wait for a server to appear, seconds.
+        budget: the goal's budget, seconds: no wait ends later than ``budget + margin``
+            seconds from now.
     """
 
-    def __init__(self, node: Node, progress: Progress, margin: float, discovery: float) -> None:
+    def __init__(
+        self,
+        node: Node,
+        progress: Progress,
+        margin: float,
+        discovery: float,
+        budget: float = math.inf,
+    ) -> None:
         self.node = node
         self.progress = progress
         self.margin = margin
         self.discovery = discovery
+        self.limit = Deadline(budget + margin)
+
+    def _end(self, wait: float) -> float:
+        """The monotonic time a wait of ``wait`` seconds from now ends, within the limit."""
+        return time.monotonic() + min(wait, self.limit.remaining)
 
     def ready(self, client: Client, wait: float) -> bool:
         """Wait up to ``wait`` seconds for the server (cancellable)."""
-        end = time.monotonic() + wait
+        end = self._end(wait)
         while not client.service_is_ready():
             self.progress.check()
             if time.monotonic() >= end:
@@ -96,12 +123,14 @@ class Remote:
         future = client.call_async(request)
         done = threading.Event()
         future.add_done_callback(lambda _f: done.set())  # type: ignore[no-untyped-call]  # rclpy's Future is untyped
-        end = time.monotonic() + timeout
+        started = time.monotonic()
+        end = self._end(timeout)
         try:
             while not done.wait(POLL):
                 self.progress.check()
                 if time.monotonic() >= end:
-                    msg = f'{what}: {client.srv_name} did not answer within {timeout:.1f} s'
+                    waited = time.monotonic() - started
+                    msg = f'{what}: {client.srv_name} did not answer within {waited:.1f} s'
                     raise NodeUnavailableError(msg)
                 if not client.service_is_ready():
                     msg = f'{what}: {client.srv_name} went away during the call'

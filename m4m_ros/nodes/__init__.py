@@ -1,8 +1,9 @@
 """One module per executable; each has one Node subclass and a ``main()`` entry point.
 
 `run_node` is the shared ``main()`` body: init, build the node, spin until SIGINT or SIGTERM (or
-an external shutdown), then shut down in one thread, in the order that never aborts (executor,
-node, context; docs/ros.md, "Conventions").
+an external shutdown), let a `Draining` node end its work in flight (its goals answered with an
+error code while the executor still spins), then shut down in one thread, in the order that
+never aborts (executor, node, context; docs/ros.md, "Conventions").
 
 Signals only set a flag the spin loop polls (`m4m_ros.shutdown`).
 """
@@ -10,7 +11,9 @@ Signals only set a flag the spin loop polls (`m4m_ros.shutdown`).
 from __future__ import annotations
 
 import sys
+import time
 from collections.abc import Callable, Sequence
+from typing import Protocol, runtime_checkable
 
 from rclpy.exceptions import ParameterException
 from rclpy.executors import (
@@ -21,9 +24,41 @@ from rclpy.executors import (
 )
 from rclpy.logging import get_logger
 from rclpy.node import Node
-from rclpy.utilities import try_shutdown
+from rclpy.utilities import ok, try_shutdown
 
 from m4m_ros.shutdown import STOP_POLL, init_ros, running
+
+DRAIN_TIMEOUT = 5.0
+"""Longest wait for a `Draining` node's work in flight to end on shutdown, seconds."""
+DRAIN_FLUSH = 0.5
+"""Spinning after that work ended, so that its answers (goal results) go out, seconds."""
+
+
+@runtime_checkable
+class Draining(Protocol):
+    """A node with work in flight (goals) to end, and answer, before it is destroyed."""
+
+    def stop_serving(self) -> None:
+        """End the work in flight soon (with an error code) and refuse new work."""
+
+    def serving(self) -> bool:
+        """True while work is still in flight."""
+
+
+def _drain(executor: Executor, node: Draining, log_name: str) -> None:
+    """Spin until ``node``'s work in flight ended and was answered, or `DRAIN_TIMEOUT`."""
+    node.stop_serving()
+    end = time.monotonic() + DRAIN_TIMEOUT
+    while node.serving() and time.monotonic() < end and ok():
+        executor.spin_once(timeout_sec=STOP_POLL)
+    if node.serving():
+        get_logger(log_name).error(  # type: ignore[no-untyped-call]  # rclpy.logging has no annotations
+            f'work still in flight after {DRAIN_TIMEOUT:.0f} s; destroying the node anyway'
+        )
+        return
+    flushed = time.monotonic() + DRAIN_FLUSH
+    while time.monotonic() < flushed and ok():
+        executor.spin_once(timeout_sec=STOP_POLL)
 
 
 def run_node(
@@ -62,6 +97,8 @@ def run_node(
     try:
         while running():
             executor.spin_once(timeout_sec=STOP_POLL)
+        if isinstance(node, Draining) and ok():
+            _drain(executor, node, name)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

@@ -19,10 +19,13 @@ Interfaces: the ``retrieve`` action (``m4m_msgs/action/Retrieve``) and the ``~/r
 service (``m4m_msgs/srv/RetrieveObject``, the same as one blocking call). One retrieval at a time
 (BUSY otherwise); unknown object → UNKNOWN_OBJECT; bad algorithm or budget → INVALID_INPUT; no
 scene on ``scene_topic`` nor from ``get_scene_service`` → NO_SCENE; a planning node that does not
-answer → NODE_UNAVAILABLE. Cancelling stops the search within `POLL` seconds (a simulation
-already sent finishes on its sim_validator unwaited). With ``execute``, the plan goes to the
-executor's ``ExecutePlan`` action and the result reports its outcome (EXECUTION_FAILED if it
-failed).
+answer → NODE_UNAVAILABLE (also when it dies during a call: no call outlasts the budget plus
+``call_margin``). On shutdown (SIGINT, SIGTERM) the goal in flight ends with NODE_UNAVAILABLE
+within `POLL` seconds and its result is sent before the node is destroyed
+(`m4m_ros.nodes.Draining`); goals arriving meanwhile get NODE_UNAVAILABLE at once. Cancelling
+stops the search within `POLL` seconds (a simulation already sent finishes on its
+sim_validator unwaited). With ``execute``, the plan goes to the executor's ``ExecutePlan``
+action and the result reports its outcome (EXECUTION_FAILED if it failed).
 The scene, NGR, MAPF paths, pushes and retrieval are published as latched RViz markers on
 ``~/markers``.
 
@@ -80,7 +83,14 @@ from m4m_ros.markers import plan_markers
 from m4m_ros.nodes import run_node
 from m4m_ros.params import declare_options, options_from_params
 from m4m_ros.qos import LATCHED
-from m4m_ros.remote import POLL, GoalCancelledError, NodeUnavailableError, Progress, Remote
+from m4m_ros.remote import (
+    POLL,
+    GoalCancelledError,
+    NodeStoppingError,
+    NodeUnavailableError,
+    Progress,
+    Remote,
+)
 from m4m_ros.remote_ports import (
     FeedbackValidation,
     RemoteMapf,
@@ -164,6 +174,7 @@ class PlannerNode(Node):
         wiring = declare_options(self, PlannerNodeOptions)
         self._group = ReentrantCallbackGroup()
         self._busy = threading.Lock()
+        self._stopping = threading.Event()
         self._scene_lock = threading.Lock()
         self._scene_msg: SceneMsg | None = None
         self._pool = ThreadPoolExecutor(max_workers=8, thread_name_prefix='planner')
@@ -273,7 +284,7 @@ class PlannerNode(Node):
             )
             handle.publish_feedback(msg)  # type: ignore[no-untyped-call]  # rclpy's ServerGoalHandle has no annotations
 
-        progress = Progress(publish=feedback)
+        progress = Progress(publish=feedback, stopping=self._stopping)
         watcher = threading.Thread(target=self._watch_cancel, args=(handle, progress), daemon=True)
         watcher.start()
         result = self._serve(request, progress)
@@ -303,13 +314,17 @@ class PlannerNode(Node):
             int(request.seed),
             bool(request.execute),
         )
-        result = self._serve(goal, Progress())
+        result = self._serve(goal, Progress(stopping=self._stopping))
         for name in ('error_code', 'error_message', 'plan', 'statistics', 'seed'):
             setattr(response, name, getattr(result, name))
         return response
 
     def _serve(self, request: RetrieveRequest, progress: Progress) -> Retrieve.Result:
         result = Retrieve.Result(seed=request.seed)
+        if self._stopping.is_set():
+            result.error_code = R.NODE_UNAVAILABLE
+            result.error_message = 'retrieve: the planner node is shutting down'
+            return result
         if not self._busy.acquire(blocking=False):
             result.error_code = R.BUSY
             result.error_message = 'retrieve: another retrieval is running; try again later'
@@ -320,7 +335,7 @@ class PlannerNode(Node):
         except GoalCancelledError:
             result.error_code = R.CANCELED
             result.error_message = f'retrieve: cancelled after {progress.elapsed:.2f} s'
-        except NodeUnavailableError as err:
+        except (NodeUnavailableError, NodeStoppingError) as err:
             result.error_code = R.NODE_UNAVAILABLE
             result.error_message = f'retrieve, stage {progress.phase}: {err}'
         except MessageError as err:
@@ -369,6 +384,7 @@ class PlannerNode(Node):
             progress,
             settings.call_margin,
             settings.discovery_timeout,
+            options.budget,
         )
         scene = self._current_scene(remote)
         if scene is None:
@@ -477,9 +493,18 @@ class PlannerNode(Node):
             time.sleep(POLL)
         return future.result()
 
+    def stop_serving(self) -> None:
+        """See `Draining`: the goal in flight ends with NODE_UNAVAILABLE, new ones at once."""
+        self._stopping.set()
+
+    def serving(self) -> bool:
+        """See `Draining`: a retrieval is still running (its answer follows within the flush)."""
+        return self._busy.locked()
+
     def destroy_node(self) -> None:
-        """Stop the worker pool, then the node."""
-        self._pool.shutdown(wait=False, cancel_futures=True)
+        """Stop the worker pool (its simulations end with the goal), then the node."""
+        self._stopping.set()
+        self._pool.shutdown(wait=not self.serving(), cancel_futures=True)
         super().destroy_node()  # type: ignore[no-untyped-call]  # rclpy's Node.destroy_node has no annotations
 
 
