@@ -231,36 +231,66 @@ def test_a_node_with_restarts_is_restarted_until_they_run_out(tmp_path: Path) ->
     assert not _alive(first['scene_ingestion'])
 
 
-def test_a_teardown_during_a_goal_answers_it_with_a_code(tmp_path: Path) -> None:
-    """The arm_planner (not restarted) dies while the planner plans a level-3 scene."""
-    nodes = 'arm_planner,mapf_planner,sim_validator*2,planner'
-    process, log = _bringup(tmp_path, '--nodes', nodes)
-    context = Context()
-    rclpy.init(context=context, domain_id=DOMAIN)
-    commander = M4MCommander(context=context)
-    try:
-        scenes = commander.node.create_publisher(SceneMsg, '/scene_ingestion/scene', LATCHED)
+class _Goal:
+    """The planning nodes under bring-up, a commander, and a level-3 goal it runs."""
+
+    def __init__(self, tmp_path: Path) -> None:
+        nodes = 'arm_planner,mapf_planner,sim_validator*2,planner'
+        self.process, self.log = _bringup(tmp_path, '--nodes', nodes)
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=DOMAIN)
+        self.commander = M4MCommander(context=self.context)
+
+    def start(self) -> None:
+        scenes = self.commander.node.create_publisher(SceneMsg, '/scene_ingestion/scene', LATCHED)
         scene = load_reference_scene('300000')
-        assert commander.wait_until_ready(30.0), log.read_text()
-        assert _wait_for(lambda: log.read_text().count('serving') >= 5, 60.0), log.read_text()
+        assert self.commander.wait_until_ready(30.0), self.log.read_text()
+        assert _wait_for(lambda: self.log.read_text().count('serving') >= 5, 60.0)
         scenes.publish(scene_to_msg(scene))
         time.sleep(1.0)
-        assert commander.retrieve(scene.ooi_id, budget=60.0, seed=0, execute=False)
+        assert self.commander.retrieve(scene.ooi_id, budget=60.0, seed=0, execute=False)
         time.sleep(3.0)
-        assert not commander.is_task_complete()
-        os.kill(_pids(log)['arm_planner'], signal.SIGKILL)
-        assert _wait_for(commander.is_task_complete, 15.0), log.read_text()
-        code = process.wait(timeout=TIMEOUT)
+        assert not self.commander.is_task_complete()
+
+    def close(self) -> None:
+        self.commander.close()
+        rclpy.try_shutdown(context=self.context)  # type: ignore[attr-defined]  # rclpy re-exports try_shutdown implicitly (no __all__)
+        self.process.kill()
+
+
+def test_a_teardown_during_a_goal_answers_it_with_a_code(tmp_path: Path) -> None:
+    """The arm_planner (not restarted) dies while the planner plans a level-3 scene."""
+    goal = _Goal(tmp_path)
+    try:
+        goal.start()
+        os.kill(_pids(goal.log)['arm_planner'], signal.SIGKILL)
+        assert _wait_for(goal.commander.is_task_complete, 15.0), goal.log.read_text()
+        code = goal.process.wait(timeout=TIMEOUT)
     finally:
-        commander.close()
-        rclpy.try_shutdown(context=context)  # type: ignore[attr-defined]  # rclpy re-exports try_shutdown implicitly (no __all__)
-        process.kill()
-    text = log.read_text()
+        goal.close()
+    text = goal.log.read_text()
     assert code == 1, text
     assert re.search(r'arm_planner died after [\d.]+ s \(exit code -9\)', text), text
-    error, message = commander.last_error()
+    error, message = goal.commander.last_error()
     assert error == Retrieve.Result.NODE_UNAVAILABLE, (error, message)
+    assert 'shutting down' in message
     assert 'InvalidHandle' not in text and 'planner exited with code' not in text, text
+
+
+def test_a_killed_planner_fails_its_goal_in_the_commander(tmp_path: Path) -> None:
+    """No result can come: the commander gives up once DDS has dropped the action server."""
+    goal = _Goal(tmp_path)
+    try:
+        goal.start()
+        os.kill(_pids(goal.log)['planner'], signal.SIGKILL)
+        assert goal.process.wait(timeout=TIMEOUT) == 1
+        # Fast DDS drops a killed participant when its lease (20 s) runs out.
+        assert _wait_for(goal.commander.is_task_complete, 40.0)
+    finally:
+        goal.close()
+    error, message = goal.commander.last_error()
+    assert error == Retrieve.Result.NODE_UNAVAILABLE, (error, message)
+    assert 'went away' in message
 
 
 def test_ctrl_c_stops_every_node_cleanly(tmp_path: Path) -> None:
