@@ -3,10 +3,10 @@
 The planner node runs the M4M loop in a worker thread while its executor spins in others; the
 loop's remote ports (`m4m_ros.nodes.planner`, `m4m_ros.validator_pool`) call the planning nodes
 through `Remote`, which gives up on a server that is gone or silent (`NodeUnavailableError`),
-and stops within `POLL` seconds when the goal is cancelled (`GoalCancelledError`) or the node
-shuts down (`NodeStoppingError`). No call outlasts the goal's budget plus the call margin: a
-server killed during a call may look alive to DDS for a while (until its lease runs out, or for
-good when a restarted instance takes its name), and its answer never comes.
+asks a server restarted during a call again (`Remote.call`), and stops within `POLL` seconds
+when the goal is cancelled (`GoalCancelledError`) or the node shuts down (`NodeStoppingError`).
+No call outlasts the goal's budget plus the call margin: a server killed during a call may look
+alive to DDS for a while (until its lease runs out), and its answer never comes.
 """
 
 from __future__ import annotations
@@ -27,6 +27,11 @@ from m4m_core.errors import M4MError
 
 POLL = 0.02
 """Wall seconds between checks of the cancel flag and the servers while waiting."""
+GRAPH_POLL = 0.2
+"""Wall seconds between looks at a call's server instances in the ROS graph."""
+RESEND_AFTER = 0.5
+"""How long after a server instance appears during a call it is sent the request, seconds (so
+that the client's request writer has been matched to its reader)."""
 
 
 class GoalCancelledError(M4MError):
@@ -115,30 +120,63 @@ class Remote:
             time.sleep(POLL)
         return True
 
+    def servers(self, client: Client) -> frozenset[bytes]:
+        """The server instances of ``client``'s service in the ROS graph (their request readers).
+
+        A SIGKILLed instance stays in the graph until its DDS lease runs out.
+        """
+        topic = f'rq{client.srv_name}Request'
+        found = self.node.get_subscriptions_info_by_topic(topic, no_mangle=True)
+        return frozenset(bytes(info.endpoint_gid) for info in found)
+
     def call(self, client: Client, request: Any, timeout: float, what: str) -> Any:
-        """The response, or `NodeUnavailableError` if the server is gone or does not answer."""
+        """The response, or `NodeUnavailableError` if the server is gone or does not answer.
+
+        A server instance that appears during the call (a restart of the one asked, which may
+        have died with the request) is sent the request too, `RESEND_AFTER` seconds after it
+        was first seen; the first response of any instance is the answer.
+        """
         if not self.ready(client, self.discovery):
             msg = f'{what}: service {client.srv_name} is not available'
             raise NodeUnavailableError(msg)
-        future = client.call_async(request)
         done = threading.Event()
-        future.add_done_callback(lambda _f: done.set())  # type: ignore[no-untyped-call]  # rclpy's Future is untyped
+        known = self.servers(client)
+        futures = [client.call_async(request)]
+        futures[0].add_done_callback(lambda _f: done.set())  # type: ignore[no-untyped-call]  # rclpy's Future is untyped
         started = time.monotonic()
         end = self._end(timeout)
+        look = started + GRAPH_POLL
+        appeared: float | None = None
         try:
             while not done.wait(POLL):
                 self.progress.check()
-                if time.monotonic() >= end:
-                    waited = time.monotonic() - started
-                    msg = f'{what}: {client.srv_name} did not answer within {waited:.1f} s'
+                now = time.monotonic()
+                if now >= end:
+                    msg = f'{what}: {client.srv_name} did not answer within {now - started:.1f} s'
                     raise NodeUnavailableError(msg)
                 if not client.service_is_ready():
                     msg = f'{what}: {client.srv_name} went away during the call'
                     raise NodeUnavailableError(msg)
-        except BaseException:
-            client.remove_pending_request(future)
-            raise
-        response = future.result()  # type: ignore[no-untyped-call]  # rclpy's Future is untyped
+                if now < look:
+                    continue
+                look = now + GRAPH_POLL
+                current = self.servers(client)
+                if not current - known:
+                    known, appeared = current, None
+                    continue
+                appeared = now if appeared is None else appeared
+                if now - appeared >= RESEND_AFTER:
+                    log = self.node.get_logger()  # type: ignore[no-untyped-call]  # rclpy's Node.get_logger has no annotations
+                    log.info(f'{what}: a new {client.srv_name} server appeared; asking it too')
+                    futures.append(client.call_async(request))
+                    futures[-1].add_done_callback(lambda _f: done.set())  # type: ignore[no-untyped-call]  # rclpy's Future is untyped
+                    known, appeared = current, None
+        finally:
+            for future in futures:
+                if not future.done():  # type: ignore[no-untyped-call]  # rclpy's Future is untyped
+                    client.remove_pending_request(future)
+        answered = next(f for f in futures if f.done())  # type: ignore[no-untyped-call]  # rclpy's Future is untyped
+        response = answered.result()  # type: ignore[no-untyped-call]  # rclpy's Future is untyped
         if response is None:
             msg = f'{what}: {client.srv_name} returned no response'
             raise NodeUnavailableError(msg)

@@ -19,12 +19,12 @@ Interfaces: the ``retrieve`` action (``m4m_msgs/action/Retrieve``) and the ``~/r
 service (``m4m_msgs/srv/RetrieveObject``, the same as one blocking call). One retrieval at a time
 (BUSY otherwise); unknown object → UNKNOWN_OBJECT; bad algorithm or budget → INVALID_INPUT; no
 scene on ``scene_topic`` nor from ``get_scene_service`` → NO_SCENE; a planning node that does not
-answer → NODE_UNAVAILABLE (also when it dies during a call: no call outlasts the budget plus
-``call_margin``). On shutdown (SIGINT, SIGTERM) the goal in flight ends with NODE_UNAVAILABLE
-within `POLL` seconds and its result is sent before the node is destroyed
-(`m4m_ros.nodes.Draining`); goals arriving meanwhile get NODE_UNAVAILABLE at once. Cancelling
-stops the search within `POLL` seconds (a simulation already sent finishes on its
-sim_validator unwaited). With ``execute``, the plan goes to the executor's ``ExecutePlan``
+answer → NODE_UNAVAILABLE (no call outlasts the budget plus ``call_margin``; a node restarted
+during a call is asked again, `m4m_ros.remote.Remote.call`). On shutdown (SIGINT, SIGTERM) the
+goal in flight ends with NODE_UNAVAILABLE within `POLL` seconds and its result is sent before
+the node is destroyed (`m4m_ros.nodes.Draining`); goals arriving meanwhile get NODE_UNAVAILABLE
+at once. Cancelling stops the search within `POLL` seconds (a simulation already sent finishes
+on its sim_validator unwaited). With ``execute``, the plan goes to the executor's ``ExecutePlan``
 action and the result reports its outcome (EXECUTION_FAILED if it failed).
 The scene, NGR, MAPF paths, pushes and retrieval are published as latched RViz markers on
 ``~/markers``.

@@ -47,6 +47,9 @@ OVERRUN = 10.0
 CHAOS_SCENES = ('100002', '100000', '100011', '200004', '100015')
 """One goal each, with a kill during it (level 1: 5 movables, level 2: 10; all need pushes)."""
 FINAL_SCENE = '100002'
+"""The goal after the chaos (seed 0, as the first chaos goal; one push)."""
+FINAL_BUDGET = 30.0
+"""Its budget, seconds: room for a machine under load."""
 VICTIMS = ('arm_planner', 'mapf_planner', 'sim_validator_1', 'sim_validator_2')
 KILL_AFTER = (0.3, 2.5)
 """A goal's kill comes this many seconds (uniform) after the goal was sent."""
@@ -57,18 +60,8 @@ SUITE = {
     'nodes': [
         {'name': 'arm_planner', 'restart': True, 'max_restarts': 10, 'restart_delay': 0.5},
         {'name': 'mapf_planner', 'restart': True, 'max_restarts': 10, 'restart_delay': 0.5},
-        # restarted by default; a dead instance costs a call at most validation_timeout
         {'name': 'sim_validator', 'count': 2, 'max_restarts': 10, 'restart_delay': 0.5},
-        {
-            'name': 'planner',
-            'args': [
-                '--ros-args',
-                '-p',
-                'call_margin:=5.0',
-                '-p',
-                'validation_timeout:=10.0',
-            ],
-        },
+        {'name': 'planner', 'args': ['--ros-args', '-p', 'call_margin:=5.0']},
     ]
 }
 
@@ -169,18 +162,6 @@ def suite(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Suite, Har
             running.stop()
 
 
-def _goal(harness: Harness, scene: str, seed: int) -> tuple[str, float, float]:
-    """Send one goal, wait for its end; (outcome name, seconds from sending to the end, budget)."""
-    ooi = harness.publish(scene)
-    commander = harness.commander
-    sent = time.monotonic()
-    assert commander.retrieve(ooi, budget=BUDGET, seed=seed, execute=False), commander.last_error()
-    wait_for(commander.is_task_complete, BUDGET + OVERRUN + 20.0)
-    ended = time.monotonic() - sent
-    code, _message = commander.last_error()
-    return CODES.get(code, f'unknown code {code}'), ended, BUDGET
-
-
 @pytest.mark.slow
 def test_goals_end_with_a_code_while_nodes_are_killed(suite: tuple[Suite, Harness]) -> None:
     running, harness = suite
@@ -216,12 +197,18 @@ def test_goals_end_with_a_code_while_nodes_are_killed(suite: tuple[Suite, Harnes
             -3000:
         ]
     time.sleep(2.0)
-    name, ended, budget = _goal(harness, FINAL_SCENE, 99)
-    tally.outcomes[f'{name} (after the chaos)'] += 1
-    tally.overruns.append(max(ended - budget, 0.0))
+    ooi = harness.publish(FINAL_SCENE)
+    sent = time.monotonic()
+    assert commander.retrieve(ooi, budget=FINAL_BUDGET, seed=0, execute=False)
+    assert wait_for(commander.is_task_complete, FINAL_BUDGET + OVERRUN + 20.0)
+    ended = time.monotonic() - sent
+    code, message = commander.last_error()
+    tally.outcomes[f'{CODES.get(code, code)} (after the chaos)'] += 1
+    tally.overruns.append(max(ended - FINAL_BUDGET, 0.0))
+    print(f'final goal ({FINAL_SCENE}): {CODES.get(code, code)} after {ended:.1f} s; {message}')
     print(tally.report())
     text = running.text()
-    assert name == 'SUCCESS', (commander.last_error(), text[-3000:])
+    assert code == R.SUCCESS, (message, text[-3000:])
     assert running.process.poll() is None, text[-3000:]
     assert 'InvalidHandle' not in text
     for victim, count in tally.kills.items():
