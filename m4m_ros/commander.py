@@ -46,7 +46,7 @@ DEFAULT_ACTION = '/retrieve'
 RESULT_RETRY = 5.0
 """Seconds a goal may have ended without its result arriving before it is asked for again."""
 SERVER_LOST = 2.0
-"""Seconds the action server may be missing during a goal before the goal fails, seconds."""
+"""Seconds the action server may be missing during a goal before the goal fails."""
 _ENDED = (GoalStatus.STATUS_SUCCEEDED, GoalStatus.STATUS_CANCELED, GoalStatus.STATUS_ABORTED)
 
 

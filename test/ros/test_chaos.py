@@ -177,10 +177,11 @@ def test_goals_end_with_a_code_while_nodes_are_killed(suite: tuple[Suite, Harnes
             commander.last_error()
         )
         wait_for(commander.is_task_complete, delay)
+        killed = 'nothing killed (the goal ended first)'
         if not commander.is_task_complete():
-            pid = running.pids()[victim]
-            os.kill(pid, signal.SIGKILL)
+            os.kill(running.pids()[victim], signal.SIGKILL)
             tally.kills[victim] += 1
+            killed = f'{victim} killed at {time.monotonic() - sent:.1f} s'
         assert wait_for(commander.is_task_complete, BUDGET + OVERRUN + 20.0), running.text()[
             -3000:
         ]
@@ -189,7 +190,7 @@ def test_goals_end_with_a_code_while_nodes_are_killed(suite: tuple[Suite, Harnes
         name = CODES.get(code, f'unknown code {code}')
         tally.outcomes[name] += 1
         tally.overruns.append(max(ended - BUDGET, 0.0))
-        print(f'goal {index} ({scene}): {name} after {ended:.1f} s; {message[:200]}')
+        print(f'goal {index} ({scene}): {killed}; {name} after {ended:.1f} s; {message[:160]}')
         assert code in CODES, message
         assert ended <= BUDGET + OVERRUN, f'goal {index} ({scene}) ended after {ended:.1f} s'
         # The next goal starts once the killed node serves again.
