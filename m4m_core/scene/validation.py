@@ -12,12 +12,19 @@ accept all 400 reference scenes (docs/reference.md §1.5) and nothing physically
 - Resting: the lowest point of every object is on the floor top z = 0.77 within 2 mm.
 - No interpenetration: exact box/cylinder tests with python-fcl; two objects (or an object and
   a shelf part) are in error when they overlap by more than 1 mm.
+
+python-fcl 0.7 releases a ``CollisionObject`` without running its C++ destructor, so every
+object built and dropped loses 30-80 bytes of native memory. A node validating a scene per
+message (scene_ingestion at 30 Hz) grew without bound that way; `overlapping_pairs` therefore
+keeps its fcl objects, one per shape, size and slot, and only moves them.
 """
 
 from __future__ import annotations
 
 import functools
 import math
+import threading
+from collections import OrderedDict
 from collections.abc import Mapping
 from dataclasses import replace
 
@@ -220,10 +227,41 @@ def objects_collide(a: SceneObject, b: SceneObject, *, margin: float = 0.0) -> b
         margin: required clearance in metres (negative: tolerated overlap).
     """
     request, result = fcl.CollisionRequest(), fcl.CollisionResult()
-    hits: int = fcl.collide(
-        collision_object(a, margin), collision_object(b, margin), request, result
-    )
+    hits: int = fcl.collide(_POOL.placed(a, margin, 0), _POOL.placed(b, margin, 1), request, result)
     return hits > 0
+
+
+POOL_SIZE = 1024
+"""Most fcl objects `overlapping_pairs` keeps per thread (least recently used ones go first)."""
+
+_PoolKey = tuple[Shape, tuple[float, float, float], int]
+
+
+class _CollisionPool(threading.local):
+    """Reusable fcl objects of one thread, keyed by shape, grown half-extents and slot."""
+
+    def __init__(self) -> None:
+        self.objects: OrderedDict[_PoolKey, fcl.CollisionObject] = OrderedDict()
+
+    def placed(self, obj: SceneObject, margin: float, slot: int) -> fcl.CollisionObject:
+        """An fcl object of ``obj``'s solid grown by ``margin / 2``, moved to its pose."""
+        grow = margin / 2.0
+        hx, hy, hz = (h + grow for h in obj.half_extents)
+        key = (obj.shape, (hx, hy, hz), slot)
+        model = self.objects.get(key)
+        if model is None:
+            model = collision_object(obj, margin)
+            self.objects[key] = model
+            if len(self.objects) > POOL_SIZE:
+                self.objects.popitem(last=False)
+        else:
+            self.objects.move_to_end(key)
+            rotation = obj.pose.rotation()
+            model.setTransform(fcl.Transform(rotation, np.asarray(obj.pose.position, dtype=float)))
+        return model
+
+
+_POOL = _CollisionPool()
 
 
 def overlapping_pairs(
@@ -236,7 +274,12 @@ def overlapping_pairs(
         margin: required clearance in metres (negative: tolerated overlap).
     """
     boxes = [obj.world_aabb() for obj in objects]
-    models = [collision_object(obj, margin) for obj in objects]
+    seen: dict[tuple[Shape, tuple[float, float, float]], int] = {}
+    models = []
+    for obj in objects:
+        slot = seen.get((obj.shape, obj.half_extents), 0)
+        seen[obj.shape, obj.half_extents] = slot + 1
+        models.append(_POOL.placed(obj, margin, slot))
     grow = max(margin, 0.0) / 2.0
     pairs = []
     for i, a in enumerate(objects):
