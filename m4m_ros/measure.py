@@ -55,7 +55,7 @@ def setup_lines(started: datetime.datetime, argv: Sequence[str]) -> list[str]:
     command = shlex.join(['python', '-m', *argv])
     return [
         f'- Machine: {uname}; {cpu_model()}, {os.cpu_count()} logical CPUs (shared)',
-        f'- Date: {started.strftime("%Y-%m-%d %H:%M")} UTC; load average at the end {load}',
+        f'- Date: {started.strftime("%Y-%m-%d %H:%M")} UTC; load average at the start {load}',
         f'- Commit: {_git("rev-parse", "--short", "HEAD")}{dirty}',
         f'- Command: `{command}`',
     ]

@@ -94,6 +94,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     nodes = NodeProcesses(args.domain_id, Path(tempfile.mkdtemp(prefix='m4m_soak_')))
     config = default_config_dir()
     samples: list[tuple[float, int]] = []
+    argv_line = ['m4m_ros.soak_ingestion', *(sys.argv[1:] if argv is None else argv)]
+    setup = setup_lines(started, argv_line)
     try:
         pid = nodes.start(
             'scene_ingestion',
@@ -103,7 +105,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         nodes.start(
             'scene_publisher',
             'm4m_ros.nodes.scene_publisher',
-            ['-p', f'scene:={args.scene}', '-p', f'rate:={args.rate}'],
+            ['-p', f"scene:='{args.scene}'", '-p', f'rate:={float(args.rate)}'],
         )
         time.sleep(args.warmup)
         if 'published scene' not in nodes.log('scene_ingestion') or nodes.dead():
@@ -126,8 +128,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     (out / 'samples.csv').write_text(
         'elapsed_s,rss_bytes\n' + ''.join(f'{t:.1f},{r}\n' for t, r in samples)
     )
-    argv_line = ['m4m_ros.soak_ingestion', *(sys.argv[1:] if argv is None else argv)]
-    text, ok = _report(samples, args, setup_lines(started, argv_line))
+    text, ok = _report(samples, args, setup)
     (out / 'README.md').write_text(text)
     print(text)
     return 0 if ok else 1

@@ -8,6 +8,9 @@ as ``300000``):
   `m4m_core.render.snapshot` is available); prints the paths written.
 - ``m4m scene generate --level N --seed S --out FILE [--format yaml|benchmark] [--no-ik]``.
 - ``m4m scene convert IN OUT [--format yaml|benchmark]``.
+- ``m4m scene database SCENE... [--out FILE]``: the object database scene_ingestion needs for
+  the scenes' detections (classes ``ref<scene>_obj<id>``; `m4m_core.scene.object_classes`);
+  printed, or written to FILE.
 
 Bad input exits with code 2 and the `SceneError` message (file, line or field, reason) on
 stderr.
@@ -31,6 +34,7 @@ from m4m_core.scene.errors import SceneError
 from m4m_core.scene.generator import generate_scene, gripper_is_clear
 from m4m_core.scene.library import load_scene, save_scene
 from m4m_core.scene.model import Scene, SceneObject, Shape
+from m4m_core.scene.object_classes import object_database_yaml
 
 EXIT_BAD_INPUT = 2
 """Exit code for an invalid scene, file or argument."""
@@ -77,6 +81,13 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     convert.add_argument('output', metavar='OUT', type=Path, help='output file')
     convert.add_argument('--format', choices=('yaml', 'benchmark'), help='default: by suffix')
     convert.set_defaults(func=_guarded(_convert))
+
+    database = commands.add_parser(
+        'database', help="write the object database of scenes (scene_ingestion's classes)"
+    )
+    database.add_argument('scenes', metavar='SCENE', nargs='+', help=scene_help)
+    database.add_argument('--out', type=Path, help='output file (default: standard output)')
+    database.set_defaults(func=_guarded(_database))
 
 
 def _guarded(command: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namespace], int]:
@@ -197,4 +208,16 @@ def _reach_unchecked(scene: Scene, pregrasp: Pose) -> bool:
 def _convert(args: argparse.Namespace) -> int:
     scene = load_scene(args.input)
     print(save_scene(scene, args.output, args.format))
+    return 0
+
+
+def _database(args: argparse.Namespace) -> int:
+    text = object_database_yaml(load_scene(spec) for spec in args.scenes)
+    if args.out is None:
+        sys.stdout.write(text)
+        return 0
+    out: Path = args.out
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(text)
+    print(out)
     return 0
