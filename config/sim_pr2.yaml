@@ -13,7 +13,8 @@ sim_pr2:
     publish_clock: true                  # /clock = simulated time (use_sim_time:=true elsewhere)
     clock_rate: 100.0                    # /clock, Hz (wall)
     frame_id: base_footprint
-    class_id_format: 'ref{scene}_obj{id}'
+    object_database: object_database.yaml # classes of the detections
+    detections_topic: ~/detections       # simulated poses; scene_ingestion reads detections
     # Interaction constraints and motors: the validator's ConstraintOptions / ExecutionOptions.
     constraints:
       max_tilt: 0.4363323129985824       # rad (25 deg)

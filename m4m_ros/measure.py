@@ -26,7 +26,7 @@ REPOSITORY = Path(__file__).resolve().parent.parent
 
 
 def rss_bytes(pid: int) -> int:
-    """Resident set size of a live process (``VmRSS`` of ``/proc/<pid>/status``), bytes; 0 if gone."""
+    """Resident set size of a live process (``VmRSS``, ``/proc/<pid>/status``), bytes; 0: gone."""
     try:
         status = Path(f'/proc/{pid}/status').read_text()
     except OSError:

@@ -227,7 +227,9 @@ def objects_collide(a: SceneObject, b: SceneObject, *, margin: float = 0.0) -> b
         margin: required clearance in metres (negative: tolerated overlap).
     """
     request, result = fcl.CollisionRequest(), fcl.CollisionResult()
-    hits: int = fcl.collide(_POOL.placed(a, margin, 0), _POOL.placed(b, margin, 1), request, result)
+    hits: int = fcl.collide(
+        _POOL.placed(a, margin, 0), _POOL.placed(b, margin, 1), request, result
+    )
     return hits > 0
 
 

@@ -404,6 +404,21 @@ class LiveSim:
         """An arm trajectory is being followed."""
         return bool(self._segments)
 
+    def at_rest(self, linear: float = 1e-3, angular: float = 1e-2) -> bool:
+        """Nothing moves: no trajectory or finger motion, every object and joint nearly still.
+
+        Args:
+            linear: largest object speed counted as still, m/s.
+            angular: largest object or joint angular speed counted as still, rad/s.
+        """
+        if self._segments or self._finger_steps_left > 0:
+            return False
+        state = self.world.motion_state()
+        for _position, _orientation, velocity, spin in state.bodies:
+            if math.hypot(*velocity) > linear or math.hypot(*spin) > angular:
+                return False
+        return all(abs(rate) <= angular for _angle, rate in state.joints)
+
     def joint_state(self) -> JointStateSample:
         """Positions and velocities of `STATE_JOINTS`."""
         world = self.world

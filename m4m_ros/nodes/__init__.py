@@ -1,6 +1,7 @@
 """One module per executable; each has one Node subclass and a ``main()`` entry point.
 
-`run_node` is the shared ``main()`` body: init, build the node, spin until SIGINT or SIGTERM (or
+`run_node` is the shared ``main()`` body: ``-h``/``--help`` prints the node's usage and
+docstring and starts nothing; otherwise init, build the node, spin until SIGINT or SIGTERM (or
 an external shutdown), then shut down in one thread, in the order that never aborts (executor,
 node, context; docs/ros.md, "Conventions").
 
@@ -26,6 +27,23 @@ from rclpy.utilities import try_shutdown
 from m4m_ros.shutdown import STOP_POLL, init_ros, running
 
 
+def help_requested(argv: Sequence[str]) -> bool:
+    """True if ``-h`` or ``--help`` comes before any ``--ros-args`` (``argv[0]``: the program)."""
+    own = list(argv[1:])
+    if '--ros-args' in own:
+        own = own[: own.index('--ros-args')]
+    return '-h' in own or '--help' in own
+
+
+def print_help(factory: Callable[[], Node], name: str) -> None:
+    """Print a node's usage and its module docstring, without starting ROS."""
+    module = sys.modules.get(getattr(factory, '__module__', ''), None)
+    doc = (module.__doc__ if module is not None else None) or ''
+    print(f'usage: {name} [--ros-args [-p NAME:=VALUE] [--params-file FILE] [-r FROM:=TO]]\n')
+    print(doc.strip())
+    print(f'\nParameters and their ranges: config/{name}.yaml and docs/ros.md.')
+
+
 def run_node(
     factory: Callable[[], Node],
     name: str,
@@ -46,9 +64,14 @@ def run_node(
             threads (for async callbacks in a ReentrantCallbackGroup).
 
     Returns:
-        The process exit code: 0 after a clean shutdown, 1 if the node could not start.
+        The process exit code: 0 after a clean shutdown or ``--help``, 1 if the node could not
+        start.
     """
-    init_ros(list(args) if args is not None else sys.argv)
+    argv = list(args) if args is not None else sys.argv
+    if help_requested(argv):
+        print_help(factory, name)
+        return 0
+    init_ros(argv)
     try:
         node = factory()
     except (ValueError, OSError, ParameterException) as err:

@@ -12,6 +12,11 @@ to ``/<gripper_controller_name>/joint_trajectory``. A retrieve step runs as the 
 rest. After each step the executor waits ``settle_duration``. All waits use the node clock, so
 with ``use_sim_time:=true`` they follow ``sim_pr2``'s ``/clock``.
 
+An idle executor follows nothing: ``/joint_states`` is subscribed and, with ``use_sim_time``,
+``/clock`` followed only while a goal runs (each goal first waits for a fresh clock and the arm's
+joint states; ``use_sim_time`` is read at start). Following ``/clock`` at its 100 Hz all the time
+cost an idle executor a third of a core.
+
 One goal at a time: a goal arriving while another runs is rejected (ExecutePlan has no BUSY
 code). Cancelling publishes an empty trajectory (the controller holds the arm where it is) and
 ends the goal CANCELED. Violations published by the simulator during the goal are collected
@@ -33,10 +38,13 @@ import numpy as np
 from m4m_msgs.action import ExecutePlan
 from m4m_msgs.msg import Plan as PlanMsg
 from m4m_msgs.msg import Violation as ViolationMsg
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.action import ActionServer, CancelResponse, GoalResponse  # type: ignore[attr-defined]  # rclpy.action re-exports these implicitly (no __all__)
 from rclpy.action.server import ServerGoalHandle
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.subscription import Subscription
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
@@ -197,6 +205,11 @@ class ExecutorNode(Node):
         self._options = options
 
         group = ReentrantCallbackGroup()
+        self._group = group
+        self._sim_time = bool(self.get_parameter('use_sim_time').value)
+        self._following(False)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._joint_states: Subscription | None = None
         self._lock = threading.Lock()
         self._busy = False
         self._positions: dict[str, float] = {}
@@ -212,13 +225,6 @@ class ExecutorNode(Node):
         )
         self._gripper_pub = self.create_publisher(
             JointTrajectoryMsg, f'/{options.gripper_controller_name}/joint_trajectory', 10
-        )
-        self.create_subscription(
-            JointState,
-            options.joint_states_topic,
-            self._on_joint_state,
-            10,
-            callback_group=group,
         )
         if options.collect_violations:
             self.create_subscription(
@@ -246,6 +252,36 @@ class ExecutorNode(Node):
         )
 
     # -- subscriptions --------------------------------------------------------------------------
+
+    def _following(self, active: bool) -> None:
+        """Follow ``/clock`` (with ``use_sim_time``) and ``/joint_states`` or stop following."""
+        # rclpy's Node keeps its TimeSource private; switching it is the way to drop /clock
+        source = self._time_source
+        source.ros_time_is_active = active and self._sim_time
+        if not active:
+            subscription: Subscription | None = getattr(self, '_joint_states', None)
+            if subscription is not None:
+                self.destroy_subscription(subscription)
+                self._joint_states = None
+            return
+        with self._lock:
+            self._positions = {}
+            self._state_wall = -math.inf
+            self._state_time = -math.inf
+        self._joint_states = self.create_subscription(
+            JointState,
+            self._options.joint_states_topic,
+            self._on_joint_state,
+            10,
+            callback_group=self._group,
+        )
+
+    def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
+        for parameter in parameters:
+            if parameter.name == 'use_sim_time':
+                reason = 'use_sim_time is read at start by the executor'
+                return SetParametersResult(successful=False, reason=reason)
+        return SetParametersResult(successful=True)
 
     def _on_joint_state(self, msg: JointState) -> None:
         positions = dict(zip(msg.name, msg.position, strict=False))
@@ -291,6 +327,7 @@ class ExecutorNode(Node):
             plan = validate_plan(goal_handle.request.plan)
             with self._lock:
                 self._violations = [] if self._options.collect_violations else None
+            self._following(True)
             self._run(goal_handle, plan)
             result.error_code = result.SUCCESS
         except ExecutionError as err:
@@ -300,6 +337,8 @@ class ExecutorNode(Node):
             self._log.error(f'execution failed: {err!r}')
             result.error_code = result.INTERNAL_ERROR
             result.error_message = f'internal error: {err!r}'
+        finally:
+            self._following(False)
         with self._lock:
             violations, self._violations = self._violations or [], None
         result.violations = violations
@@ -386,16 +425,22 @@ class ExecutorNode(Node):
         goal_handle.publish_feedback(feedback)  # type: ignore[no-untyped-call]  # rclpy's ServerGoalHandle has no annotations
 
     def _wait_for_joint_states(self) -> None:
-        deadline = time.monotonic() + self._options.joint_states_timeout
+        """Wait for the arm's joint states and, with ``use_sim_time``, a fresh ``/clock``."""
+        stale = self._clock_seconds()  # the last clock followed, until /clock speaks again
+        timeout = self._options.joint_states_timeout
+        deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             with self._lock:
                 have = all(n in self._positions for n in ARM_JOINTS)
-            if have and self._clock_seconds() > 0.0:
+            now = self._clock_seconds()
+            if have and now > 0.0 and (now != stale or not self._sim_time):
                 return
             time.sleep(POLL)
+        with self._lock:
+            have = all(n in self._positions for n in ARM_JOINTS)
+        missing = '/clock' if have else '/joint_states with the arm joints'
         raise ExecutionError(
-            ExecutePlan.Result.CONTROLLER_TIMEOUT,
-            f'no /joint_states with the arm joints within {self._options.joint_states_timeout} s',
+            ExecutePlan.Result.CONTROLLER_TIMEOUT, f'no {missing} within {timeout} s'
         )
 
     def _check(self, goal_handle: ServerGoalHandle) -> None:

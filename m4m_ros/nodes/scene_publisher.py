@@ -21,6 +21,7 @@ from rclpy.node import Node
 from m4m_core.options import bound, check_options
 from m4m_core.scene.library import load_scene
 from m4m_core.scene.model import ObjectKind, Scene
+from m4m_core.scene.object_classes import detection_class
 from m4m_ros.conversions import PLANNING_FRAME, pose_to_msg
 from m4m_ros.nodes import run_node
 from m4m_ros.object_database import (
@@ -59,10 +60,10 @@ class ScenePublisherOptions:
 
 def class_of(scene: Scene, object_id: int, database: ObjectDatabase) -> str:
     """The class id perception reports for an object (see the module docstring)."""
-    name = scene[object_id].name
-    if name and name in database:
-        return name
-    return f'ref{scene.name}_obj{object_id}'
+    obj = scene[object_id]
+    if obj.name and obj.name in database:
+        return obj.name
+    return detection_class(scene, obj)
 
 
 def detections_of(

@@ -4,10 +4,18 @@ It impersonates the topic interface of a ros2_control ``joint_trajectory_control
 "Conventions"): trajectories on ``/<controller_name>/joint_trajectory``
 replace the current one, an empty one stops the arm where it is. The physics (`LiveSim`, the
 validator's control law at 240 Hz) runs in its own thread at ``real_time_factor`` times real
-time. The node publishes ``/joint_states``, the objects' poses on ``detections`` as perception
-would, constraint violations on ``~/violations`` as they happen, a JSON status on ``~/status``
-(retrieved, OoI attached, violation count) and, when ``publish_clock`` is set, the simulated
-time on ``/clock`` (run other nodes with ``use_sim_time:=true`` to follow it).
+time. The node publishes ``/joint_states``, the objects' poses on ``~/detections`` as perception
+would (classes of the object database: an object's name if the database knows it, else
+``ref<scene>_obj<id>``; on a topic of its own, so that scene_ingestion, which reads
+``detections``, does not mix the simulated poses into the scene it plans on), constraint
+violations on ``~/violations`` as they happen, a JSON status on ``~/status`` (retrieved, OoI
+attached, violation count) and, when ``publish_clock`` is set, the simulated time on ``/clock``
+(run other nodes with ``use_sim_time:=true`` to follow it).
+
+Without a ``scene`` parameter it simulates the scene of ``scene_topic``; a different scene
+arriving there replaces the simulated one (reset to it, logged). When the arm holds and nothing
+moves, physics pauses until the next command while simulated time runs on; ``/joint_states``
+and ``/clock`` keep their rates, detections and status are then sent once a second.
 """
 
 from __future__ import annotations
@@ -22,8 +30,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import Vector3
-from m4m_msgs.msg import ObjectDetection, ObjectDetectionArray
+from m4m_msgs.msg import ObjectDetectionArray
 from m4m_msgs.msg import Scene as SceneMsg
 from m4m_msgs.msg import Violation as ViolationMsg
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
@@ -40,7 +47,7 @@ from m4m_core.plan.model import JointTrajectory
 from m4m_core.robot.pr2 import GRIPPER_JOINTS
 from m4m_core.scene.errors import SceneError
 from m4m_core.scene.library import load_scene
-from m4m_core.scene.model import ObjectKind, Scene
+from m4m_core.scene.model import Scene
 from m4m_core.sim.constraints import ConstraintOptions
 from m4m_core.sim.execution_options import ExecutionOptions
 from m4m_core.sim.live import MAX_FINGER_POSITION, LiveSim, LiveSimOptions
@@ -49,12 +56,13 @@ from m4m_ros.conversions import (
     PLANNING_FRAME,
     MessageError,
     duration_from_msg,
-    pose_to_msg,
     scene_from_msg,
     trajectory_from_msg,
     violation_to_msg,
 )
 from m4m_ros.nodes import run_node
+from m4m_ros.nodes.scene_publisher import detections_of
+from m4m_ros.object_database import DEFAULT_DATABASE, load_object_database, resolve_config_path
 from m4m_ros.params import declare_options
 from m4m_ros.qos import LATCHED, RELIABLE_STREAM
 
@@ -66,6 +74,10 @@ simulation that falls further behind runs slower than the factor instead of catc
 batches hold the GIL and starve the subscriptions)."""
 MIN_SLEEP = 0.0005
 """Sleep between iterations of a simulation that is behind, seconds."""
+REST_CHECK = 0.5
+"""Wall-clock seconds between checks whether everything is at rest (physics then pauses)."""
+IDLE_PERIOD = 1.0
+"""Period of detections and status while physics pauses, wall-clock seconds."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -84,7 +96,12 @@ class _Reset:
     done: threading.Event
 
 
-_Command = _Follow | _Gripper | _Reset
+@dataclass(frozen=True, slots=True)
+class _NewScene:
+    scene: Scene
+
+
+_Command = _Follow | _Gripper | _Reset | _NewScene
 
 
 def _stamp(seconds: float) -> Time:
@@ -125,7 +142,9 @@ class SimPr2Node(Node):
         self._clock_period = 1.0 / _rate(float(value('clock_rate').value), 'clock_rate')
         self._publish_clock = bool(value('publish_clock').value)
         self._frame_id = str(value('frame_id').value)
-        self._class_format = str(value('class_id_format').value)
+        self._database = load_object_database(
+            resolve_config_path(str(value('object_database').value))
+        )
         controller = str(value('controller_name').value)
         gripper = str(value('gripper_controller_name').value)
 
@@ -137,7 +156,9 @@ class SimPr2Node(Node):
         self._clock_steps = 0
 
         self._joint_pub = self.create_publisher(JointState, '/joint_states', 10)
-        self._detections_pub = self.create_publisher(ObjectDetectionArray, 'detections', 10)
+        self._detections_pub = self.create_publisher(
+            ObjectDetectionArray, str(value('detections_topic').value), 10
+        )
         self._violations_pub = self.create_publisher(ViolationMsg, '~/violations', RELIABLE_STREAM)
         self._status_pub = self.create_publisher(String, '~/status', LATCHED)
         self._errors_pub = self.create_publisher(String, '~/errors', RELIABLE_STREAM)
@@ -196,9 +217,14 @@ class SimPr2Node(Node):
         declare('clock_rate', 100.0, '/clock rate, Hz (wall clock), > 0')
         declare('frame_id', PLANNING_FRAME, 'frame of the published object poses')
         declare(
-            'class_id_format',
-            'ref{scene}_obj{id}',
-            'class_id of each detection; {scene} = scene name, {id} = object id',
+            'object_database',
+            DEFAULT_DATABASE,
+            'object database YAML (path or shipped config file) naming the detections classes',
+        )
+        declare(
+            'detections_topic',
+            '~/detections',
+            'topic of the simulated detections (scene_ingestion reads detections)',
         )
 
     # -- inputs (executor threads) ----------------------------------------------------------------
@@ -208,23 +234,21 @@ class SimPr2Node(Node):
         self._errors_pub.publish(String(data=text))
 
     def _on_scene(self, msg: SceneMsg) -> None:
-        if self._scene is not None:
-            if msg.name != self._scene.name:
-                self._log.warning(
-                    f'ignoring scene {msg.name!r}: already simulating {self._scene.name!r}'
-                )
-            return
         try:
-            self._set_scene(scene_from_msg(msg))
+            scene = scene_from_msg(msg)
         except (MessageError, SceneError) as err:
             self._reject(f'scene rejected: {err}')
+            return
+        if self._scene is None:
+            self._set_scene(scene)
+        elif scene != self._scene:
+            self._log.info(f'new scene {scene.name!r} on the scene topic: resetting to it')
+            self._scene = scene
+            self._commands.put(_NewScene(scene))
 
     def _set_scene(self, scene: Scene) -> None:
         self._scene = scene
         self._scene_ready.set()
-        self._log.info(
-            f'simulating scene {scene.name!r}: {len(scene.objects)} objects, OoI {scene.ooi_id}'
-        )
 
     def _on_arm_trajectory(self, msg: JointTrajectoryMsg) -> None:
         if not msg.points:
@@ -293,35 +317,49 @@ class SimPr2Node(Node):
         while not self._scene_ready.wait(0.1):
             if self._stop.is_set():
                 return
-        assert self._scene is not None
-        try:
-            sim = LiveSim(
-                self._scene,
-                constraints=self._constraints,
-                execution=self._execution,
-                options=self._live_options,
+        scene: Scene | None = self._scene
+        while scene is not None:
+            try:
+                sim = LiveSim(
+                    scene,
+                    constraints=self._constraints,
+                    execution=self._execution,
+                    options=self._live_options,
+                )
+            except Exception as err:  # a node reports and keeps running
+                self._reject(f'cannot build the simulation: {err}')
+                return
+            self._log.info(
+                f'simulating scene {scene.name!r}: {len(scene.objects)} objects, '
+                f'OoI {scene.ooi_id}'
             )
-        except Exception as err:  # a node reports and keeps running
-            self._reject(f'cannot build the simulation: {err}')
-            return
-        try:
-            self._loop(sim)
-        except RCLError:
-            if self.context.ok():
-                raise
-            # SIGINT shut the context down while a message was being published.
-        finally:
-            sim.close()
+            try:
+                scene = self._loop(sim)
+            except RCLError:
+                if self.context.ok():
+                    raise
+                return  # SIGINT shut the context down while a message was being published.
+            finally:
+                sim.close()
 
-    def _loop(self, sim: LiveSim) -> None:
+    def _loop(self, sim: LiveSim) -> Scene | None:
+        """Run ``sim`` until the node stops (None) or a new scene replaces it (that scene)."""
         started = time.monotonic()
         stepped = 0
-        next_joint = next_object = next_status = next_clock = started
+        next_joint = next_object = next_status = next_clock = next_rest = started
         batch = max(1, math.ceil(self._rtf * STEPS_PER_SECOND * MAX_BATCH))
         lag_reported = False
+        paused = False
         while not self._stop.is_set() and self.context.ok():
-            self._apply_commands(sim)
+            commands = self._apply_commands(sim)
+            if isinstance(commands, Scene):
+                return commands
+            paused = paused and not commands
             due = int((time.monotonic() - started) * self._rtf * STEPS_PER_SECOND) - stepped
+            if paused:  # at rest: simulated time runs on, physics waits for a command
+                stepped += due
+                self._clock_steps += due
+                due = 0
             behind = due > batch
             if behind:  # too slow for the factor: drop the backlog, run slower
                 if not lag_reported:
@@ -341,15 +379,25 @@ class SimPr2Node(Node):
                 stepped += due
                 self._clock_steps += due
             now = time.monotonic()
+            if not paused and now >= next_rest:
+                paused = sim.at_rest()
+                next_rest = now + REST_CHECK
             if self._publish_clock:
                 next_clock = self._maybe(
                     now, next_clock, self._clock_period, sim, self._send_clock
                 )
             next_joint = self._maybe(now, next_joint, self._joint_period, sim, self._joints)
-            next_object = self._maybe(now, next_object, self._object_period, sim, self._objects)
-            next_status = self._maybe(now, next_status, self._status_period, sim, self._status)
+            object_period = IDLE_PERIOD if paused else self._object_period
+            next_object = self._maybe(now, next_object, object_period, sim, self._objects)
+            status_period = IDLE_PERIOD if paused else self._status_period
+            next_status = self._maybe(now, next_status, status_period, sim, self._status)
             # Sleeping releases the GIL, so the subscriptions and the service get served.
-            time.sleep(MIN_SLEEP if behind else TICK)
+            if paused:
+                wake = min(next_joint, next_clock if self._publish_clock else next_joint)
+                time.sleep(min(max(wake - time.monotonic(), MIN_SLEEP), TICK * 5))
+            else:
+                time.sleep(MIN_SLEEP if behind else TICK)
+        return None
 
     @staticmethod
     def _maybe(
@@ -360,12 +408,17 @@ class SimPr2Node(Node):
         publish(sim)
         return max(due + period, now)
 
-    def _apply_commands(self, sim: LiveSim) -> None:
+    def _apply_commands(self, sim: LiveSim) -> bool | Scene:
+        """Apply the queued commands: whether there were any, or a scene to switch to."""
+        applied = False
         while True:
             try:
                 command = self._commands.get_nowait()
             except queue.Empty:
-                return
+                return applied
+            applied = True
+            if isinstance(command, _NewScene):
+                return command.scene
             if isinstance(command, _Follow):
                 sim.follow(command.trajectory)
                 trajectory = command.trajectory
@@ -410,24 +463,11 @@ class SimPr2Node(Node):
         )
 
     def _objects(self, sim: LiveSim) -> None:
-        scene = sim.scene
         poses = sim.object_poses()
-        detections = []
-        for obj in scene.objects:
-            if obj.kind is ObjectKind.SHELF:
-                continue
-            x, y, z = (2.0 * h for h in obj.half_extents)
-            detections.append(
-                ObjectDetection(
-                    id=str(obj.id),
-                    class_id=self._class_format.format(scene=scene.name, id=obj.id),
-                    score=1.0,
-                    pose=pose_to_msg(poses[obj.id]),
-                    size=Vector3(x=x, y=y, z=z),
-                )
-            )
-        header = Header(stamp=self._now(), frame_id=self._frame_id)
-        self._detections_pub.publish(ObjectDetectionArray(header=header, detections=detections))
+        scene = sim.scene.with_poses(poses)
+        msg = detections_of(scene, self._database, self._frame_id, 1.0)
+        msg.header.stamp = self._now()
+        self._detections_pub.publish(msg)
 
     def _status(self, sim: LiveSim) -> None:
         status = {'scene': sim.scene.name, 'ooi_id': sim.scene.ooi_id, **sim.status().to_dict()}
