@@ -1,4 +1,4 @@
-# executor: the ExecutePlan action server (/execute_plan).
+# executor: the ExecutePlan action server (/executor/execute_plan; /execute_plan deprecated).
 # ros2 run m4m_ros executor --ros-args --params-file config/executor.yaml
 executor:
   ros__parameters:

@@ -1,4 +1,4 @@
-# planner: the Retrieve action (/retrieve) and ~/retrieve_object (m4m_ros/nodes/planner.py).
+# planner: the Retrieve action ~/retrieve (/retrieve deprecated) and ~/retrieve_object (m4m_ros/nodes/planner.py).
 # The M4MOptions fields, 1:1, except the per-request budget, seed and algorithm, the push options
 # (arm_planner.yaml) and the in-process simulator pool's workers.
 planner:
@@ -23,7 +23,7 @@ planner:
     validators: ['']                # ['']: every .../validate service found
     scene_topic: /scene_ingestion/scene
     get_scene_service: /scene_ingestion/get_scene
-    execute_action: /execute_plan
+    execute_action: /executor/execute_plan
     discovery_timeout: 5.0          # s
     call_margin: 10.0               # s added to the remaining budget per call
     validation_timeout: 60.0        # s per SimulatePush call

@@ -38,7 +38,7 @@ from rclpy.node import Node
 
 from m4m_ros.action_client import LockedActionClient
 
-DEFAULT_ACTION = '/retrieve'
+DEFAULT_ACTION = '/planner/retrieve'
 """The planner's Retrieve action."""
 RESULT_RETRY = 5.0
 """Seconds a goal may have ended without its result arriving before it is asked for again."""
@@ -99,7 +99,8 @@ class M4MCommander:
         Args:
             object_id: the object of interest (an immovable object of the current scene).
             algorithm: ``'m4m'`` or ``'m4m_hat'``.
-            budget: planning time budget, seconds (0: the planner's default).
+            budget: planning time budget, seconds, finite and > 0; the planner has no default
+                budget and answers 0, a negative budget or NaN with INVALID_INPUT.
             seed: the planning seed (same scene + seed = same plan).
             execute: also execute the plan on the robot.
             timeout: seconds to wait for the server and for the goal's acceptance.

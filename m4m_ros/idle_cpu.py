@@ -15,7 +15,9 @@ most ``--bound`` percent of a core.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import datetime
+import re
 import subprocess
 import sys
 import tempfile
@@ -38,8 +40,8 @@ def _node_name(pid: int) -> str:
     for arg in argv:
         if arg.startswith('__node:='):
             return arg.removeprefix('__node:=')
-    modules = [a for a in argv if a.startswith('m4m_ros.nodes.')]
-    return modules[0].removeprefix('m4m_ros.nodes.') if modules else ' '.join(argv[1:3])
+    found = re.search(r'm4m_ros\.nodes\.(\w+)', ' '.join(argv))
+    return found.group(1) if found else ' '.join(argv[1:3])
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -79,8 +81,11 @@ class _RateProbe:
         self.count += 1
 
     def _spin(self) -> None:
-        while self.context.ok():
-            self.executor.spin_once(timeout_sec=0.1)
+        from rclpy.executors import ExternalShutdownException
+
+        with contextlib.suppress(ExternalShutdownException):
+            while self.context.ok():
+                self.executor.spin_once(timeout_sec=0.1)
 
     def close(self) -> None:
         self.context.try_shutdown()

@@ -44,7 +44,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     commander = M4MCommander()
     try:
         if not commander.wait_until_ready(30.0):
-            print('example_retrieve: the planner (/retrieve) is not available', file=sys.stderr)
+            print(
+                'example_retrieve: the planner (/planner/retrieve) is not available',
+                file=sys.stderr,
+            )
             return 1
         commander.retrieve(
             args.object_id,

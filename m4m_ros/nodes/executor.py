@@ -1,4 +1,6 @@
-"""executor: the ``ExecutePlan`` action, running a plan Ψ on the right arm controller.
+"""executor: the ``~/execute_plan`` action (``ExecutePlan``), running a plan Ψ on the right arm.
+
+``/execute_plan`` is a deprecated alias of ``~/execute_plan``, served for one release.
 
 Each plan step's trajectory is published on ``/<controller_name>/joint_trajectory`` (the
 fire-and-forget topic interface of a ros2_control ``joint_trajectory_controller``, e.g.
@@ -60,6 +62,8 @@ from m4m_ros.nodes import run_node
 from m4m_ros.params import declare_options
 from m4m_ros.qos import LATCHED, RELIABLE_STREAM
 
+DEPRECATED_ACTION = '/execute_plan'
+"""The ExecutePlan action's former global name, still served for one release (docs/ros.md)."""
 POLL = 0.005
 """Wall-clock polling period of the execution loop, seconds."""
 FEEDBACK_PERIOD = 0.1
@@ -241,15 +245,18 @@ class ExecutorNode(Node):
                 LATCHED,
                 callback_group=group,
             )
-        self._server = ActionServer(  # type: ignore[no-untyped-call]  # rclpy's ActionServer.__init__ has no annotations
-            self,
-            ExecutePlan,
-            'execute_plan',
-            execute_callback=self._execute,
-            goal_callback=self._on_goal,
-            cancel_callback=lambda _goal: CancelResponse.ACCEPT,
-            callback_group=group,
-        )
+        self._servers = [
+            ActionServer(  # type: ignore[no-untyped-call]  # rclpy's ActionServer.__init__ has no annotations
+                self,
+                ExecutePlan,
+                name,
+                execute_callback=self._execute,
+                goal_callback=self._on_goal,
+                cancel_callback=lambda _goal: CancelResponse.ACCEPT,
+                callback_group=group,
+            )
+            for name in ('~/execute_plan', DEPRECATED_ACTION)
+        ]
 
     # -- subscriptions --------------------------------------------------------------------------
 

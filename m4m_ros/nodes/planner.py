@@ -15,9 +15,11 @@ generator (`m4m_core.planning.m4m.stages.stage_seed`), and the node plans with
 every call the same way, so this node gives the plan `m4m plan` gives for the same scene,
 options and seed.
 
-Interfaces: the ``retrieve`` action (``m4m_msgs/action/Retrieve``) and the ``~/retrieve_object``
-service (``m4m_msgs/srv/RetrieveObject``, the same as one blocking call). One retrieval at a time
-(BUSY otherwise); unknown object → UNKNOWN_OBJECT; bad algorithm or budget → INVALID_INPUT; no
+Interfaces: the ``~/retrieve`` action (``m4m_msgs/action/Retrieve``; ``/retrieve`` is a
+deprecated alias, served for one release) and the ``~/retrieve_object`` service
+(``m4m_msgs/srv/RetrieveObject``, the same as one blocking call). One retrieval at a time (BUSY
+otherwise); unknown object → UNKNOWN_OBJECT; bad algorithm or budget (not a finite number of
+seconds > 0; 0 is refused, there is no default budget) → INVALID_INPUT; no
 scene on ``scene_topic`` nor from ``get_scene_service`` → NO_SCENE; a planning node that does not
 answer → NODE_UNAVAILABLE. Cancelling stops the search within `POLL` seconds (a simulation
 already sent finishes on its sim_validator unwaited). With ``execute``, the plan goes to the
@@ -90,6 +92,8 @@ from m4m_ros.remote_ports import (
 from m4m_ros.status_codes import planning_code
 from m4m_ros.validator_pool import ValidatorNodePool
 
+DEPRECATED_ACTION = '/retrieve'
+"""The Retrieve action's former global name, still served for one release (docs/ros.md)."""
 NODE_EXCLUDED_OPTIONS = frozenset({'budget', 'seed', 'algorithm', 'push', 'workers'})
 """`M4MOptions` fields that are not parameters of this node: the budget, seed and algorithm come
 with each request; PlanPush's options are the arm_planner's (``push.*``); ``workers`` sizes the
@@ -137,7 +141,7 @@ class PlannerNodeOptions:
     get_scene_service: str = field(
         default='/scene_ingestion/get_scene', metadata={'read_only': True}
     )
-    execute_action: str = field(default='/execute_plan', metadata={'read_only': True})
+    execute_action: str = field(default='/executor/execute_plan', metadata={'read_only': True})
     discovery_timeout: float = field(
         default=5.0, metadata=bound(unit='s', min=0.0, min_exclusive=True)
     )
@@ -194,18 +198,24 @@ class PlannerNode(Node):
         self._execute = LockedActionClient(
             self, ExecutePlan, wiring.execute_action, callback_group=self._group
         )
-        self._server = ActionServer(  # type: ignore[no-untyped-call]  # rclpy's ActionServer has no annotations
-            self,
-            Retrieve,
-            'retrieve',
-            execute_callback=self._on_goal,
-            cancel_callback=lambda _goal: CancelResponse.ACCEPT,
-            callback_group=self._group,
-        )
+        self._servers = [
+            ActionServer(  # type: ignore[no-untyped-call]  # rclpy's ActionServer has no annotations
+                self,
+                Retrieve,
+                name,
+                execute_callback=self._on_goal,
+                cancel_callback=lambda _goal: CancelResponse.ACCEPT,
+                callback_group=self._group,
+            )
+            for name in ('~/retrieve', DEPRECATED_ACTION)
+        ]
         self.create_service(
             RetrieveObject, '~/retrieve_object', self._on_service, callback_group=self._group
         )
-        self._log.info('serving the retrieve action and ~/retrieve_object')
+        self._log.info(
+            f'serving the action ~/retrieve (and {DEPRECATED_ACTION}, deprecated) and '
+            '~/retrieve_object'
+        )
 
     # Scene ------------------------------------------------------------------------------
 

@@ -14,8 +14,9 @@ attached, violation count) and, when ``publish_clock`` is set, the simulated tim
 
 Without a ``scene`` parameter it simulates the scene of ``scene_topic``; a different scene
 arriving there replaces the simulated one (reset to it, logged). When the arm holds and nothing
-moves, physics pauses until the next command while simulated time runs on; ``/joint_states``
-and ``/clock`` keep their rates, detections and status are then sent once a second.
+moves, physics pauses until the next command while simulated time runs on: ``/joint_states``
+keeps its rate (the same state, restamped), ``/clock`` comes at 10 Hz at least, detections and
+status once a second.
 """
 
 from __future__ import annotations
@@ -78,6 +79,8 @@ REST_CHECK = 0.5
 """Wall-clock seconds between checks whether everything is at rest (physics then pauses)."""
 IDLE_PERIOD = 1.0
 """Period of detections and status while physics pauses, wall-clock seconds."""
+IDLE_CLOCK_PERIOD = 0.1
+"""Longest period of ``/clock`` while physics pauses, wall-clock seconds."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -154,6 +157,8 @@ class SimPr2Node(Node):
         self._scene_ready = threading.Event()
         self._stop = threading.Event()
         self._clock_steps = 0
+        self._resting_state: JointState | None = None
+        """The joint state while physics pauses (it cannot change), restamped per message."""
 
         self._joint_pub = self.create_publisher(JointState, '/joint_states', 10)
         self._detections_pub = self.create_publisher(
@@ -382,9 +387,12 @@ class SimPr2Node(Node):
             if not paused and now >= next_rest:
                 paused = sim.at_rest()
                 next_rest = now + REST_CHECK
+            if not paused:
+                self._resting_state = None
             if self._publish_clock:
+                clock_period = max(self._clock_period, IDLE_CLOCK_PERIOD) if paused else None
                 next_clock = self._maybe(
-                    now, next_clock, self._clock_period, sim, self._send_clock
+                    now, next_clock, clock_period or self._clock_period, sim, self._send_clock
                 )
             next_joint = self._maybe(now, next_joint, self._joint_period, sim, self._joints)
             object_period = IDLE_PERIOD if paused else self._object_period
@@ -393,6 +401,7 @@ class SimPr2Node(Node):
             next_status = self._maybe(now, next_status, status_period, sim, self._status)
             # Sleeping releases the GIL, so the subscriptions and the service get served.
             if paused:
+                self._resting_state = self._resting_state or self._joint_state_msg(sim)
                 wake = min(next_joint, next_clock if self._publish_clock else next_joint)
                 time.sleep(min(max(wake - time.monotonic(), MIN_SLEEP), TICK * 5))
             else:
@@ -451,16 +460,22 @@ class SimPr2Node(Node):
     def _send_clock(self, _sim: LiveSim) -> None:
         self._clock_pub.publish(Clock(clock=self._now()))
 
-    def _joints(self, sim: LiveSim) -> None:
+    def _joint_state_msg(self, sim: LiveSim) -> JointState:
         state = sim.joint_state()
-        self._joint_pub.publish(
-            JointState(
-                header=Header(stamp=self._now()),
-                name=list(state.names),
-                position=list(state.positions),
-                velocity=list(state.velocities),
-            )
+        return JointState(
+            header=Header(stamp=self._now()),
+            name=list(state.names),
+            position=list(state.positions),
+            velocity=list(state.velocities),
         )
+
+    def _joints(self, sim: LiveSim) -> None:
+        msg = self._resting_state
+        if msg is None:
+            msg = self._joint_state_msg(sim)
+        else:
+            msg.header.stamp = self._now()
+        self._joint_pub.publish(msg)
 
     def _objects(self, sim: LiveSim) -> None:
         poses = sim.object_poses()

@@ -97,3 +97,36 @@ def test_bad_input_exits_2_with_the_error_on_stderr(
     assert not out.exists()
     assert _run('convert', '100000', str(tmp_path / 'missing' / 'x.yaml')) == 2
     assert 'cannot write the file' in capsys.readouterr().err
+
+
+def test_database_writes_every_object_class_exactly(tmp_path: Path) -> None:
+    import yaml
+
+    out = tmp_path / 'db' / 'objects.yaml'
+    assert _run('database', '100013', '300002', '--out', str(out)) == 0
+    classes = yaml.safe_load(out.read_text())['classes']
+    for problem in ('100013', '300002'):
+        scene = load_reference_scene(problem)
+        for obj in scene.objects:
+            key = f'ref{problem}_obj{obj.id}'
+            if obj.kind.name == 'SHELF':
+                assert key not in classes
+                continue
+            entry = classes.pop(key)
+            assert entry['shape'] == obj.shape.value
+            assert entry['size'] == [2.0 * h for h in obj.half_extents]  # exact, not rounded
+            assert (entry['mass'], entry['friction']) == (obj.mass, obj.friction)
+            assert entry['movable'] is (obj.kind.name == 'MOVABLE')
+    assert classes == {}
+
+
+def test_database_refuses_an_unnamed_scene(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    scene = tmp_path / 'unnamed.yaml'
+    assert _run('convert', '100013', str(scene)) == 0
+    text = scene.read_text().replace("name: '100013'", "name: ''")
+    scene.write_text(text)
+    capsys.readouterr()
+    assert _run('database', str(scene)) == 2
+    assert 'the scene has no name' in capsys.readouterr().err

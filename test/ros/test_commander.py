@@ -7,6 +7,7 @@ usable for another goal after each.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -123,9 +124,11 @@ def test_errors_come_back_through_last_error(harness: Harness) -> None:
     assert commander.wait(30.0)
     code, message = commander.last_error()
     assert code == R.UNKNOWN_OBJECT and '555' in message
-    assert commander.retrieve(8, budget=-2.0, execute=False)
-    assert commander.wait(30.0)
-    assert commander.last_error()[0] == R.INVALID_INPUT
+    for budget in (-2.0, 0.0, math.nan):  # 0 is no default: refused as the docs say
+        assert commander.retrieve(8, budget=budget, execute=False)
+        assert commander.wait(30.0)
+        code, message = commander.last_error()
+        assert code == R.INVALID_INPUT and 'time_budget' in message, (budget, message)
 
 
 def test_cancel_stops_the_goal_and_the_commander_is_reusable(harness: Harness) -> None:

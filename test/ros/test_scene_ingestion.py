@@ -416,3 +416,43 @@ def test_nested_options_must_be_excluded_and_exclusions_must_be_fields(toy_node:
     with pytest.raises(TypeError, match=r"no fields \['nope'\] to exclude"):
         declare_options(toy_node, _ToyChoiceOptions, 'toy.', exclude={'inner', 'nope'})
     assert not toy_node.has_parameter('toy.mode')  # nothing was declared
+
+
+def test_a_generated_object_database_ingests_another_scene_back(
+    ros_env: dict[str, str], probe: _Probe, tmp_path: Path
+) -> None:
+    """`m4m scene database` for a scene the shipped database does not know, then a round trip."""
+    problem = '300002'
+    reference = load_reference_scene(problem)
+    database = tmp_path / 'database.yaml'
+    done = subprocess.run(
+        [str(BIN / 'm4m'), 'scene', 'database', problem, '--out', str(database)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert done.returncode == 0, done.stderr
+    assert sorted(load_object_database(database)) == sorted(
+        f'ref{problem}_obj{o.id}' for o in reference.objects if o.kind.name != 'SHELF'
+    )
+    common = ('-p', f'object_database:={database}')
+    ingestion = _start(
+        'scene_ingestion', ros_env, tmp_path / 'ingestion.log', *common,
+        '-p', f'ooi_id:={reference.ooi_id}',
+    )  # fmt: skip
+    publisher = _start(
+        'scene_publisher', ros_env, tmp_path / 'publisher.log', *common,
+        '-p', f"scene:='{problem}'",
+    )  # fmt: skip
+    try:
+        assert probe.spin_until(lambda: bool(probe.scenes)), (
+            tmp_path / 'ingestion.log'
+        ).read_text()
+        response = probe.get_scene()
+    finally:
+        _stop(publisher, tmp_path / 'publisher.log')
+        _stop(ingestion, tmp_path / 'ingestion.log')
+    assert response.error_code == GetScene.Response.SUCCESS
+    assert _same_problem(scene_from_msg(response.scene), reference)
+    assert not probe.errors
