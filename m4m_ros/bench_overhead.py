@@ -143,24 +143,9 @@ def _stop(process: subprocess.Popen[bytes], timeout: float = 20.0) -> int:
 
 def write_database(scenes: Sequence[Any], path: Path) -> None:
     """An object database with class ``ref<scene>_obj<id>`` for every object of the scenes."""
-    from m4m_core.scene.model import ObjectKind, Shape
+    from m4m_core.scene.object_classes import object_database_yaml
 
-    classes: dict[str, dict[str, Any]] = {}
-    for scene in scenes:
-        for obj in scene.objects:
-            if obj.kind is ObjectKind.SHELF:
-                continue
-            hx, hy, hz = obj.half_extents
-            classes[f'ref{scene.name}_obj{obj.id}'] = {
-                'shape': 'box' if obj.shape is Shape.BOX else 'cylinder',
-                'size': [2.0 * hx, 2.0 * hy, 2.0 * hz],
-                'mass': obj.mass,
-                'friction': obj.friction,
-                'movable': obj.kind is ObjectKind.MOVABLE,
-            }
-    import yaml
-
-    path.write_text(yaml.safe_dump({'classes': classes}))
+    path.write_text(object_database_yaml(scenes))
 
 
 class _Bench:

@@ -82,7 +82,8 @@ class Client(SpinningNode):
 
     def __init__(self) -> None:
         super().__init__('executor_test_client', DOMAIN_ID)
-        self.action = LockedActionClient(self.node, ExecutePlan, '/execute_plan')
+        self.action = LockedActionClient(self.node, ExecutePlan, '/executor/execute_plan')
+        self.alias = LockedActionClient(self.node, ExecutePlan, '/execute_plan')
         self.reset_client = self.node.create_client(Trigger, '/sim_pr2/reset')
         self.states: list[tuple[float, JointState]] = []
         self.lock = threading.Lock()
@@ -106,9 +107,9 @@ class Client(SpinningNode):
         response = future.result()  # type: ignore[no-untyped-call]  # rclpy's Future.result has no annotations
         assert response is not None and response.success
 
-    def send(self, plan: PlanMsg) -> Run:
+    def send(self, plan: PlanMsg, *, alias: bool = False) -> Run:
         run = Run()
-        future = self.action.send_goal_async(
+        future = (self.alias if alias else self.action).send_goal_async(
             ExecutePlan.Goal(plan=plan),
             feedback_callback=lambda f: run.feedback.append(f.feedback),
         )
@@ -171,10 +172,25 @@ def test_a_retrieval_plan_succeeds_and_the_object_comes_out(
     client: Client, retrieval_plan: PlanMsg
 ) -> None:
     client.reset()
+    graph = client.node
+    # idle: the executor follows neither /clock nor /joint_states (the client's own is the one)
+    assert (graph.count_subscribers('/clock'), graph.count_subscribers('/joint_states')) == (0, 1)
     started = time.monotonic()
     run = client.send(retrieval_plan)
-    assert run.accepted and run.done.wait(TIMEOUT)
+    following: set[tuple[int, int]] = set()
+    while not run.done.wait(0.2) and time.monotonic() < started + TIMEOUT:
+        following.add(
+            (graph.count_subscribers('/clock'), graph.count_subscribers('/joint_states'))
+        )
+    assert run.accepted and run.done.wait(1.0)
     wall = time.monotonic() - started
+    with client.lock:
+        stamps = [t for t, _ in client.states if started + 1.0 <= t <= started + wall]
+    assert (1, 2) in following  # while executing it follows both
+    assert wait_for(lambda: graph.count_subscribers('/clock') == 0)
+    # /joint_states keeps its 50 Hz while the plan runs (lenient: a shared 2-core machine)
+    rate = (len(stamps) - 1) / (stamps[-1] - stamps[0])
+    assert rate > 0.6 * 50.0, rate
     result = run.result
     assert result is not None
     assert result.error_code == Result.SUCCESS, result.error_message
@@ -245,6 +261,13 @@ def test_bad_plans_are_refused_with_a_specific_error(
     assert result.error_code == code
     assert expected in result.error_message
     assert np.abs(client.arm_positions() - before).max() < 1e-3  # nothing was executed
+
+
+def test_the_deprecated_action_name_still_executes(client: Client) -> None:
+    assert client.alias.wait_for_server(timeout_sec=TIMEOUT)  # type: ignore[no-untyped-call]  # rclpy's ActionClient.wait_for_server has no annotations
+    run = client.send(PlanMsg(scene_name='x'), alias=True)
+    assert run.accepted and run.done.wait(TIMEOUT)
+    assert run.result is not None and run.result.error_code == Result.INVALID_PLAN
 
 
 def test_an_empty_plan_is_invalid(client: Client) -> None:

@@ -19,6 +19,8 @@ rclpy = pytest.importorskip('rclpy')
 pytest.importorskip('m4m_msgs')
 
 from builtin_interfaces.msg import Duration  # noqa: E402
+from m4m_msgs.msg import ObjectDetectionArray  # noqa: E402
+from m4m_msgs.msg import Scene as SceneMsg  # noqa: E402
 from node_processes import SpinningNode, stop_node  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
@@ -26,6 +28,10 @@ from std_srvs.srv import Trigger  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
 
 from m4m_core.robot.pr2 import ARM_JOINTS, GRIPPER_JOINTS, HOME_ARM_POSITIONS  # noqa: E402
+from m4m_core.scene.library import load_reference_scene  # noqa: E402
+from m4m_core.scene.object_classes import object_database_yaml  # noqa: E402
+from m4m_ros.conversions import scene_to_msg  # noqa: E402
+from m4m_ros.object_database import load_object_database  # noqa: E402
 from m4m_ros.qos import LATCHED  # noqa: E402
 
 DOMAIN_ID = 19  # distinct per ROS test module (see test/ros/README.md)
@@ -55,8 +61,19 @@ class Probe(SpinningNode):
         self.states: list[tuple[float, JointState]] = []
         self.errors: list[str] = []
         self.status: dict[str, Any] = {}
+        self.detections: list[tuple[float, Any]] = []
+        self.followed: dict[str, Any] = {}
+        self.database = Path()
         self.lock = threading.Lock()
         node = self.node
+        node.create_subscription(
+            ObjectDetectionArray,
+            '/sim_pr2/detections',
+            lambda m: self.detections.append((time.monotonic(), m)),
+            10,
+        )
+        node.create_subscription(String, '/sim_pr2_follow/status', self._on_followed, LATCHED)
+        self.scenes = node.create_publisher(SceneMsg, '/test_scene', LATCHED)
         node.create_subscription(JointState, '/joint_states', self._on_state, 10)
         node.create_subscription(String, '/sim_pr2/errors', self._on_error, 10)
         node.create_subscription(String, '/sim_pr2/status', self._on_status, LATCHED)
@@ -70,6 +87,10 @@ class Probe(SpinningNode):
     def _on_state(self, msg: JointState) -> None:
         with self.lock:
             self.states.append((time.monotonic(), msg))
+
+    def _on_followed(self, msg: String) -> None:
+        with self.lock:
+            self.followed = json.loads(msg.data)
 
     def _on_error(self, msg: String) -> None:
         with self.lock:
@@ -132,12 +153,16 @@ def _stamp(state: JointState) -> float:
 @pytest.fixture(scope='module')
 def sim(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Probe]:
     tmp = tmp_path_factory.mktemp('sim_pr2')
+    database = tmp / 'database.yaml'
+    database.write_text(object_database_yaml([load_reference_scene(SCENE)]))
     command = [sys.executable, '-m', 'm4m_ros.nodes.sim_pr2', '--ros-args']
     command += ['-p', f"scene:='{SCENE}'", '-p', f'real_time_factor:={RTF}']
+    command += ['-p', f'object_database:={database}']
     process = subprocess.Popen(
         command, env=_env(tmp), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
     )
     probe = Probe()
+    probe.database = database
     try:
         assert probe.wait_for(lambda: probe.latest() is not None), 'no /joint_states'
         probe.wait_for_subscribers()
@@ -228,3 +253,59 @@ def test_gripper_command_moves_the_fingers(sim: Probe) -> None:
     assert not sim.status['ooi_attached']  # nothing between the fingers
     sim.reset()
     assert sim.wait_for(lambda: abs(finger() - 0.2) < 0.01)
+
+
+def test_detections_carry_the_database_classes_on_a_topic_of_their_own(sim: Probe) -> None:
+    assert sim.wait_for(lambda: bool(sim.detections))
+    database = load_object_database(sim.database)
+
+    msg = sim.detections[-1][1]
+    scene = load_reference_scene(SCENE)
+    assert sorted(int(d.id) for d in msg.detections) == sorted(
+        o.id for o in scene.objects if o.kind.name != 'SHELF'
+    )
+    for detection in msg.detections:
+        assert detection.class_id == f'ref{SCENE}_obj{detection.id}'
+        assert detection.class_id in database
+        assert (detection.size.x, detection.size.y, detection.size.z) == (0.0, 0.0, 0.0)
+    # scene_ingestion reads 'detections': the simulator must not feed it its own poses
+    assert sim.node.count_publishers('/detections') == 0
+    assert sim.node.count_publishers('/sim_pr2/detections') == 1
+
+
+def test_at_rest_physics_pauses_and_joint_states_keep_their_rate(sim: Probe) -> None:
+    sim.reset()
+    time.sleep(2.0)  # settled: the arm holds, nothing moves
+    with sim.lock:
+        sim.states.clear()
+        sim.detections.clear()
+    time.sleep(3.0)
+    with sim.lock:
+        states = [(t, _stamp(m)) for t, m in sim.states]
+        detections = len(sim.detections)
+    rate = (len(states) - 1) / (states[-1][0] - states[0][0])
+    assert rate > 0.6 * 50.0, rate  # the configured 50 Hz (lenient: a shared machine)
+    assert states[-1][1] - states[0][1] > 0.5 * 3.0 * RTF  # simulated time runs on
+    assert detections <= 5  # once a second while paused, not at object_pose_rate 10 Hz
+
+
+def test_a_new_scene_on_the_scene_topic_replaces_the_simulated_one(
+    sim: Probe, tmp_path: Path
+) -> None:
+    command = [sys.executable, '-m', 'm4m_ros.nodes.sim_pr2', '--ros-args']
+    command += ['-r', '__node:=sim_pr2_follow', '-r', '/joint_states:=/follow/joint_states']
+    command += ['-p', 'scene_topic:=/test_scene', '-p', 'publish_clock:=false']
+    command += ['-p', 'controller_name:=follow_arm', '-p', 'gripper_controller_name:=follow_grip']
+    log = tmp_path / 'follow.log'
+    with log.open('wb') as out:
+        process = subprocess.Popen(command, env=_env(tmp_path), stdout=out, stderr=out)
+    try:
+        first, second = load_reference_scene(SCENE), load_reference_scene('100013')
+        sim.scenes.publish(scene_to_msg(first, 'base_footprint'))
+        assert sim.wait_for(lambda: sim.followed.get('scene') == SCENE, 60.0), log.read_text()
+        sim.scenes.publish(scene_to_msg(second, 'base_footprint'))
+        assert sim.wait_for(lambda: sim.followed.get('scene') == '100013'), log.read_text()
+        assert sim.followed['ooi_id'] == second.ooi_id
+    finally:
+        assert stop_node(process) == 0
+    assert "new scene '100013' on the scene topic: resetting to it" in log.read_text()
