@@ -148,6 +148,22 @@ def test_a_new_trajectory_replaces_the_current_one_and_none_stops(push_sim: Live
     ]
 
 
+def test_at_rest_only_when_nothing_moves(push_sim: LiveSim) -> None:
+    trajectory = lane_push(LANE_END, speed=0.1)
+    push_sim.reset(trajectory.arm_positions(0))
+    push_sim.advance(0.5)
+    assert push_sim.at_rest()  # the arm holds, the objects stand
+    push_sim.follow(trajectory)
+    assert not push_sim.at_rest()  # a trajectory to follow
+    push_sim.advance(trajectory.duration / 2)
+    assert not push_sim.at_rest()
+    push_sim.follow(None)
+    push_sim.command_gripper(0.4, 0.5)
+    assert not push_sim.at_rest()  # the fingers move
+    push_sim.advance(3.0)
+    assert push_sim.at_rest()
+
+
 def test_bad_gripper_commands_and_options_are_rejected(push_sim: LiveSim) -> None:
     with pytest.raises(ValueError, match='gripper position'):
         push_sim.command_gripper(0.9, 1.0)

@@ -165,3 +165,16 @@ def test_moving_a_reference_object_into_a_neighbour_is_caught() -> None:
     with pytest.raises(SceneError, match='interpenetrates'):
         validate_scene(moved)
     validate_scene(scene)
+
+
+def test_repeated_validation_reuses_its_fcl_objects() -> None:
+    """python-fcl 0.7 leaks every CollisionObject it frees: validation must not build new ones."""
+    from m4m_core.scene import validation
+
+    scene = load_reference_scene('100013')
+    validation.validate_scene(scene)
+    pooled = dict(validation._POOL.objects)
+    for _ in range(20):
+        validation.validate_scene(scene)
+    assert validation._POOL.objects.keys() == pooled.keys()
+    assert all(validation._POOL.objects[k] is v for k, v in pooled.items())
