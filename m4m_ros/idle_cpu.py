@@ -8,8 +8,10 @@ its parameter file) plus a ``scene_publisher`` at 1 Hz for the first scene (so `
 a scene; the publisher is not counted), waits ``--settle`` seconds, then reads the user +
 system CPU seconds of bringup and each of its node processes from ``/proc/<pid>/stat`` at the
 start and end of ``--seconds``, and writes the per-node and total share of one core and the
-measured ``/joint_states`` rate to ``README.md`` in ``--out``. Exit code 0 if the total is at
-most ``--bound`` percent of a core.
+measured ``/joint_states`` rate to ``README.md`` in ``--out``. With ``--execute OBJECT_ID`` it
+then sends a Retrieve goal with execution for that object (through `m4m_ros.commander`) and also
+reports the ``/joint_states`` rate while the plan executes (mean, and the slowest 1 s window).
+Exit code 0 if the total is at most ``--bound`` percent of a core.
 """
 
 from __future__ import annotations
@@ -55,6 +57,8 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument(
         '--out', type=Path, default=Path('bench/results/idle_cpu'), help='output folder'
     )
+    parser.add_argument('--execute', type=int, metavar='OBJECT_ID', help='then retrieve it')
+    parser.add_argument('--budget', type=float, default=120.0, help='planning budget, s')
     return parser
 
 
@@ -71,6 +75,7 @@ class _RateProbe:
         rclpy.init(context=self.context, domain_id=domain_id)
         self.node = rclpy.create_node('idle_cpu_probe', context=self.context)
         self.count = 0
+        self.arrivals: list[float] = []
         self.node.create_subscription(JointState, '/joint_states', self._on_state, 50)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
@@ -79,6 +84,7 @@ class _RateProbe:
 
     def _on_state(self, _msg: object) -> None:
         self.count += 1
+        self.arrivals.append(time.monotonic())
 
     def _spin(self) -> None:
         from rclpy.executors import ExternalShutdownException
@@ -92,6 +98,49 @@ class _RateProbe:
         self.thread.join(timeout=5.0)
         self.executor.shutdown()
         self.node.destroy_node()  # type: ignore[no-untyped-call]  # rclpy's Node.destroy_node has no annotations
+
+
+def _execute(probe: _RateProbe, args: argparse.Namespace) -> list[str]:
+    """Retrieve ``args.execute`` with execution; report lines on /joint_states meanwhile."""
+    from m4m_msgs.action import Retrieve
+
+    from m4m_ros.commander import M4MCommander
+
+    commander = M4MCommander(node_name='idle_cpu_commander', context=probe.context)
+    try:
+        if not commander.retrieve(args.execute, budget=args.budget, execute=True, timeout=60.0):
+            return [f'Retrieve goal not accepted: {commander.last_error()}', '']
+        begin: float | None = None
+        deadline = time.monotonic() + args.budget + 600.0
+        while not commander.is_task_complete() and time.monotonic() < deadline:
+            feedback = commander.feedback()
+            executing = (
+                feedback is not None and feedback.phase == Retrieve.Feedback.PHASE_EXECUTION
+            )
+            if begin is None and executing:
+                begin = time.monotonic()
+            time.sleep(0.05)
+        end = time.monotonic()
+        code, message = commander.last_error()
+    finally:
+        commander.close()
+    if begin is None:
+        return [f'The plan was not executed: code {code}: {message}', '']
+    times = [t for t in probe.arrivals if begin + 0.5 <= t <= end - 0.5]
+    if len(times) < 2:
+        return [f'No /joint_states during the execution (code {code}: {message})', '']
+    mean = (len(times) - 1) / (times[-1] - times[0])
+    windows = [
+        sum(1 for t in times if w <= t < w + 1.0)
+        for w in [times[0] + k for k in range(int(times[-1] - times[0]))]
+    ]
+    outcome = 'succeeded' if code == 0 else f'ended with code {code}: {message}'
+    return [
+        f'/joint_states while a plan executes (Retrieve object {args.execute} with execution, '
+        f'{outcome}; {times[-1] - times[0]:.1f} s of execution): mean {mean:.1f} Hz, slowest '
+        f'1 s window {min(windows, default=0)} messages (configured 50 Hz).',
+        '',
+    ]
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -125,6 +174,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         time.sleep(args.seconds)
         after = {name: process_cpu_seconds(pid) for name, pid in pids.items()}
         count1, t1 = probe.count, time.monotonic()
+        executed = _execute(probe, args) if args.execute is not None else []
         dead = nodes.dead()
     finally:
         probe.close()
@@ -152,6 +202,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         '',
         f'/joint_states while idle: {rate:.1f} Hz (configured 50 Hz).',
         '',
+        *executed,
         f'Verdict: {"within" if ok else "over"} the bound of {args.bound:g} % of one core.',
         '',
     ]
