@@ -38,7 +38,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from m4m_msgs.action import ExecutePlan
-from m4m_msgs.msg import Plan as PlanMsg
 from m4m_msgs.msg import Violation as ViolationMsg
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.action import ActionServer, CancelResponse, GoalResponse  # type: ignore[attr-defined]  # rclpy.action re-exports these implicitly (no __all__)
@@ -52,14 +51,23 @@ from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 from trajectory_msgs.msg import JointTrajectoryPoint
 
-from m4m_core.errors import M4MError
 from m4m_core.options import bound, check_options
-from m4m_core.plan.model import JointTrajectory, Plan, StepKind, TrajectoryPoint
+from m4m_core.plan.model import JointTrajectory, Plan, StepKind
 from m4m_core.robot.pr2 import ARM_JOINTS, GRIPPER_JOINTS
 from m4m_core.sim.live import MAX_FINGER_POSITION, wrapped_joint_gap
-from m4m_ros.conversions import MessageError, duration_to_msg, plan_from_msg, trajectory_to_msg
+from m4m_ros.conversions import duration_to_msg, trajectory_to_msg
 from m4m_ros.nodes import run_node
 from m4m_ros.params import declare_options
+from m4m_ros.plan_actions import (
+    Action,
+    ArmMove,
+    ExecutionError,
+    GripperMove,
+    Wait,
+    duration_of,
+    span,
+    validate_plan,
+)
 from m4m_ros.qos import LATCHED, RELIABLE_STREAM
 
 DEPRECATED_ACTION = '/execute_plan'
@@ -124,79 +132,6 @@ class ExecutorOptions:
 
     def __post_init__(self) -> None:
         check_options(self)
-
-
-class ExecutionError(M4MError):
-    """Execution stopped; carries the ExecutePlan result code and a message."""
-
-    def __init__(self, code: int, message: str) -> None:
-        super().__init__(message)
-        self.code = code
-        self.message = message
-
-
-@dataclass(frozen=True, slots=True)
-class _Arm:
-    trajectory: JointTrajectory
-    what: str
-
-
-@dataclass(frozen=True, slots=True)
-class _Gripper:
-    position: float
-    duration: float
-    what: str
-
-
-@dataclass(frozen=True, slots=True)
-class _Wait:
-    duration: float
-    what: str
-
-
-_Action = _Arm | _Gripper | _Wait
-
-
-def _duration(action: _Action) -> float:
-    if isinstance(action, _Arm):
-        return action.trajectory.duration
-    return action.duration
-
-
-def _part(trajectory: JointTrajectory, first: int, last: int) -> JointTrajectory | None:
-    """Points ``first..last`` (inclusive) re-timed to start at 0; None for a single point."""
-    if last <= first:
-        return None
-    start = trajectory.points[first].time_from_start
-    points = tuple(
-        TrajectoryPoint(p.time_from_start - start, p.positions)
-        for p in trajectory.points[first : last + 1]
-    )
-    return JointTrajectory(trajectory.joint_names, points)
-
-
-def validate_plan(msg: PlanMsg) -> Plan:
-    """The core plan of an ExecutePlan goal.
-
-    Raises:
-        ExecutionError: INVALID_JOINTS for joint names other than the seven arm joints,
-            INVALID_PLAN for an empty plan or a malformed step, naming step, point and field.
-    """
-    result = ExecutePlan.Result
-    if not msg.steps:
-        raise ExecutionError(result.INVALID_PLAN, 'the plan has no steps')
-    for index, step in enumerate(msg.steps):
-        names = list(step.trajectory.joint_names)
-        if sorted(names) != sorted(ARM_JOINTS):
-            text = (
-                f'steps[{index}].trajectory.joint_names: must be the arm joints '
-                f'{list(ARM_JOINTS)} (any order, each once), got {names}'
-            )
-            raise ExecutionError(result.INVALID_JOINTS, text)
-    try:
-        return plan_from_msg(msg)
-    except MessageError as err:
-        raise ExecutionError(result.INVALID_PLAN, str(err)) from err
 
 
 class ExecutorNode(Node):
@@ -370,57 +305,58 @@ class ExecutorNode(Node):
             self._busy = False
         return result
 
-    def _actions(self, plan: Plan) -> list[tuple[int, _Action]]:
+    def _actions(self, plan: Plan) -> list[tuple[int, Action]]:
         options = self._options
-        actions: list[tuple[int, _Action]] = []
+        actions: list[tuple[int, Action]] = []
         for index, step in enumerate(plan.steps):
             trajectory = step.trajectory
             last = len(trajectory.points) - 1
             name = f'step {index} ({step.kind.value})'
             if step.kind is StepKind.PUSH:
-                fingers = _Gripper(options.push_gripper_position, -1.0, f'{name} fingers')
+                fingers = GripperMove(options.push_gripper_position, -1.0, f'{name} fingers')
                 actions.append((index, fingers))
-                actions.append((index, _Arm(trajectory, f'{name} trajectory')))
+                actions.append((index, ArmMove(trajectory, f'{name} trajectory')))
             else:
                 assert step.grasp_index is not None  # PlanStep guarantees it for retrievals
                 grasp = step.grasp_index
                 duration = options.gripper_motion_duration
-                pieces: list[_Action | None] = [
-                    _Gripper(0.0, -1.0, f'{name} fingers closed'),
-                    self._arm(_part(trajectory, 0, grasp), f'{name} approach'),
-                    _Gripper(options.gripper_open_position, duration, f'{name} gripper opening'),
-                    self._arm(_part(trajectory, grasp, grasp + 1), f'{name} to the grasp'),
-                    _Gripper(0.0, duration, f'{name} grasp'),
-                    self._arm(_part(trajectory, grasp + 1, last), f'{name} extraction'),
+                pieces: list[Action | None] = [
+                    GripperMove(0.0, -1.0, f'{name} fingers closed'),
+                    self._arm(span(trajectory, 0, grasp), f'{name} approach'),
+                    GripperMove(
+                        options.gripper_open_position, duration, f'{name} gripper opening'
+                    ),
+                    self._arm(span(trajectory, grasp, grasp + 1), f'{name} to the grasp'),
+                    GripperMove(0.0, duration, f'{name} grasp'),
+                    self._arm(span(trajectory, grasp + 1, last), f'{name} extraction'),
                 ]
                 actions.extend((index, piece) for piece in pieces if piece is not None)
-            actions.append((index, _Wait(options.settle_duration, f'{name} settle')))
+            actions.append((index, Wait(options.settle_duration, f'{name} settle')))
         return actions
 
     @staticmethod
-    def _arm(trajectory: JointTrajectory | None, what: str) -> _Arm | None:
-        return None if trajectory is None else _Arm(trajectory, what)
+    def _arm(trajectory: JointTrajectory | None, what: str) -> ArmMove | None:
+        return None if trajectory is None else ArmMove(trajectory, what)
 
     def _run(self, goal_handle: ServerGoalHandle, plan: Plan) -> None:
         self._wait_for_joint_states()
         actions = self._actions(plan)
-        total = sum(max(_duration(a), 0.0) for _, a in actions) or 1.0
+        total = sum(max(duration_of(a), 0.0) for _, a in actions) or 1.0
         done = 0.0
         steps_total = len(plan.steps)
         for index, action in actions:
             with self._lock:
                 self._step_index = index
             self._feedback(goal_handle, index, steps_total, done / total)
-            self._log.debug(
-                f'{action.what}: {_duration(action):.3f} s from t = {self._clock_seconds():.3f} s'
-            )
-            if isinstance(action, _Arm):
+            now = self._clock_seconds()
+            self._log.debug(f'{action.what}: {duration_of(action):.3f} s from t = {now:.3f} s')
+            if isinstance(action, ArmMove):
                 self._track(goal_handle, action, index, steps_total, done, total)
-            elif isinstance(action, _Gripper):
+            elif isinstance(action, GripperMove):
                 self._grip(goal_handle, action)
             else:
                 self._wait(goal_handle, action.duration)
-            done += max(_duration(action), 0.0)
+            done += max(duration_of(action), 0.0)
         self._feedback(goal_handle, steps_total - 1, steps_total, 1.0)
 
     def _feedback(
@@ -470,7 +406,7 @@ class ExecutorNode(Node):
             self._check(goal_handle)
             time.sleep(POLL)
 
-    def _grip(self, goal_handle: ServerGoalHandle, action: _Gripper) -> None:
+    def _grip(self, goal_handle: ServerGoalHandle, action: GripperMove) -> None:
         duration = action.duration
         if duration < 0.0:  # a preparatory move: at gripper_speed, skipped if already there
             with self._lock:
@@ -491,7 +427,7 @@ class ExecutorNode(Node):
     def _track(
         self,
         goal_handle: ServerGoalHandle,
-        action: _Arm,
+        action: ArmMove,
         index: int,
         steps_total: int,
         done: float,
