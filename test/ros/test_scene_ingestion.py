@@ -456,3 +456,30 @@ def test_a_generated_object_database_ingests_another_scene_back(
     assert response.error_code == GetScene.Response.SUCCESS
     assert _same_problem(scene_from_msg(response.scene), reference)
     assert not probe.errors
+
+
+def test_sim_pr2_beside_perception_leaves_the_scene_alone(
+    ros_env: dict[str, str], probe: _Probe, tmp_path: Path
+) -> None:
+    """sim_pr2 simulating the ingested scene publishes its poses on a topic of its own, so the
+    ingested scene (named here) is published once, with no unknown-class errors."""
+    name = ('-p', 'scene_name:=shelf')
+    ingestion = _start('scene_ingestion', ros_env, tmp_path / 'ingestion.log', *name)
+    publisher = _start('scene_publisher', ros_env, tmp_path / 'publisher.log')
+    sim = _start('sim_pr2', ros_env, tmp_path / 'sim.log', '-p', 'real_time_factor:=1.0')
+    try:
+        assert probe.spin_until(lambda: bool(probe.scenes)), (
+            tmp_path / 'ingestion.log'
+        ).read_text()
+        assert probe.spin_until(
+            lambda: 'simulating scene' in (tmp_path / 'sim.log').read_text(), timeout=60.0
+        ), (tmp_path / 'sim.log').read_text()
+        probe.spin_until(lambda: False, timeout=3.0)  # 15 detections, 30 simulated poses
+    finally:
+        _stop(sim, tmp_path / 'sim.log')
+        _stop(publisher, tmp_path / 'publisher.log')
+        _stop(ingestion, tmp_path / 'ingestion.log')
+    assert len(probe.scenes) == 1
+    assert probe.scenes[0].name == 'shelf'
+    assert probe.errors == []
+    assert 'unknown class' not in (tmp_path / 'ingestion.log').read_text()
