@@ -1,4 +1,6 @@
-"""executor: the ``ExecutePlan`` action, running a plan Ψ on the right arm controller.
+"""executor: the ``~/execute_plan`` action (``ExecutePlan``), running a plan Ψ on the right arm.
+
+``/execute_plan`` is a deprecated alias of ``~/execute_plan``, served for one release.
 
 Each plan step's trajectory is published on ``/<controller_name>/joint_trajectory`` (the
 fire-and-forget topic interface of a ros2_control ``joint_trajectory_controller``, e.g.
@@ -13,6 +15,11 @@ rest. With ``trajectory_interface: action`` the arm trajectories go as FollowJoi
 instead, and the controller's result decides (`_track_action`). After each step the executor
 waits ``settle_duration``. All waits use the node clock, so with ``use_sim_time:=true`` they
 follow ``sim_pr2``'s ``/clock``.
+
+An idle executor follows nothing: ``/joint_states`` is subscribed and, with ``use_sim_time``,
+``/clock`` followed only while a goal runs (each goal first waits for a fresh clock and the arm's
+joint states; ``use_sim_time`` is read at start). Following ``/clock`` at its 100 Hz all the time
+cost an idle executor a third of a core.
 
 One goal at a time: a goal arriving while another runs is rejected (ExecutePlan has no BUSY
 code). Cancelling publishes an empty trajectory (the controller holds the arm where it is) and
@@ -34,28 +41,41 @@ from typing import Literal
 
 import numpy as np
 from m4m_msgs.action import ExecutePlan
-from m4m_msgs.msg import Plan as PlanMsg
 from m4m_msgs.msg import Violation as ViolationMsg
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.action import ActionServer, CancelResponse, GoalResponse  # type: ignore[attr-defined]  # rclpy.action re-exports these implicitly (no __all__)
 from rclpy.action.server import ServerGoalHandle
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.subscription import Subscription
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 from trajectory_msgs.msg import JointTrajectoryPoint
 
-from m4m_core.errors import M4MError
 from m4m_core.options import bound, check_options
-from m4m_core.plan.model import JointTrajectory, Plan, StepKind, TrajectoryPoint
+from m4m_core.plan.model import JointTrajectory, Plan, StepKind
 from m4m_core.robot.pr2 import ARM_JOINTS, GRIPPER_JOINTS
 from m4m_core.sim.live import MAX_FINGER_POSITION, wrapped_joint_gap
-from m4m_ros.conversions import MessageError, duration_to_msg, plan_from_msg, trajectory_to_msg
+from m4m_ros.conversions import duration_to_msg, trajectory_to_msg
 from m4m_ros.nodes import run_node
 from m4m_ros.params import declare_options
+from m4m_ros.plan_actions import (
+    Action,
+    ArmMove,
+    ExecutionError,
+    GripperMove,
+    Wait,
+    duration_of,
+    span,
+    validate_plan,
+)
 from m4m_ros.qos import LATCHED, RELIABLE_STREAM
 from m4m_ros.trajectory_action_client import ControllerUnavailableError, TrajectoryActionClient
 
+DEPRECATED_ACTION = '/execute_plan'
+"""The ExecutePlan action's former global name, still served for one release (docs/ros.md)."""
 POLL = 0.005
 """Wall-clock polling period of the execution loop, seconds."""
 FEEDBACK_PERIOD = 0.1
@@ -123,79 +143,6 @@ class ExecutorOptions:
         check_options(self)
 
 
-class ExecutionError(M4MError):
-    """Execution stopped; carries the ExecutePlan result code and a message."""
-
-    def __init__(self, code: int, message: str) -> None:
-        super().__init__(message)
-        self.code = code
-        self.message = message
-
-
-@dataclass(frozen=True, slots=True)
-class _Arm:
-    trajectory: JointTrajectory
-    what: str
-
-
-@dataclass(frozen=True, slots=True)
-class _Gripper:
-    position: float
-    duration: float
-    what: str
-
-
-@dataclass(frozen=True, slots=True)
-class _Wait:
-    duration: float
-    what: str
-
-
-_Action = _Arm | _Gripper | _Wait
-
-
-def _duration(action: _Action) -> float:
-    if isinstance(action, _Arm):
-        return action.trajectory.duration
-    return action.duration
-
-
-def _part(trajectory: JointTrajectory, first: int, last: int) -> JointTrajectory | None:
-    """Points ``first..last`` (inclusive) re-timed to start at 0; None for a single point."""
-    if last <= first:
-        return None
-    start = trajectory.points[first].time_from_start
-    points = tuple(
-        TrajectoryPoint(p.time_from_start - start, p.positions)
-        for p in trajectory.points[first : last + 1]
-    )
-    return JointTrajectory(trajectory.joint_names, points)
-
-
-def validate_plan(msg: PlanMsg) -> Plan:
-    """The core plan of an ExecutePlan goal.
-
-    Raises:
-        ExecutionError: INVALID_JOINTS for joint names other than the seven arm joints,
-            INVALID_PLAN for an empty plan or a malformed step, naming step, point and field.
-    """
-    result = ExecutePlan.Result
-    if not msg.steps:
-        raise ExecutionError(result.INVALID_PLAN, 'the plan has no steps')
-    for index, step in enumerate(msg.steps):
-        names = list(step.trajectory.joint_names)
-        if sorted(names) != sorted(ARM_JOINTS):
-            text = (
-                f'steps[{index}].trajectory.joint_names: must be the arm joints '
-                f'{list(ARM_JOINTS)} (any order, each once), got {names}'
-            )
-            raise ExecutionError(result.INVALID_JOINTS, text)
-    try:
-        return plan_from_msg(msg)
-    except MessageError as err:
-        raise ExecutionError(result.INVALID_PLAN, str(err)) from err
-
-
 class ExecutorNode(Node):
     """The ExecutePlan action server (see the module docstring)."""
 
@@ -206,6 +153,11 @@ class ExecutorNode(Node):
         self._options = options
 
         group = ReentrantCallbackGroup()
+        self._group = group
+        self._sim_time = bool(self.get_parameter('use_sim_time').value)
+        self._following(False)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._joint_states: Subscription | None = None
         self._lock = threading.Lock()
         self._busy = False
         self._positions: dict[str, float] = {}
@@ -228,13 +180,6 @@ class ExecutorNode(Node):
             if options.trajectory_interface == 'action'
             else None
         )
-        self.create_subscription(
-            JointState,
-            options.joint_states_topic,
-            self._on_joint_state,
-            10,
-            callback_group=group,
-        )
         if options.collect_violations:
             self.create_subscription(
                 ViolationMsg,
@@ -250,17 +195,50 @@ class ExecutorNode(Node):
                 LATCHED,
                 callback_group=group,
             )
-        self._server = ActionServer(  # type: ignore[no-untyped-call]  # rclpy's ActionServer.__init__ has no annotations
-            self,
-            ExecutePlan,
-            'execute_plan',
-            execute_callback=self._execute,
-            goal_callback=self._on_goal,
-            cancel_callback=lambda _goal: CancelResponse.ACCEPT,
-            callback_group=group,
-        )
+        self._servers = [
+            ActionServer(  # type: ignore[no-untyped-call]  # rclpy's ActionServer.__init__ has no annotations
+                self,
+                ExecutePlan,
+                name,
+                execute_callback=self._execute,
+                goal_callback=self._on_goal,
+                cancel_callback=lambda _goal: CancelResponse.ACCEPT,
+                callback_group=group,
+            )
+            for name in ('~/execute_plan', DEPRECATED_ACTION)
+        ]
 
     # -- subscriptions --------------------------------------------------------------------------
+
+    def _following(self, active: bool) -> None:
+        """Follow ``/clock`` (with ``use_sim_time``) and ``/joint_states`` or stop following."""
+        # rclpy's Node keeps its TimeSource private; switching it is the way to drop /clock
+        source = self._time_source
+        source.ros_time_is_active = active and self._sim_time
+        if not active:
+            subscription: Subscription | None = getattr(self, '_joint_states', None)
+            if subscription is not None:
+                self.destroy_subscription(subscription)
+                self._joint_states = None
+            return
+        with self._lock:
+            self._positions = {}
+            self._state_wall = -math.inf
+            self._state_time = -math.inf
+        self._joint_states = self.create_subscription(
+            JointState,
+            self._options.joint_states_topic,
+            self._on_joint_state,
+            10,
+            callback_group=self._group,
+        )
+
+    def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
+        for parameter in parameters:
+            if parameter.name == 'use_sim_time':
+                reason = 'use_sim_time is read at start by the executor'
+                return SetParametersResult(successful=False, reason=reason)
+        return SetParametersResult(successful=True)
 
     def _on_joint_state(self, msg: JointState) -> None:
         positions = dict(zip(msg.name, msg.position, strict=False))
@@ -306,6 +284,7 @@ class ExecutorNode(Node):
             plan = validate_plan(goal_handle.request.plan)
             with self._lock:
                 self._violations = [] if self._options.collect_violations else None
+            self._following(True)
             self._run(goal_handle, plan)
             result.error_code = result.SUCCESS
         except ExecutionError as err:
@@ -315,6 +294,8 @@ class ExecutorNode(Node):
             self._log.error(f'execution failed: {err!r}')
             result.error_code = result.INTERNAL_ERROR
             result.error_message = f'internal error: {err!r}'
+        finally:
+            self._following(False)
         with self._lock:
             violations, self._violations = self._violations or [], None
         result.violations = violations
@@ -339,57 +320,58 @@ class ExecutorNode(Node):
             self._busy = False
         return result
 
-    def _actions(self, plan: Plan) -> list[tuple[int, _Action]]:
+    def _actions(self, plan: Plan) -> list[tuple[int, Action]]:
         options = self._options
-        actions: list[tuple[int, _Action]] = []
+        actions: list[tuple[int, Action]] = []
         for index, step in enumerate(plan.steps):
             trajectory = step.trajectory
             last = len(trajectory.points) - 1
             name = f'step {index} ({step.kind.value})'
             if step.kind is StepKind.PUSH:
-                fingers = _Gripper(options.push_gripper_position, -1.0, f'{name} fingers')
+                fingers = GripperMove(options.push_gripper_position, -1.0, f'{name} fingers')
                 actions.append((index, fingers))
-                actions.append((index, _Arm(trajectory, f'{name} trajectory')))
+                actions.append((index, ArmMove(trajectory, f'{name} trajectory')))
             else:
                 assert step.grasp_index is not None  # PlanStep guarantees it for retrievals
                 grasp = step.grasp_index
                 duration = options.gripper_motion_duration
-                pieces: list[_Action | None] = [
-                    _Gripper(0.0, -1.0, f'{name} fingers closed'),
-                    self._arm(_part(trajectory, 0, grasp), f'{name} approach'),
-                    _Gripper(options.gripper_open_position, duration, f'{name} gripper opening'),
-                    self._arm(_part(trajectory, grasp, grasp + 1), f'{name} to the grasp'),
-                    _Gripper(0.0, duration, f'{name} grasp'),
-                    self._arm(_part(trajectory, grasp + 1, last), f'{name} extraction'),
+                pieces: list[Action | None] = [
+                    GripperMove(0.0, -1.0, f'{name} fingers closed'),
+                    self._arm(span(trajectory, 0, grasp), f'{name} approach'),
+                    GripperMove(
+                        options.gripper_open_position, duration, f'{name} gripper opening'
+                    ),
+                    self._arm(span(trajectory, grasp, grasp + 1), f'{name} to the grasp'),
+                    GripperMove(0.0, duration, f'{name} grasp'),
+                    self._arm(span(trajectory, grasp + 1, last), f'{name} extraction'),
                 ]
                 actions.extend((index, piece) for piece in pieces if piece is not None)
-            actions.append((index, _Wait(options.settle_duration, f'{name} settle')))
+            actions.append((index, Wait(options.settle_duration, f'{name} settle')))
         return actions
 
     @staticmethod
-    def _arm(trajectory: JointTrajectory | None, what: str) -> _Arm | None:
-        return None if trajectory is None else _Arm(trajectory, what)
+    def _arm(trajectory: JointTrajectory | None, what: str) -> ArmMove | None:
+        return None if trajectory is None else ArmMove(trajectory, what)
 
     def _run(self, goal_handle: ServerGoalHandle, plan: Plan) -> None:
         self._wait_for_joint_states()
         actions = self._actions(plan)
-        total = sum(max(_duration(a), 0.0) for _, a in actions) or 1.0
+        total = sum(max(duration_of(a), 0.0) for _, a in actions) or 1.0
         done = 0.0
         steps_total = len(plan.steps)
         for index, action in actions:
             with self._lock:
                 self._step_index = index
             self._feedback(goal_handle, index, steps_total, done / total)
-            self._log.debug(
-                f'{action.what}: {_duration(action):.3f} s from t = {self._clock_seconds():.3f} s'
-            )
-            if isinstance(action, _Arm):
+            now = self._clock_seconds()
+            self._log.debug(f'{action.what}: {duration_of(action):.3f} s from t = {now:.3f} s')
+            if isinstance(action, ArmMove):
                 self._track(goal_handle, action, index, steps_total, done, total)
-            elif isinstance(action, _Gripper):
+            elif isinstance(action, GripperMove):
                 self._grip(goal_handle, action)
             else:
                 self._wait(goal_handle, action.duration)
-            done += max(_duration(action), 0.0)
+            done += max(duration_of(action), 0.0)
         self._feedback(goal_handle, steps_total - 1, steps_total, 1.0)
 
     def _feedback(
@@ -401,16 +383,22 @@ class ExecutorNode(Node):
         goal_handle.publish_feedback(feedback)  # type: ignore[no-untyped-call]  # rclpy's ServerGoalHandle has no annotations
 
     def _wait_for_joint_states(self) -> None:
-        deadline = time.monotonic() + self._options.joint_states_timeout
+        """Wait for the arm's joint states and, with ``use_sim_time``, a fresh ``/clock``."""
+        stale = self._clock_seconds()  # the last clock followed, until /clock speaks again
+        timeout = self._options.joint_states_timeout
+        deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             with self._lock:
                 have = all(n in self._positions for n in ARM_JOINTS)
-            if have and self._clock_seconds() > 0.0:
+            now = self._clock_seconds()
+            if have and now > 0.0 and (now != stale or not self._sim_time):
                 return
             time.sleep(POLL)
+        with self._lock:
+            have = all(n in self._positions for n in ARM_JOINTS)
+        missing = '/clock' if have else '/joint_states with the arm joints'
         raise ExecutionError(
-            ExecutePlan.Result.CONTROLLER_TIMEOUT,
-            f'no /joint_states with the arm joints within {self._options.joint_states_timeout} s',
+            ExecutePlan.Result.CONTROLLER_TIMEOUT, f'no {missing} within {timeout} s'
         )
 
     def _check(self, goal_handle: ServerGoalHandle) -> None:
@@ -433,7 +421,7 @@ class ExecutorNode(Node):
             self._check(goal_handle)
             time.sleep(POLL)
 
-    def _grip(self, goal_handle: ServerGoalHandle, action: _Gripper) -> None:
+    def _grip(self, goal_handle: ServerGoalHandle, action: GripperMove) -> None:
         duration = action.duration
         if duration < 0.0:  # a preparatory move: at gripper_speed, skipped if already there
             with self._lock:
@@ -454,7 +442,7 @@ class ExecutorNode(Node):
     def _track(
         self,
         goal_handle: ServerGoalHandle,
-        action: _Arm,
+        action: ArmMove,
         index: int,
         steps_total: int,
         done: float,
@@ -497,7 +485,7 @@ class ExecutorNode(Node):
     # -- FollowJointTrajectory (trajectory_interface 'action') ---------------------------------
 
     def _track_action(
-        self, goal_handle: ServerGoalHandle, action: _Arm, client: TrajectoryActionClient
+        self, goal_handle: ServerGoalHandle, action: ArmMove, client: TrajectoryActionClient
     ) -> None:
         """Run one trajectory through the controller's action; raise on its failure codes."""
         options = self._options

@@ -68,7 +68,7 @@ class Client(SpinningNode):
 
     def __init__(self) -> None:
         super().__init__('end_to_end_client', DOMAIN_ID)
-        self.action = LockedActionClient(self.node, Retrieve, '/retrieve')
+        self.action = LockedActionClient(self.node, Retrieve, '/planner/retrieve')
         self.scene: SceneMsg | None = None
         self.status: dict[str, Any] = {}
         self.node.create_subscription(SceneMsg, '/scene_ingestion/scene', self._on_scene, LATCHED)

@@ -64,7 +64,7 @@ class Client(SpinningNode):
         self.follow = LockedActionClient(
             self.node, FollowJointTrajectory, '/r_arm_controller/follow_joint_trajectory'
         )
-        self.execute = LockedActionClient(self.node, ExecutePlan, '/execute_plan')
+        self.execute = LockedActionClient(self.node, ExecutePlan, '/executor/execute_plan')
         self.reset_client = self.node.create_client(Trigger, '/sim_pr2/reset')
         self.lock = threading.Lock()
         self.state: JointState | None = None

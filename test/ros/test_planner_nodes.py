@@ -74,7 +74,7 @@ class Client(SpinningNode):
     def __init__(self, domain_id: int) -> None:
         super().__init__('planner_test_client', domain_id)
         self.scene_pub = self.node.create_publisher(SceneMsg, '/scene_ingestion/scene', LATCHED)
-        self.action = LockedActionClient(self.node, Retrieve, '/retrieve')
+        self.action = LockedActionClient(self.node, Retrieve, '/planner/retrieve')
         self.clients: dict[str, Any] = {}
         self.start()
 

@@ -69,7 +69,7 @@ def test_a_perceived_level_3_scene_gets_the_cli_plan_over_ros(suite: Path) -> No
 
     client = SpinningNode('ros_equals_cli_client', DOMAIN_ID)
     publisher = client.node.create_publisher(SceneMsg, '/scene_ingestion/scene', LATCHED)
-    action = LockedActionClient(client.node, Retrieve, '/retrieve')
+    action = LockedActionClient(client.node, Retrieve, '/planner/retrieve')
     client.start()
     try:
         publisher.publish(scene_to_msg(scene))

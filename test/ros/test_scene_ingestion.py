@@ -416,3 +416,70 @@ def test_nested_options_must_be_excluded_and_exclusions_must_be_fields(toy_node:
     with pytest.raises(TypeError, match=r"no fields \['nope'\] to exclude"):
         declare_options(toy_node, _ToyChoiceOptions, 'toy.', exclude={'inner', 'nope'})
     assert not toy_node.has_parameter('toy.mode')  # nothing was declared
+
+
+def test_a_generated_object_database_ingests_another_scene_back(
+    ros_env: dict[str, str], probe: _Probe, tmp_path: Path
+) -> None:
+    """`m4m scene database` for a scene the shipped database does not know, then a round trip."""
+    problem = '300002'
+    reference = load_reference_scene(problem)
+    database = tmp_path / 'database.yaml'
+    done = subprocess.run(
+        [str(BIN / 'm4m'), 'scene', 'database', problem, '--out', str(database)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert done.returncode == 0, done.stderr
+    assert sorted(load_object_database(database)) == sorted(
+        f'ref{problem}_obj{o.id}' for o in reference.objects if o.kind.name != 'SHELF'
+    )
+    common = ('-p', f'object_database:={database}')
+    ingestion = _start(
+        'scene_ingestion', ros_env, tmp_path / 'ingestion.log', *common,
+        '-p', f'ooi_id:={reference.ooi_id}',
+    )  # fmt: skip
+    publisher = _start(
+        'scene_publisher', ros_env, tmp_path / 'publisher.log', *common,
+        '-p', f"scene:='{problem}'",
+    )  # fmt: skip
+    try:
+        assert probe.spin_until(lambda: bool(probe.scenes)), (
+            tmp_path / 'ingestion.log'
+        ).read_text()
+        response = probe.get_scene()
+    finally:
+        _stop(publisher, tmp_path / 'publisher.log')
+        _stop(ingestion, tmp_path / 'ingestion.log')
+    assert response.error_code == GetScene.Response.SUCCESS
+    assert _same_problem(scene_from_msg(response.scene), reference)
+    assert not probe.errors
+
+
+def test_sim_pr2_beside_perception_leaves_the_scene_alone(
+    ros_env: dict[str, str], probe: _Probe, tmp_path: Path
+) -> None:
+    """sim_pr2 simulating the ingested scene publishes its poses on a topic of its own, so the
+    ingested scene (named here) is published once, with no unknown-class errors."""
+    name = ('-p', 'scene_name:=shelf')
+    ingestion = _start('scene_ingestion', ros_env, tmp_path / 'ingestion.log', *name)
+    publisher = _start('scene_publisher', ros_env, tmp_path / 'publisher.log')
+    sim = _start('sim_pr2', ros_env, tmp_path / 'sim.log', '-p', 'real_time_factor:=1.0')
+    try:
+        assert probe.spin_until(lambda: bool(probe.scenes)), (
+            tmp_path / 'ingestion.log'
+        ).read_text()
+        assert probe.spin_until(
+            lambda: 'simulating scene' in (tmp_path / 'sim.log').read_text(), timeout=60.0
+        ), (tmp_path / 'sim.log').read_text()
+        probe.spin_until(lambda: False, timeout=3.0)  # 15 detections, 30 simulated poses
+    finally:
+        _stop(sim, tmp_path / 'sim.log')
+        _stop(publisher, tmp_path / 'publisher.log')
+        _stop(ingestion, tmp_path / 'ingestion.log')
+    assert len(probe.scenes) == 1
+    assert probe.scenes[0].name == 'shelf'
+    assert probe.errors == []
+    assert 'unknown class' not in (tmp_path / 'ingestion.log').read_text()
