@@ -12,7 +12,7 @@ from m4m_msgs.action import ExecutePlan
 from m4m_msgs.msg import Plan as PlanMsg
 
 from m4m_core.errors import M4MError
-from m4m_core.plan.model import JointTrajectory, Plan, TrajectoryPoint
+from m4m_core.plan.model import JointTrajectory, Plan
 from m4m_core.robot.pr2 import ARM_JOINTS
 from m4m_ros.conversions import MessageError, plan_from_msg
 
@@ -60,18 +60,6 @@ def duration_of(action: Action) -> float:
     if isinstance(action, ArmMove):
         return action.trajectory.duration
     return action.duration
-
-
-def span(trajectory: JointTrajectory, first: int, last: int) -> JointTrajectory | None:
-    """Points ``first..last`` (inclusive) re-timed to start at 0; None for a single point."""
-    if last <= first:
-        return None
-    start = trajectory.points[first].time_from_start
-    points = tuple(
-        TrajectoryPoint(p.time_from_start - start, p.positions)
-        for p in trajectory.points[first : last + 1]
-    )
-    return JointTrajectory(trajectory.joint_names, points)
 
 
 def validate_plan(msg: PlanMsg) -> Plan:

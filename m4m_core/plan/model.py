@@ -112,6 +112,21 @@ class JointTrajectory:
         by_name = dict(zip(self.joint_names, self.points[index].positions, strict=True))
         return tuple(by_name[name] for name in ARM_JOINTS)
 
+    def span(self, first: int, last: int) -> JointTrajectory | None:
+        """Points ``first..last`` (inclusive) re-timed to start at 0; None for a single point.
+
+        A retrieval runs in three spans (approach, the grasp, extraction), with the gripper
+        moved between them.
+        """
+        if last <= first:
+            return None
+        start = self.points[first].time_from_start
+        points = tuple(
+            TrajectoryPoint(p.time_from_start - start, p.positions)
+            for p in self.points[first : last + 1]
+        )
+        return JointTrajectory(self.joint_names, points)
+
 
 class StepKind(enum.Enum):
     """What a plan step does."""

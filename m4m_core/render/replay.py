@@ -22,7 +22,7 @@ import numpy as np
 import pybullet
 from PIL import Image
 
-from m4m_core.plan.model import JointTrajectory, Plan, PlanStep, StepKind, TrajectoryPoint
+from m4m_core.plan.model import JointTrajectory, Plan, PlanStep, StepKind
 from m4m_core.render.snapshot import CAMERA_EYE, CAMERA_TARGET, FIELD_OF_VIEW
 from m4m_core.scene.model import ObjectKind, Scene
 from m4m_core.sim.constraints import Violation
@@ -84,18 +84,6 @@ class Replay:
     violations: list[Violation] = field(default_factory=list)
     retrieved: bool = False
     simulated_time: float = 0.0
-
-
-def _part(trajectory: JointTrajectory, first: int, last: int) -> JointTrajectory | None:
-    """Points ``first..last`` (inclusive) re-timed to start at 0; None for a single point."""
-    if last <= first:
-        return None
-    start = trajectory.points[first].time_from_start
-    points = tuple(
-        TrajectoryPoint(p.time_from_start - start, p.positions)
-        for p in trajectory.points[first : last + 1]
-    )
-    return JointTrajectory(trajectory.joint_names, points)
 
 
 class _Film:
@@ -176,11 +164,11 @@ def _execute(film: _Film, step: PlanStep) -> None:
         assert step.grasp_index is not None  # PlanStep guarantees it for retrievals
         grasp, last = step.grasp_index, len(trajectory.points) - 1
         film.grip(0.0, None)
-        film.follow(_part(trajectory, 0, grasp))
+        film.follow(trajectory.span(0, grasp))
         film.grip(OPEN_FINGERS, GRIPPER_DURATION)
-        film.follow(_part(trajectory, grasp, grasp + 1))
+        film.follow(trajectory.span(grasp, grasp + 1))
         film.grip(0.0, GRIPPER_DURATION)
-        film.follow(_part(trajectory, grasp + 1, last))
+        film.follow(trajectory.span(grasp + 1, last))
     film.advance(SETTLE)
 
 

@@ -68,7 +68,6 @@ from m4m_ros.plan_actions import (
     GripperMove,
     Wait,
     duration_of,
-    span,
     validate_plan,
 )
 from m4m_ros.qos import LATCHED, RELIABLE_STREAM
@@ -337,13 +336,13 @@ class ExecutorNode(Node):
                 duration = options.gripper_motion_duration
                 pieces: list[Action | None] = [
                     GripperMove(0.0, -1.0, f'{name} fingers closed'),
-                    self._arm(span(trajectory, 0, grasp), f'{name} approach'),
+                    self._arm(trajectory.span(0, grasp), f'{name} approach'),
                     GripperMove(
                         options.gripper_open_position, duration, f'{name} gripper opening'
                     ),
-                    self._arm(span(trajectory, grasp, grasp + 1), f'{name} to the grasp'),
+                    self._arm(trajectory.span(grasp, grasp + 1), f'{name} to the grasp'),
                     GripperMove(0.0, duration, f'{name} grasp'),
-                    self._arm(span(trajectory, grasp + 1, last), f'{name} extraction'),
+                    self._arm(trajectory.span(grasp + 1, last), f'{name} extraction'),
                 ]
                 actions.extend((index, piece) for piece in pieces if piece is not None)
             actions.append((index, Wait(options.settle_duration, f'{name} settle')))

@@ -145,3 +145,14 @@ def test_unreadable_and_non_json_files(tmp_path: Path) -> None:
     with pytest.raises(PlanError, match='not valid JSON') as info:
         read_plan(path)
     assert info.value.location == 'line 2'
+
+
+def test_a_span_is_retimed_to_start_at_zero() -> None:
+    trajectory = JointTrajectory.from_arrays(
+        [0.0, 0.5, 1.25, 2.0], [[0.1 * i] * 7 for i in range(4)]
+    )
+    span = trajectory.span(1, 3)
+    assert span is not None
+    assert [p.time_from_start for p in span.points] == [0.0, 0.75, 1.5]
+    assert span.points[0].positions == trajectory.points[1].positions
+    assert trajectory.span(2, 2) is None
