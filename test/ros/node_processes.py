@@ -62,6 +62,21 @@ def stop_node(process: subprocess.Popen[bytes]) -> int:
         return -9
 
 
+def wait_ready(stream: Any, lines: int = 50) -> bool:
+    """Read a peer's output until its ``ready`` line (middleware log lines may come first).
+
+    Fast DDS prints errors to stdout when it cannot lock a shared-memory port left by a killed
+    process; they are not the peer's.
+    """
+    for _ in range(lines):
+        line = stream.readline()
+        if not line:
+            return False
+        if line.strip() == 'ready':
+            return True
+    return False
+
+
 def wait_for(condition: Callable[[], bool], timeout: float = WAIT_TIMEOUT) -> bool:
     """Poll ``condition`` until true or ``timeout`` seconds passed."""
     end = time.monotonic() + timeout

@@ -19,6 +19,7 @@ import pytest
 
 pytest.importorskip('rclpy')
 
+from node_processes import wait_ready
 from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 from ruamel.yaml import YAML
@@ -58,7 +59,7 @@ def replay(
     listener = subprocess.Popen(listen, env=env, stdout=subprocess.PIPE, text=True)
     try:
         assert listener.stdout is not None
-        assert listener.stdout.readline().strip() == 'ready'
+        assert wait_ready(listener.stdout)
         play = [str(BIN / 'm4m_bag_play'), str(bag), '--topics', *topics]
         play += ['--wait-for-subscribers', '15', '--delay', '0.5', *options]
         player = subprocess.run(

@@ -173,21 +173,27 @@ def test_a_retrieval_plan_succeeds_and_the_object_comes_out(
 ) -> None:
     client.reset()
     graph = client.node
-    # idle: the executor follows neither /clock nor /joint_states (the client's own is the one)
-    assert (graph.count_subscribers('/clock'), graph.count_subscribers('/joint_states')) == (0, 1)
+
+    def executor_follows() -> tuple[int, int]:
+        """The executor's subscriptions to /clock and /joint_states (others: sim_pr2's own)."""
+        return tuple(  # type: ignore[return-value]  # a pair, by construction
+            sum(1 for i in graph.get_subscriptions_info_by_topic(t) if i.node_name == 'executor')
+            for t in ('/clock', '/joint_states')
+        )
+
+    # idle: the executor follows neither /clock nor /joint_states
+    assert executor_follows() == (0, 0)
     started = time.monotonic()
     run = client.send(retrieval_plan)
     following: set[tuple[int, int]] = set()
     while not run.done.wait(0.2) and time.monotonic() < started + TIMEOUT:
-        following.add(
-            (graph.count_subscribers('/clock'), graph.count_subscribers('/joint_states'))
-        )
+        following.add(executor_follows())
     assert run.accepted and run.done.wait(1.0)
     wall = time.monotonic() - started
     with client.lock:
         stamps = [t for t, _ in client.states if started + 1.0 <= t <= started + wall]
-    assert (1, 2) in following  # while executing it follows both
-    assert wait_for(lambda: graph.count_subscribers('/clock') == 0)
+    assert (1, 1) in following  # while executing it follows both
+    assert wait_for(lambda: executor_follows() == (0, 0))
     # /joint_states keeps its 50 Hz while the plan runs (lenient: a shared 2-core machine)
     rate = (len(stamps) - 1) / (stamps[-1] - stamps[0])
     assert rate > 0.6 * 50.0, rate

@@ -18,6 +18,7 @@ import pytest
 
 rclpy = pytest.importorskip('rclpy')
 
+from node_processes import wait_ready  # noqa: E402
 from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
@@ -484,7 +485,7 @@ def test_service_round_trip_across_processes(
     context = Context()
     try:
         assert server.stdout is not None
-        assert server.stdout.readline().strip() == 'ready', server.stderr
+        assert wait_ready(server.stdout), server.stderr
         rclpy.init(context=context)
         node = rclpy.create_node('m4m_test_client', context=context)
         executor = SingleThreadedExecutor(context=context)
