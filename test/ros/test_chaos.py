@@ -28,15 +28,9 @@ import yaml
 rclpy = pytest.importorskip('rclpy')
 pytest.importorskip('m4m_msgs')
 
+from commander_harness import Harness  # noqa: E402
 from m4m_msgs.action import Retrieve  # noqa: E402
-from m4m_msgs.msg import Scene as SceneMsg  # noqa: E402
 from node_processes import ros_env, wait_for  # noqa: E402
-from rclpy.context import Context  # noqa: E402
-
-from m4m_core.scene.library import load_reference_scene  # noqa: E402
-from m4m_ros.commander import M4MCommander  # noqa: E402
-from m4m_ros.conversions import scene_to_msg  # noqa: E402
-from m4m_ros.qos import LATCHED  # noqa: E402
 
 DOMAIN_ID = 32  # distinct per ROS test module (see test/ros/README.md)
 SEED = 20261225
@@ -121,35 +115,13 @@ class Tally:
         )
 
 
-class Harness:
-    """A commander and a latched scene publisher in one context."""
-
-    def __init__(self) -> None:
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=DOMAIN_ID)
-        self.commander = M4MCommander(context=self.context)
-        self.scenes = self.commander.node.create_publisher(
-            SceneMsg, '/scene_ingestion/scene', LATCHED
-        )
-
-    def publish(self, name: str) -> int:
-        scene = load_reference_scene(name)
-        self.scenes.publish(scene_to_msg(scene))
-        time.sleep(0.5)
-        return scene.ooi_id
-
-    def close(self) -> None:
-        self.commander.close()
-        rclpy.try_shutdown(context=self.context)
-
-
 @pytest.fixture(scope='module')
 def suite(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Suite, Harness]]:
     tmp = tmp_path_factory.mktemp('chaos')
     with pytest.MonkeyPatch.context() as patch:
         patch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
         running = Suite(tmp)
-        harness = Harness()
+        harness = Harness(DOMAIN_ID, settle=0.5)
         try:
             instances = (*VICTIMS, 'planner')
             assert wait_for(lambda: all(running.serving(i) for i in instances), 60.0), (

@@ -17,43 +17,18 @@ import pytest
 rclpy = pytest.importorskip('rclpy')
 pytest.importorskip('m4m_msgs')
 
+from commander_harness import Harness  # noqa: E402
 from m4m_msgs.action import Retrieve  # noqa: E402
-from m4m_msgs.msg import Scene as SceneMsg  # noqa: E402
 from node_processes import start_node, stop_node, wait_for  # noqa: E402
 from rclpy.context import Context  # noqa: E402
 
-from m4m_core.scene.library import load_reference_scene  # noqa: E402
 from m4m_ros import commander as commander_module  # noqa: E402
 from m4m_ros.commander import M4MCommander  # noqa: E402
-from m4m_ros.conversions import scene_to_msg  # noqa: E402
-from m4m_ros.qos import LATCHED  # noqa: E402
 
 DOMAIN_ID = 13  # distinct per ROS test module (see test/ros/README.md)
 EASY = '000010'
 HARD = '200000'
 R = Retrieve.Result
-
-
-class Harness:
-    """A commander and a scene publisher in one context."""
-
-    def __init__(self) -> None:
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=DOMAIN_ID)
-        self.commander = M4MCommander(context=self.context)
-        self.scenes = self.commander.node.create_publisher(
-            SceneMsg, '/scene_ingestion/scene', LATCHED
-        )
-
-    def publish(self, name: str) -> int:
-        scene = load_reference_scene(name)
-        self.scenes.publish(scene_to_msg(scene))
-        time.sleep(1.0)
-        return scene.ooi_id
-
-    def close(self) -> None:
-        self.commander.close()
-        rclpy.try_shutdown(context=self.context)
 
 
 @pytest.fixture(scope='module')
@@ -65,7 +40,7 @@ def harness(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Harness]:
         start_node('sim_validator', tmp, DOMAIN_ID, name='sim_validator_0'),
         start_node('planner', tmp, DOMAIN_ID),
     ]
-    harness = Harness()
+    harness = Harness(DOMAIN_ID, settle=1.0)
     try:
         assert harness.commander.wait_until_ready(30.0)
         yield harness
