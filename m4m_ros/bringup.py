@@ -123,13 +123,12 @@ class NodeSpec:
         if self.count < 1:
             msg = f'node {self.name}: count must be >= 1, got {self.count}'
             raise SuiteError(msg)
-        if self.max_restarts is not None and self.max_restarts < 0:
-            msg = f'node {self.name}: max_restarts must be >= 0, got {self.max_restarts}'
-            raise SuiteError(msg)
-        delay = self.restart_delay
-        if delay is not None and not (math.isfinite(delay) and delay >= 0):
-            msg = f'node {self.name}: restart_delay must be a number of seconds >= 0, got {delay}'
-            raise SuiteError(msg)
+        _check_restarts(
+            self.max_restarts,
+            self.restart_delay,
+            f'node {self.name}: max_restarts',
+            f'node {self.name}: restart_delay',
+        )
 
     def policy(self, overrides: PolicyOverrides | None = None) -> RestartPolicy:
         """The restart policy: the command line's, else the suite file's, else the default."""
@@ -361,13 +360,8 @@ def overrides_from(options: argparse.Namespace) -> PolicyOverrides:
     def names(text: str) -> frozenset[str]:
         return frozenset(n.strip() for n in text.split(',') if n.strip())
 
-    if options.max_restarts is not None and options.max_restarts < 0:
-        msg = f'--max-restarts must be >= 0, got {options.max_restarts}'
-        raise SuiteError(msg)
     delay = options.restart_delay
-    if delay is not None and not (math.isfinite(delay) and delay >= 0):
-        msg = f'--restart-delay must be a number of seconds >= 0, got {delay}'
-        raise SuiteError(msg)
+    _check_restarts(options.max_restarts, delay, '--max-restarts', '--restart-delay')
     return PolicyOverrides(
         names(options.restart), names(options.no_restart), options.max_restarts, delay
     )
@@ -393,6 +387,22 @@ def select_specs(nodes: str | None, suite: Path | None) -> list[NodeSpec]:
     if suite:
         return list(from_suite.values())
     return [s for s in parse_nodes(','.join(DEFAULT_SUITE)) if module_exists(s)]
+
+
+def _check_restarts(
+    max_restarts: int | None, delay: float | None, restarts_name: str, delay_name: str
+) -> None:
+    """Refuse a negative restart count or a delay that is not a number of seconds >= 0.
+
+    Raises:
+        SuiteError: naming the field (``restarts_name`` or ``delay_name``) and the value.
+    """
+    if max_restarts is not None and max_restarts < 0:
+        msg = f'{restarts_name} must be >= 0, got {max_restarts}'
+        raise SuiteError(msg)
+    if delay is not None and not (math.isfinite(delay) and delay >= 0):
+        msg = f'{delay_name} must be a number of seconds >= 0, got {delay}'
+        raise SuiteError(msg)
 
 
 def main(args: Sequence[str] | None = None) -> int:
